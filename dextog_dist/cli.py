@@ -1,0 +1,102 @@
+"""The ``dextog`` command. Subcommands grow with each capability; ``dextog hand ...`` first."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def _parse_qpos(text: str, joint_names: tuple[str, ...]) -> dict[str, float]:
+    """"FFJ2=0.8,THJ4=1" (named) or "0,0.1,..." (all joints in order) -> joint -> value."""
+    text = text.strip()
+    if not text:
+        return {}
+    if "=" in text:
+        out = {}
+        for item in text.split(","):
+            name, _, value = item.partition("=")
+            name = name.strip()
+            if name not in joint_names:
+                raise SystemExit(f"dextog: unknown joint {name!r}; joints: {', '.join(joint_names)}")
+            out[name] = float(value)
+        return out
+    values = [float(v) for v in text.replace(",", " ").split()]
+    if len(values) != len(joint_names):
+        raise SystemExit(f"dextog: --qpos has {len(values)} values, the hand has {len(joint_names)} joints")
+    return dict(zip(joint_names, values))
+
+
+def _hand_show(args) -> int:
+    import torch
+
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.hand.visual import render_png, scene_meshes, write_glb
+
+    hand = HandModel.from_name(args.hand)
+    pose = hand.named_pose(args.pose)
+    q = pose.qpos.clone()
+    for j, v in _parse_qpos(args.qpos or "", hand.joint_names).items():
+        q[:, hand.joint_names.index(j)] = v
+    clamped = torch.maximum(torch.minimum(q, hand.joint_upper), hand.joint_lower)
+    if not torch.equal(clamped, q):
+        print("dextog: some joint values were outside their limits and were clamped", file=sys.stderr)
+    pose.qpos = clamped
+    link_T = hand.link_poses(pose)
+    meshes = scene_meshes(hand, link_T[0])
+    out = render_png(meshes, args.out, title=f"{hand.spec.name}: {args.pose}")
+    print(f"wrote {out}")
+    if args.glb:
+        print(f"wrote {write_glb(meshes, args.glb)}")
+    return 0
+
+
+def _hand_info(args) -> int:
+    from dextog_dist.hand.model import HandModel
+
+    hand = HandModel.from_name(args.hand)
+    print(f"hand        {hand.spec.name}")
+    print(f"urdf        {hand.asset.urdf}")
+    print(f"urdf (no visuals) {hand.asset.urdf_novisual}")
+    print(f"root link   {hand.spec.root_link}")
+    print(f"links       {len(hand.link_names)}; collision primitives {len(hand.primitives)}; "
+          f"surface points {hand.surface_local.shape[0]}; contact candidates {hand.contact_local.shape[0]}")
+    print(f"grasp joints ({hand.num_joints}):")
+    for n, lo, hi in zip(hand.joint_names, hand.joint_lower.tolist(), hand.joint_upper.tolist()):
+        print(f"  {n:12s} [{lo:+.3f}, {hi:+.3f}]")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="dextog", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    hand = sub.add_parser("hand", help="the hand model: info, pictures")
+    hsub = hand.add_subparsers(dest="hand_command", required=True)
+    info = hsub.add_parser("info", help="print the hand's assets, links and joint limits")
+    info.add_argument("--hand", default="shadow", help="shipped hand name or a HandSpec YAML path")
+    info.set_defaults(func=_hand_info)
+    show = hsub.add_parser("show", help="render a hand pose to PNG (headless) and optionally GLB")
+    show.add_argument("--hand", default="shadow")
+    show.add_argument("--pose", default="open", help="a named pose of the spec (open, fist)")
+    show.add_argument("--qpos", default="", help='joint values: "FFJ2=0.8,THJ4=1" or all J values in order')
+    show.add_argument("--out", type=Path, default=Path("hand.png"))
+    show.add_argument("--glb", type=Path, default=None, help="also write a glTF binary scene")
+    show.set_defaults(func=_hand_show)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from dextog_dist.hand.mjcf_to_urdf import HandAssetError
+    from dextog_dist.hand.spec import HandSpecError
+
+    try:
+        return args.func(args)
+    except (HandSpecError, HandAssetError, KeyError) as e:
+        print(f"dextog: {e.args[0] if e.args else e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Grasps: the pose representation (and, with later issues, energies, synthesis and metrics)."""

@@ -1,0 +1,239 @@
+"""HandModel: batched, differentiable kinematics and geometry of one hand.
+
+Built from a HandSpec, it holds only constants (the kinematic chain, the fixed point sets, the
+collision primitives). Every method is a pure function of its tensor arguments:
+
+    link_T = hand.link_poses(pose)                 # B,L,4,4 in the object frame
+    cloud  = hand.surface_points(link_T)           # B,N2,3
+    tips, pads = hand.fingertips(link_T)           # B,F,3 each
+    d      = hand.signed_distance(points, link_T)  # B,P (negative inside the hand)
+    e      = hand.self_penetration(link_T)         # B
+
+Forward kinematics is pytorch-kinematics' over the URDF the spec resolves to, the same file
+SAPIEN and ManiSkill load.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
+from dextog_dist.hand import geometry
+from dextog_dist.hand.assets import HandAsset, hand_asset
+from dextog_dist.hand.primitives import KINDS, hand_sdf, primitive_sdf, primitives_from_collisions
+from dextog_dist.hand.spec import HandSpec, load_spec
+from dextog_dist.hand.urdf_geometry import read_urdf
+
+# Self-collision: a point deeper than this inside another link's primitive at the reference pose
+# marks the pair as structurally overlapping (e.g. the Shadow thumb base inside the palm box).
+_REST_OVERLAP = 1e-4
+
+
+class HandModel:
+    def __init__(self, spec: HandSpec, n_surface_points: int = 1024, device: str | torch.device = "cpu",
+                 dtype: torch.dtype = torch.float32, self_collision_points: int = 32, seed: int = 0):
+        import pytorch_kinematics as pk
+
+        if n_surface_points <= 0:
+            raise ValueError(f"n_surface_points must be positive, got {n_surface_points}")
+        self.spec = spec
+        self.asset: HandAsset = hand_asset(spec)
+        tree = read_urdf(self.asset.urdf)
+        spec.check_against(set(tree.links), set(tree.joints))
+        self.device, self.dtype = torch.device(device), dtype
+        t = functools.partial(torch.as_tensor, device=self.device, dtype=dtype)
+
+        self.chain = pk.build_chain_from_urdf(self.asset.urdf_novisual.read_text()).to(dtype=dtype, device=self.device)
+        chain_joints = self.chain.get_joint_parameter_names()
+        if set(chain_joints) != set(tree.joints):
+            raise RuntimeError(f"pytorch-kinematics sees joints {chain_joints}, the URDF has {sorted(tree.joints)}")
+        self.joint_names: tuple[str, ...] = spec.grasp_joints
+        self._grasp_slots = torch.tensor([chain_joints.index(j) for j in self.joint_names], device=self.device)
+        self._chain_q0 = torch.zeros(len(chain_joints), device=self.device, dtype=dtype)
+        for j, v in spec.fixed_joints.items():
+            self._chain_q0[chain_joints.index(j)] = v
+        lo, hi = self.chain.get_joint_limits()
+        self.joint_lower = t(np.asarray(lo))[self._grasp_slots]
+        self.joint_upper = t(np.asarray(hi))[self._grasp_slots]
+
+        # Links in URDF order; FK is computed for all of them.
+        self.link_names: tuple[str, ...] = tree.links
+        self.visuals = tree.visuals  # URDF visual geometry, for pictures
+        self.link_parent = tree.parent
+        self._frame_idx = self.chain.get_frame_indices(*self.link_names)
+        L = list(self.link_names)
+
+        pts, lidx = geometry.surface_cloud(tree.visuals, L, n_surface_points, seed)
+        self.surface_local = t(pts)  # N2,3 in link frames
+        self.surface_link = torch.as_tensor(lidx, device=self.device)
+        self._surface_groups = [(int(l), slice(int(s), int(e))) for l, s, e in _runs(lidx)]
+
+        self.primitives = primitives_from_collisions(tree.collisions, spec.mesh_collision)
+        self.prim_link = torch.tensor([L.index(p.link) for p in self.primitives], device=self.device)
+        self.prim_origin = t(np.stack([p.origin for p in self.primitives]))
+        self.prim_params = t(np.array([p.params for p in self.primitives]))
+        self.prim_kind_index = {
+            k: torch.tensor([i for i, p in enumerate(self.primitives) if p.kind == k], device=self.device, dtype=torch.long)
+            for k in KINDS}
+
+        roles = spec.finger_roles
+        self.finger_roles = roles
+        self.tip_link = torch.tensor([L.index(spec.fingers[r].link) for r in roles], device=self.device)
+        self.tip_local = t([spec.fingers[r].tip for r in roles])
+        n = t([spec.fingers[r].normal for r in roles])
+        self.pad_normal_local = n / n.norm(dim=-1, keepdim=True)
+        self.palm_link = L.index(spec.palm_link)
+        self.palm_centre_local = t(spec.palm_centre)
+        pn = t(spec.palm_normal)
+        self.palm_normal_local = pn / pn.norm()
+
+        cps, cns, clinks = [], [], []
+        for link, c in spec.contact_links.items():
+            p, nn = geometry.contact_candidates(self.primitives, link, c.n, c.normal, c.min_cos, seed)
+            cps.append(p), cns.append(nn), clinks.append(np.full(c.n, L.index(link)))
+        self.contact_local = t(np.concatenate(cps))
+        self.contact_normal_local = t(np.concatenate(cns))
+        self.contact_link = torch.as_tensor(np.concatenate(clinks), device=self.device)
+
+        sp, _, sprim = geometry.primitive_samples(self.primitives, self_collision_points, seed)
+        self.selfcol_local = t(sp)
+        self.selfcol_link = self.prim_link[torch.as_tensor(sprim, device=self.device)]
+        self.selfcol_mask = self._self_collision_mask()
+
+    # ------------------------------------------------------------------ construction helpers
+    @classmethod
+    def from_name(cls, name: str | Path, **kw) -> HandModel:
+        return cls(load_spec(name), **kw)
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.joint_names)
+
+    def normalizer(self, trans_scale: float) -> PoseNormalizer:
+        return PoseNormalizer(self.joint_lower, self.joint_upper, trans_scale)
+
+    def _collision_ancestor(self, link: str) -> str | None:
+        has = {p.link for p in self.primitives}
+        p = self.link_parent[link]
+        while p is not None and p not in has:
+            p = self.link_parent[p]
+        return p
+
+    def _self_collision_mask(self) -> torch.Tensor:
+        """Q,K: True where point q may legitimately be tested against primitive k."""
+        L = list(self.link_names)
+        Lp = len(L)
+        ok = torch.ones(Lp, Lp, dtype=torch.bool, device=self.device)
+        ok.fill_diagonal_(False)
+        for p in {p.link for p in self.primitives}:
+            a = self._collision_ancestor(p)
+            if a is not None:
+                ok[L.index(p), L.index(a)] = ok[L.index(a), L.index(p)] = False
+        for a, b in self.spec.self_collision_ignore:
+            ok[L.index(a), L.index(b)] = ok[L.index(b), L.index(a)] = False
+        mask = ok[self.selfcol_link][:, self.prim_link]  # Q,K
+        # Pairs that already overlap at the reference pose are part of the hand's build.
+        link_T = self.link_poses(self.reference_pose(1))
+        d = primitive_sdf(self.points_on_links(self.selfcol_local, self.selfcol_link, link_T),
+                          self.primitive_frames(link_T), self.prim_kind_index, self.prim_params)[0]
+        overlap = (d < -_REST_OVERLAP) & mask
+        for q, k in overlap.nonzero().tolist():
+            a, b = int(self.selfcol_link[q]), int(self.prim_link[k])
+            ok[a, b] = ok[b, a] = False
+        return ok[self.selfcol_link][:, self.prim_link]
+
+    # ------------------------------------------------------------------ poses
+    def reference_pose(self, n: int = 1) -> GraspPose:
+        """Identity wrist at the origin, joints at 0 clamped into their limits (the open hand)."""
+        q = torch.zeros(n, self.num_joints, device=self.device, dtype=self.dtype)
+        q = torch.maximum(torch.minimum(q, self.joint_upper), self.joint_lower)
+        rot6d = torch.tensor([1.0, 0, 0, 0, 1, 0], device=self.device, dtype=self.dtype).expand(n, 6).clone()
+        return GraspPose(trans=torch.zeros(n, 3, device=self.device, dtype=self.dtype), rot6d=rot6d, qpos=q,
+                         batch_size=[n])
+
+    def named_pose(self, name: str, n: int = 1) -> GraspPose:
+        """A spec's named joint configuration (clamped into limits) at the reference wrist."""
+        if name not in self.spec.named_poses:
+            raise KeyError(f"hand {self.spec.name!r} has no named pose {name!r}; known: {sorted(self.spec.named_poses)}")
+        pose = self.reference_pose(n)
+        q = pose.qpos.clone()
+        for j, v in self.spec.named_poses[name].items():
+            q[:, self.joint_names.index(j)] = v
+        pose.qpos = torch.maximum(torch.minimum(q, self.joint_upper), self.joint_lower)
+        return pose
+
+    def chain_q(self, qpos: torch.Tensor) -> torch.Tensor:
+        """B,J grasp joints -> B,n_chain: the chain's joint vector with fixed joints filled in."""
+        q = self._chain_q0.expand(qpos.shape[0], -1).clone()
+        return q.index_copy(1, self._grasp_slots, qpos)
+
+    def link_poses(self, pose: GraspPose) -> torch.Tensor:
+        """B,L,4,4 link poses in the object frame (link order: ``link_names``)."""
+        if pose.qpos.shape[-1] != self.num_joints:
+            raise ValueError(f"pose has {pose.qpos.shape[-1]} joints, hand {self.spec.name!r} has {self.num_joints}")
+        fk = self.chain.forward_kinematics(self.chain_q(pose.qpos), frame_indices=self._frame_idx)
+        local = torch.stack([fk[n].get_matrix() for n in self.link_names], dim=1)
+        return pose.root_transform()[:, None] @ local
+
+    # ------------------------------------------------------------------ points on the hand
+    @staticmethod
+    def points_on_links(local: torch.Tensor, link: torch.Tensor, link_T: torch.Tensor) -> torch.Tensor:
+        """local: P,3 points fixed to links ``link`` (P) -> B,P,3 in the object frame."""
+        T = link_T[:, link]  # B,P,4,4
+        return (T[..., :3, :3] @ local[None, :, :, None])[..., 0] + T[..., :3, 3]
+
+    def surface_points(self, link_T: torch.Tensor) -> torch.Tensor:
+        """B,N2,3: the fixed surface cloud placed by FK (link-grouped, so no per-point gather)."""
+        parts = []
+        for l, s in self._surface_groups:
+            R, t = link_T[:, l, :3, :3], link_T[:, l, None, :3, 3]
+            parts.append(self.surface_local[s] @ R.transpose(1, 2) + t)
+        return torch.cat(parts, dim=1)
+
+    def fingertips(self, link_T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """-> (tip points B,F,3, pad normals B,F,3), F in ``finger_roles`` order."""
+        T = link_T[:, self.tip_link]
+        pts = (T[..., :3, :3] @ self.tip_local[None, :, :, None])[..., 0] + T[..., :3, 3]
+        nrm = (T[..., :3, :3] @ self.pad_normal_local[None, :, :, None])[..., 0]
+        return pts, nrm
+
+    def palm(self, link_T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """-> (palm centre B,3, palm normal B,3)."""
+        T = link_T[:, self.palm_link]
+        return T[:, :3, :3] @ self.palm_centre_local + T[:, :3, 3], T[:, :3, :3] @ self.palm_normal_local
+
+    def contact_points(self, link_T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """-> (contact candidates B,C,3, outward normals B,C,3)."""
+        T = link_T[:, self.contact_link]
+        pts = (T[..., :3, :3] @ self.contact_local[None, :, :, None])[..., 0] + T[..., :3, 3]
+        nrm = (T[..., :3, :3] @ self.contact_normal_local[None, :, :, None])[..., 0]
+        return pts, nrm
+
+    # ------------------------------------------------------------------ collision geometry
+    def primitive_frames(self, link_T: torch.Tensor) -> torch.Tensor:
+        """B,K,4,4 world pose of every collision primitive."""
+        return link_T[:, self.prim_link] @ self.prim_origin
+
+    def signed_distance(self, points: torch.Tensor, link_T: torch.Tensor) -> torch.Tensor:
+        """points: B,P,3 (or P,3 shared by all hands) -> B,P signed distance to the hand (m)."""
+        if points.dim() == 2:
+            points = points.expand(link_T.shape[0], -1, -1)
+        return hand_sdf(points, self.primitive_frames(link_T), self.prim_kind_index, self.prim_params)
+
+    def self_penetration(self, link_T: torch.Tensor) -> torch.Tensor:
+        """B: summed depth (m) of each link's collision-surface samples inside other links'
+        primitives, over non-adjacent pairs that do not overlap at the reference pose."""
+        pts = self.points_on_links(self.selfcol_local, self.selfcol_link, link_T)
+        d = primitive_sdf(pts, self.primitive_frames(link_T), self.prim_kind_index, self.prim_params)
+        return (torch.relu(-d) * self.selfcol_mask).sum(dim=(1, 2))
+
+
+def _runs(idx: np.ndarray):
+    """(value, start, end) of each run of equal values in a sorted array."""
+    starts = np.flatnonzero(np.r_[True, idx[1:] != idx[:-1]])
+    ends = np.r_[starts[1:], len(idx)]
+    return [(idx[s], s, e) for s, e in zip(starts, ends)]

@@ -1,0 +1,67 @@
+"""Crash-safe file output.
+
+Every file the project writes goes through these helpers: the bytes land in a temporary file in
+the destination folder and are renamed into place, so a crash or a bad input never leaves a
+half-written file and never destroys the previous version.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a scratch folder that becomes ``path`` only if the block finishes.
+
+    When another process published ``path`` first (a race on a shared cache), its copy is kept
+    and ours is dropped: both were built from the same inputs.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        yield tmp
+        try:
+            os.rename(tmp, path)
+        except OSError:
+            if not path.is_dir():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def cache_root() -> Path:
+    """Folder for generated assets: ``$DEXTOG_CACHE`` or ``~/.cache/dextog_dist``."""
+    env = os.environ.get("DEXTOG_CACHE")
+    root = Path(env) if env else Path.home() / ".cache" / "dextog_dist"
+    root.mkdir(parents=True, exist_ok=True)
+    return root
