@@ -113,8 +113,13 @@ def farthest_points(x: np.ndarray, n: int) -> np.ndarray:
     return np.array(chosen)
 
 
-def contact_candidates(prims: list[Primitive], link: str, n: int, normal, min_cos: float, seed: int = 0):
-    """n points (and outward normals) on ``link``'s collision surface facing ``normal``."""
+def contact_candidates(prims: list[Primitive], link: str, n: int, normal, min_cos: float, seed: int = 0,
+                       exposed=None):
+    """n points (and outward normals) on ``link``'s collision surface facing ``normal``.
+
+    ``exposed(points) -> bool mask`` drops samples buried inside the hand's other primitives
+    (a palm box face under the thumb base is not a contact surface).
+    """
     mine = [p for p in prims if p.link == link]
     if not mine:
         raise HandAssetError(f"contact link {link!r} has no collision primitive")
@@ -122,6 +127,8 @@ def contact_candidates(prims: list[Primitive], link: str, n: int, normal, min_co
     want = np.asarray(normal, dtype=float)
     want = want / np.linalg.norm(want)
     keep = nrm @ want >= min_cos
+    if exposed is not None:
+        keep &= exposed(pts)
     if keep.sum() < n:
         raise HandAssetError(f"contact link {link!r}: only {keep.sum()} surface samples face {normal}, {n} asked")
     pts, nrm = pts[keep], nrm[keep]

@@ -91,9 +91,18 @@ class HandModel:
         pn = t(spec.palm_normal)
         self.palm_normal_local = pn / pn.norm()
 
+        ref_T = self.link_poses(self.reference_pose(1))
+
+        def exposed_on(k: int):
+            def exposed(p_local: np.ndarray) -> np.ndarray:
+                p = self.points_on_links(t(p_local), torch.full((len(p_local),), k, device=self.device), ref_T)
+                return (self.signed_distance(p, ref_T)[0] > -1e-5).cpu().numpy()
+            return exposed
+
         cps, cns, clinks = [], [], []
         for link, c in spec.contact_links.items():
-            p, nn = geometry.contact_candidates(self.primitives, link, c.n, c.normal, c.min_cos, seed)
+            p, nn = geometry.contact_candidates(self.primitives, link, c.n, c.normal, c.min_cos, seed,
+                                                exposed=exposed_on(L.index(link)))
             cps.append(p), cns.append(nn), clinks.append(np.full(c.n, L.index(link)))
         self.contact_local = t(np.concatenate(cps))
         self.contact_normal_local = t(np.concatenate(cns))

@@ -154,6 +154,12 @@ def spec_from_dict(d: dict) -> HandSpec:
     if not isinstance(d, dict):
         raise HandSpecError(f"a hand spec must be a mapping, got {type(d).__name__}")
     d = dict(_only(d, HandSpec, "hand spec"))
+    from dataclasses import MISSING
+
+    required = [f.name for f in fields(HandSpec) if f.default is MISSING and f.default_factory is MISSING]
+    missing = [k for k in required if k not in d]
+    if missing:
+        raise HandSpecError(f"hand spec is missing the keys {missing}")
     try:
         name = d["name"]
         a = dict(_only(d.pop("asset"), AssetSpec, f"{name}.asset"))

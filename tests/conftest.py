@@ -1,0 +1,53 @@
+"""Shared fixtures: one private asset cache per test session, hand models built once."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import pytest
+
+# A private cache, set before any dextog_dist import resolves it: tests exercise the conversion
+# itself and never read a developer's stale cache.
+os.environ.setdefault("DEXTOG_CACHE", tempfile.mkdtemp(prefix="dextog-test-cache-"))
+
+HANDS = ("shadow", "allegro")
+
+
+@pytest.fixture(scope="session")
+def hand_models():
+    from dextog_dist.hand.model import HandModel
+
+    cache = {}
+
+    def get(name: str, dtype=None):
+        import torch
+
+        key = (name, dtype or torch.float32)
+        if key not in cache:
+            cache[key] = HandModel.from_name(name, dtype=key[1])
+        return cache[key]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def shadow(hand_models):
+    return hand_models("shadow")
+
+
+def random_pose(hand, n: int, seed: int = 0, wrist: bool = True):
+    """Random grasp poses: joints uniform in their limits, random wrist rotation and translation."""
+    import torch
+
+    from dextog_dist.grasp.pose import GraspPose
+
+    g = torch.Generator().manual_seed(seed)
+    lo, hi = hand.joint_lower.cpu(), hand.joint_upper.cpu()
+    q = lo + (hi - lo) * torch.rand(n, hand.num_joints, generator=g, dtype=lo.dtype)
+    pose = hand.reference_pose(n)
+    pose.qpos = q.to(hand.device)
+    if wrist:
+        pose.rot6d = torch.randn(n, 6, generator=g, dtype=lo.dtype).to(hand.device)
+        pose.trans = (0.1 * torch.randn(n, 3, generator=g, dtype=lo.dtype)).to(hand.device)
+    return pose

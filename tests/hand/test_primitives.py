@@ -1,0 +1,133 @@
+"""Analytic signed distances against trimesh on meshes of the same primitives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from dextog_dist.hand.geometry import primitive_mesh
+from dextog_dist.hand.primitives import KINDS, Primitive, hand_sdf, primitive_sdf
+from tests.conftest import HANDS, random_pose
+
+
+def _rotation(seed: int) -> np.ndarray:
+    q, _ = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    return q * np.sign(np.linalg.det(q))
+
+
+CASES = [
+    Primitive("l", "capsule", np.eye(4), (0.01, 0.02, 0.0)),
+    Primitive("l", "capsule", np.eye(4), (0.012, 0.0, 0.0)),  # a sphere
+    Primitive("l", "box", np.eye(4), (0.03, 0.011, 0.05)),
+    Primitive("l", "cylinder", np.eye(4), (0.015, 0.025, 0.0)),
+]
+
+
+def _posed(p: Primitive, seed: int) -> Primitive:
+    T = np.eye(4)
+    T[:3, :3] = _rotation(seed)
+    T[:3, 3] = np.random.default_rng(seed + 100).normal(scale=0.02, size=3)
+    return Primitive(p.link, p.kind, T, p.params)
+
+
+def _query(seed: int, n: int = 400) -> np.ndarray:
+    return np.random.default_rng(seed).normal(scale=0.04, size=(n, 3))
+
+
+@pytest.mark.parametrize("k", range(len(CASES)))
+def test_sdf_agrees_with_trimesh(k):
+    import trimesh
+
+    prim = _posed(CASES[k], seed=k)
+    mesh = primitive_mesh(prim)
+    pts = _query(k) + prim.origin[:3, 3]
+    ref = -trimesh.proximity.signed_distance(mesh, pts)  # trimesh: positive inside
+    kind_index = {kind: torch.tensor([0] if kind == prim.kind else [], dtype=torch.long) for kind in KINDS}
+    ours = hand_sdf(torch.tensor(pts)[None], torch.tensor(prim.origin)[None, None], kind_index,
+                    torch.tensor([prim.params], dtype=torch.float64))[0].numpy()
+    assert (ref < 0).any() and (ref > 0).any(), "the query must probe both sides"
+    np.testing.assert_allclose(ours, ref, atol=5e-4)
+    assert ((ours < 0) == (ref < 0)).mean() > 0.99
+
+
+def test_sign_and_value_on_analytic_points():
+    kind_index = {"capsule": torch.tensor([0]), "box": torch.tensor([1]), "cylinder": torch.tensor([], dtype=torch.long)}
+    params = torch.tensor([[0.01, 0.02, 0.0], [0.03, 0.02, 0.01]], dtype=torch.float64)
+    frames = torch.eye(4, dtype=torch.float64).repeat(1, 2, 1, 1)
+    frames[0, 1, 0, 3] = 1.0  # the box sits 1 m away along x
+    pts = torch.tensor([[[0, 0, 0], [0, 0, 0.03], [0, 0.05, 0], [1.0, 0, 0], [1.0, 0, 0.05]]], dtype=torch.float64)
+    d = primitive_sdf(pts, frames, kind_index, params)[0]
+    torch.testing.assert_close(d[:, 0], torch.tensor([-0.01, 0.0, 0.04, 0.99, (1.0 ** 2 + 0.03 ** 2) ** 0.5 - 0.01],
+                                                     dtype=torch.float64), atol=1e-6, rtol=0)
+    torch.testing.assert_close(d[3:, 1], torch.tensor([-0.01, 0.04], dtype=torch.float64), atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_hand_sdf_is_the_union_of_its_primitive_meshes(hand_models, name):
+    import trimesh
+
+    hand = hand_models(name, torch.float64)
+    pose = random_pose(hand, 1, seed=11, wrist=False)
+    link_T = hand.link_poses(pose)
+    frames = hand.primitive_frames(link_T)[0].numpy()
+    meshes = []
+    for prim, T in zip(hand.primitives, frames):
+        m = primitive_mesh(Primitive(prim.link, prim.kind, np.eye(4), prim.params))
+        m.apply_transform(T)
+        meshes.append(m)
+    # Query points near the hand: its own surface cloud pushed in and out along random offsets.
+    cloud = hand.surface_points(link_T)[0].numpy()
+    pts = cloud[::8] + np.random.default_rng(0).normal(scale=0.006, size=cloud[::8].shape)
+    ref = np.min([-trimesh.proximity.signed_distance(m, pts) for m in meshes], axis=0)
+    ours = hand.signed_distance(torch.tensor(pts)[None], link_T)[0].numpy()
+    assert (ref < 0).sum() > 5
+    np.testing.assert_allclose(ours, ref, atol=5e-4)
+
+
+def test_sdf_gradient_is_a_unit_vector_outside(shadow):
+    pose = random_pose(shadow, 2, seed=2)
+    link_T = shadow.link_poses(pose)
+    pts = (shadow.surface_points(link_T) + 0.02 * torch.randn(2, 1024, 3)).detach().requires_grad_(True)
+    d = shadow.signed_distance(pts, link_T)
+    (g,) = torch.autograd.grad(d.sum(), pts)
+    assert torch.isfinite(g).all()
+    outside = d.detach() > 1e-3
+    torch.testing.assert_close(g.norm(dim=-1)[outside], torch.ones(int(outside.sum())), atol=1e-3, rtol=0)
+
+
+def test_gradients_flow_from_sdf_to_the_pose(shadow):
+    pose = random_pose(shadow, 3, seed=4)
+    qpos = pose.qpos.clone().requires_grad_(True)
+    trans = pose.trans.clone().requires_grad_(True)
+    pose.qpos, pose.trans = qpos, trans
+    link_T = shadow.link_poses(pose)
+    pts = shadow.surface_points(link_T).detach()[:, ::4] + 0.002
+    pen = torch.relu(-shadow.signed_distance(pts, link_T)).sum()
+    pen.backward()
+    assert torch.isfinite(qpos.grad).all() and qpos.grad.abs().sum() > 0
+    assert torch.isfinite(trans.grad).all()
+
+
+def test_sapien_capsules_match_our_primitives(shadow):
+    """SAPIEN (x-axis capsules) and our primitives (z-axis) must describe the same geometry."""
+    sapien = pytest.importorskip("sapien")
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
+    loader = scene.create_urdf_loader()
+    art = loader.load(str(shadow.asset.urdf_novisual))
+    art.set_qpos(np.zeros(art.dof))  # link poses are computed from qpos
+    link_T = shadow.link_poses(shadow.reference_pose(1))
+    ours = shadow.primitive_frames(link_T)[0].numpy()
+    for link in art.get_links():
+        for shape in link.get_collision_shapes():
+            if type(shape).__name__ != "PhysxCollisionShapeCapsule":
+                continue
+            world = (link.entity_pose * shape.local_pose).to_transformation_matrix()
+            axis = world[:3, 0]  # SAPIEN's capsule axis
+            match = [k for k, p in enumerate(shadow.primitives)
+                     if p.link == link.name and np.allclose(ours[k, :3, 3], world[:3, 3], atol=1e-6)]
+            assert len(match) == 1, link.name
+            k = match[0]
+            assert abs(abs(ours[k, :3, 2] @ axis) - 1) < 1e-6
+            assert np.isclose(shape.radius, shadow.primitives[k].params[0])
+            assert np.isclose(shape.half_length, shadow.primitives[k].params[1])

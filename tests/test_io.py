@@ -1,0 +1,30 @@
+"""Crash-safe writes: a failure never leaves a partial file or destroys the old one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text
+
+
+def test_failed_write_keeps_the_old_file(tmp_path: Path):
+    p = tmp_path / "out.txt"
+    atomic_write_text(p, "old")
+    with pytest.raises(TypeError):
+        atomic_write_bytes(p, "not bytes")  # type: ignore[arg-type]
+    assert p.read_text() == "old"
+    assert [q.name for q in tmp_path.iterdir()] == ["out.txt"]  # no temporary left behind
+
+
+def test_atomic_directory_publishes_only_on_success(tmp_path: Path):
+    target = tmp_path / "assets"
+    with pytest.raises(RuntimeError):
+        with atomic_directory(target) as d:
+            (d / "half.txt").write_text("x")
+            raise RuntimeError("crash while building")
+    assert not target.exists() and list(tmp_path.iterdir()) == []
+    with atomic_directory(target) as d:
+        (d / "done.txt").write_text("x")
+    assert (target / "done.txt").read_text() == "x"
