@@ -42,8 +42,7 @@ def _hand_show(args) -> int:
     if not torch.equal(clamped, q):
         print("dextog: some joint values were outside their limits and were clamped", file=sys.stderr)
     pose.qpos = clamped
-    link_T = hand.link_poses(pose)
-    meshes = scene_meshes(hand, link_T[0])
+    meshes = scene_meshes(hand, hand.link_poses(pose)[0])
     out = render_png(meshes, args.out, title=f"{hand.spec.name}: {args.pose}")
     print(f"wrote {out}")
     if args.glb:

@@ -3,14 +3,14 @@
 Built from a HandSpec, it holds only constants (the kinematic chain, the fixed point sets, the
 collision primitives). Every method is a pure function of its tensor arguments:
 
-    link_T = hand.link_poses(pose)                 # B,L,4,4 in the object frame
-    cloud  = hand.surface_points(link_T)           # B,N2,3
-    tips, pads = hand.fingertips(link_T)           # B,F,3 each
-    d      = hand.signed_distance(points, link_T)  # B,P (negative inside the hand)
-    e      = hand.self_penetration(link_T)         # B
+    lp     = hand.link_poses(pose)                 # LinkPoses: R B,L,3,3 and t B,L,3, object frame
+    cloud  = hand.surface_points(lp)               # B,N2,3
+    tips, pads = hand.fingertips(lp)               # B,F,3 each
+    d      = hand.signed_distance(points, lp)      # B,P (negative inside the hand)
+    e      = hand.self_penetration(lp)             # B
 
-Forward kinematics is pytorch-kinematics' over the URDF the spec resolves to, the same file
-SAPIEN and ManiSkill load.
+Forward kinematics runs over pytorch-kinematics' chain of the URDF the spec resolves to (the
+same file SAPIEN and ManiSkill load), batched by tree level (``kinematics.LevelFK``).
 """
 
 from __future__ import annotations
@@ -21,9 +21,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from tensordict import tensorclass
+
 from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
 from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
+from dextog_dist.hand.kinematics import LevelFK
 from dextog_dist.hand.primitives import KINDS, hand_sdf, primitive_sdf, primitives_from_collisions
 from dextog_dist.hand.spec import HandSpec, load_spec
 from dextog_dist.hand.urdf_geometry import read_urdf
@@ -31,6 +34,22 @@ from dextog_dist.hand.urdf_geometry import read_urdf
 # Self-collision: a point deeper than this inside another link's primitive at the reference pose
 # marks the pair as structurally overlapping (e.g. the Shadow thumb base inside the palm box).
 _REST_OVERLAP = 1e-4
+
+
+@tensorclass
+class LinkPoses:
+    """Poses of all links of a batch of hands: R B,L,3,3 and t B,L,3 (object frame)."""
+
+    R: torch.Tensor
+    t: torch.Tensor
+
+    def matrix(self) -> torch.Tensor:
+        """B,L,4,4 homogeneous transforms."""
+        T = torch.zeros(*self.R.shape[:-2], 4, 4, dtype=self.R.dtype, device=self.R.device)
+        T[..., :3, :3] = self.R
+        T[..., :3, 3] = self.t
+        T[..., 3, 3] = 1.0
+        return T
 
 
 class HandModel:
@@ -64,7 +83,7 @@ class HandModel:
         self.link_names: tuple[str, ...] = tree.links
         self.visuals = tree.visuals  # URDF visual geometry, for pictures
         self.link_parent = tree.parent
-        self._frame_idx = self.chain.get_frame_indices(*self.link_names)
+        self._fk = LevelFK(self.chain, self.link_names)
         L = list(self.link_names)
 
         pts, lidx = geometry.surface_cloud(tree.visuals, L, n_surface_points, seed)
@@ -74,7 +93,8 @@ class HandModel:
 
         self.primitives = primitives_from_collisions(tree.collisions, spec.mesh_collision)
         self.prim_link = torch.tensor([L.index(p.link) for p in self.primitives], device=self.device)
-        self.prim_origin = t(np.stack([p.origin for p in self.primitives]))
+        origin = t(np.stack([p.origin for p in self.primitives]))
+        self.prim_R, self.prim_t = origin[:, :3, :3].contiguous(), origin[:, :3, 3].contiguous()
         self.prim_params = t(np.array([p.params for p in self.primitives]))
         self.prim_kind_index = {
             k: torch.tensor([i for i, p in enumerate(self.primitives) if p.kind == k], device=self.device, dtype=torch.long)
@@ -91,12 +111,12 @@ class HandModel:
         pn = t(spec.palm_normal)
         self.palm_normal_local = pn / pn.norm()
 
-        ref_T = self.link_poses(self.reference_pose(1))
+        ref = self.link_poses(self.reference_pose(1))
 
         def exposed_on(k: int):
             def exposed(p_local: np.ndarray) -> np.ndarray:
-                p = self.points_on_links(t(p_local), torch.full((len(p_local),), k, device=self.device), ref_T)
-                return (self.signed_distance(p, ref_T)[0] > -1e-5).cpu().numpy()
+                p = self.points_on_links(t(p_local), torch.full((len(p_local),), k, device=self.device), ref)
+                return (self.signed_distance(p, ref)[0] > -1e-5).cpu().numpy()
             return exposed
 
         cps, cns, clinks = [], [], []
@@ -146,9 +166,9 @@ class HandModel:
             ok[L.index(a), L.index(b)] = ok[L.index(b), L.index(a)] = False
         mask = ok[self.selfcol_link][:, self.prim_link]  # Q,K
         # Pairs that already overlap at the reference pose are part of the hand's build.
-        link_T = self.link_poses(self.reference_pose(1))
-        d = primitive_sdf(self.points_on_links(self.selfcol_local, self.selfcol_link, link_T),
-                          self.primitive_frames(link_T), self.prim_kind_index, self.prim_params)[0]
+        lp = self.link_poses(self.reference_pose(1))
+        d = primitive_sdf(self.points_on_links(self.selfcol_local, self.selfcol_link, lp),
+                          *self.primitive_frames(lp), self.prim_kind_index, self.prim_params)[0]
         overlap = (d < -_REST_OVERLAP) & mask
         for q, k in overlap.nonzero().tolist():
             a, b = int(self.selfcol_link[q]), int(self.prim_link[k])
@@ -180,64 +200,58 @@ class HandModel:
         q = self._chain_q0.expand(qpos.shape[0], -1).clone()
         return q.index_copy(1, self._grasp_slots, qpos)
 
-    def link_poses(self, pose: GraspPose) -> torch.Tensor:
-        """B,L,4,4 link poses in the object frame (link order: ``link_names``)."""
+    def link_poses(self, pose: GraspPose) -> LinkPoses:
+        """Every link's pose in the object frame (link order: ``link_names``)."""
         if pose.qpos.shape[-1] != self.num_joints:
             raise ValueError(f"pose has {pose.qpos.shape[-1]} joints, hand {self.spec.name!r} has {self.num_joints}")
-        fk = self.chain.forward_kinematics(self.chain_q(pose.qpos), frame_indices=self._frame_idx)
-        local = torch.stack([fk[n].get_matrix() for n in self.link_names], dim=1)
-        return pose.root_transform()[:, None] @ local
+        R, t = self._fk(self.chain_q(pose.qpos), pose.rotation(), pose.trans)
+        return LinkPoses(R=R, t=t, batch_size=[R.shape[0]])
 
     # ------------------------------------------------------------------ points on the hand
     @staticmethod
-    def points_on_links(local: torch.Tensor, link: torch.Tensor, link_T: torch.Tensor) -> torch.Tensor:
+    def points_on_links(local: torch.Tensor, link: torch.Tensor, lp: LinkPoses) -> torch.Tensor:
         """local: P,3 points fixed to links ``link`` (P) -> B,P,3 in the object frame."""
-        T = link_T[:, link]  # B,P,4,4
-        return (T[..., :3, :3] @ local[None, :, :, None])[..., 0] + T[..., :3, 3]
+        return (lp.R[:, link] @ local[None, :, :, None])[..., 0] + lp.t[:, link]
 
-    def surface_points(self, link_T: torch.Tensor) -> torch.Tensor:
+    def surface_points(self, lp: LinkPoses) -> torch.Tensor:
         """B,N2,3: the fixed surface cloud placed by FK (link-grouped, so no per-point gather)."""
-        parts = []
-        for l, s in self._surface_groups:
-            R, t = link_T[:, l, :3, :3], link_T[:, l, None, :3, 3]
-            parts.append(self.surface_local[s] @ R.transpose(1, 2) + t)
+        parts = [self.surface_local[s] @ lp.R[:, l].transpose(1, 2) + lp.t[:, l, None] for l, s in self._surface_groups]
         return torch.cat(parts, dim=1)
 
-    def fingertips(self, link_T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def fingertips(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (tip points B,F,3, pad normals B,F,3), F in ``finger_roles`` order."""
-        T = link_T[:, self.tip_link]
-        pts = (T[..., :3, :3] @ self.tip_local[None, :, :, None])[..., 0] + T[..., :3, 3]
-        nrm = (T[..., :3, :3] @ self.pad_normal_local[None, :, :, None])[..., 0]
-        return pts, nrm
+        R = lp.R[:, self.tip_link]
+        pts = (R @ self.tip_local[None, :, :, None])[..., 0] + lp.t[:, self.tip_link]
+        return pts, (R @ self.pad_normal_local[None, :, :, None])[..., 0]
 
-    def palm(self, link_T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def palm(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (palm centre B,3, palm normal B,3)."""
-        T = link_T[:, self.palm_link]
-        return T[:, :3, :3] @ self.palm_centre_local + T[:, :3, 3], T[:, :3, :3] @ self.palm_normal_local
+        R = lp.R[:, self.palm_link]
+        return R @ self.palm_centre_local + lp.t[:, self.palm_link], R @ self.palm_normal_local
 
-    def contact_points(self, link_T: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def contact_points(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (contact candidates B,C,3, outward normals B,C,3)."""
-        T = link_T[:, self.contact_link]
-        pts = (T[..., :3, :3] @ self.contact_local[None, :, :, None])[..., 0] + T[..., :3, 3]
-        nrm = (T[..., :3, :3] @ self.contact_normal_local[None, :, :, None])[..., 0]
-        return pts, nrm
+        R = lp.R[:, self.contact_link]
+        pts = (R @ self.contact_local[None, :, :, None])[..., 0] + lp.t[:, self.contact_link]
+        return pts, (R @ self.contact_normal_local[None, :, :, None])[..., 0]
 
     # ------------------------------------------------------------------ collision geometry
-    def primitive_frames(self, link_T: torch.Tensor) -> torch.Tensor:
-        """B,K,4,4 world pose of every collision primitive."""
-        return link_T[:, self.prim_link] @ self.prim_origin
+    def primitive_frames(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
+        """World pose of every collision primitive: (R B,K,3,3, t B,K,3)."""
+        R = lp.R[:, self.prim_link]
+        return R @ self.prim_R, (R @ self.prim_t[..., None])[..., 0] + lp.t[:, self.prim_link]
 
-    def signed_distance(self, points: torch.Tensor, link_T: torch.Tensor) -> torch.Tensor:
+    def signed_distance(self, points: torch.Tensor, lp: LinkPoses) -> torch.Tensor:
         """points: B,P,3 (or P,3 shared by all hands) -> B,P signed distance to the hand (m)."""
         if points.dim() == 2:
-            points = points.expand(link_T.shape[0], -1, -1)
-        return hand_sdf(points, self.primitive_frames(link_T), self.prim_kind_index, self.prim_params)
+            points = points.expand(lp.batch_size[0], -1, -1)
+        return hand_sdf(points, *self.primitive_frames(lp), self.prim_kind_index, self.prim_params)
 
-    def self_penetration(self, link_T: torch.Tensor) -> torch.Tensor:
+    def self_penetration(self, lp: LinkPoses) -> torch.Tensor:
         """B: summed depth (m) of each link's collision-surface samples inside other links'
         primitives, over non-adjacent pairs that do not overlap at the reference pose."""
-        pts = self.points_on_links(self.selfcol_local, self.selfcol_link, link_T)
-        d = primitive_sdf(pts, self.primitive_frames(link_T), self.prim_kind_index, self.prim_params)
+        pts = self.points_on_links(self.selfcol_local, self.selfcol_link, lp)
+        d = primitive_sdf(pts, *self.primitive_frames(lp), self.prim_kind_index, self.prim_params)
         return (torch.relu(-d) * self.selfcol_mask).sum(dim=(1, 2))
 
 

@@ -94,10 +94,8 @@ def cylinder_sdf(p: torch.Tensor, radius: torch.Tensor, half_length: torch.Tenso
     return outside + torch.maximum(dr, dz).clamp(max=0)
 
 
-def to_local(points: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
-    """points: B,P,3 world; frames: B,K,4,4 primitive-to-world -> B,K,P,3 in each primitive frame."""
-    R = frames[..., :3, :3]
-    t = frames[..., :3, 3]
+def to_local(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """points: B,P,3 world; R: B,K,3,3, t: B,K,3 primitive-to-world -> B,K,P,3 in each frame."""
     # (p - t) R  ==  R^T (p - t) for row vectors, done as one batched matmul per (B, K).
     return (points[:, None, :, :] - t[:, :, None, :]) @ R
 
@@ -110,27 +108,27 @@ def _kind_sdf(kind: str, local: torch.Tensor, prm: torch.Tensor) -> torch.Tensor
     return cylinder_sdf(local, prm[:, 0], prm[:, 1])
 
 
-def primitive_sdf(points: torch.Tensor, frames: torch.Tensor, kind_index: dict[str, torch.Tensor],
+def primitive_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, kind_index: dict[str, torch.Tensor],
                   params: torch.Tensor) -> torch.Tensor:
     """Signed distance of every point to every primitive.
 
-    points: B,P,3; frames: B,K,4,4 (world pose of each primitive); params: K,3;
+    points: B,P,3; R: B,K,3,3 and t: B,K,3 (world pose of each primitive); params: K,3;
     kind_index: kind -> indices into K. Returns B,P,K.
     """
     B, P, _ = points.shape
-    out = points.new_empty(B, frames.shape[1], P)
+    out = points.new_empty(B, R.shape[1], P)
     for kind, idx in kind_index.items():
         if idx.numel():
-            out = out.index_copy(1, idx, _kind_sdf(kind, to_local(points, frames[:, idx]), params[idx]))
+            out = out.index_copy(1, idx, _kind_sdf(kind, to_local(points, R[:, idx], t[:, idx]), params[idx]))
     return out.transpose(1, 2)
 
 
-def hand_sdf(points: torch.Tensor, frames: torch.Tensor, kind_index: dict[str, torch.Tensor],
+def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, kind_index: dict[str, torch.Tensor],
              params: torch.Tensor) -> torch.Tensor:
     """Signed distance from points (B,P,3) to the union of primitives -> B,P (negative inside)."""
     d = None
     for kind, idx in kind_index.items():
         if idx.numel():
-            dk = _kind_sdf(kind, to_local(points, frames[:, idx]), params[idx]).amin(1)
+            dk = _kind_sdf(kind, to_local(points, R[:, idx], t[:, idx]), params[idx]).amin(1)
             d = dk if d is None else torch.minimum(d, dk)
     return d

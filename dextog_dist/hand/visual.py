@@ -10,7 +10,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from dextog_dist.hand.geometry import geom_mesh
 from dextog_dist.io import atomic_write_bytes
@@ -18,9 +17,9 @@ from dextog_dist.io import atomic_write_bytes
 HAND_COLOUR = (0.85, 0.72, 0.60, 1.0)
 
 
-def scene_meshes(hand, link_T: torch.Tensor, colour=HAND_COLOUR) -> list:
-    """Visual meshes of one hand pose. link_T: L,4,4 (one element of ``hand.link_poses``)."""
-    T = link_T.detach().double().cpu().numpy()
+def scene_meshes(hand, lp, colour=HAND_COLOUR) -> list:
+    """Visual meshes of one hand pose: ``lp`` is one element of ``hand.link_poses(...)``."""
+    T = lp.matrix().detach().double().cpu().numpy()
     index = {n: i for i, n in enumerate(hand.link_names)}
     out = []
     for g in hand.visuals:

@@ -17,7 +17,7 @@ def test_fk_matches_mujoco_on_random_configurations(hand_models):
     data = mujoco.MjData(model)
     prefix = hand.spec.asset.strip_prefix
     pose = random_pose(hand, 16, seed=1, wrist=False)
-    link_T = hand.link_poses(pose)
+    link_T = hand.link_poses(pose).matrix()
     wrist_id = model.body(hand.spec.asset.root_body).id
     worst = 0.0
     for i in range(pose.batch_size[0]):
@@ -54,7 +54,7 @@ def test_fk_matches_sapien(hand_models, name):
         if j.name in hand.joint_names:
             qs[i] = float(pose.qpos[0, hand.joint_names.index(j.name)])
     art.set_qpos(qs)
-    link_T = hand.link_poses(pose)[0]
+    link_T = hand.link_poses(pose).matrix()[0]
     for link in art.get_links():
         k = hand.link_names.index(link.name)
         np.testing.assert_allclose(link.entity_pose.p, link_T[k, :3, 3].numpy(), atol=1e-5)
@@ -90,7 +90,7 @@ def test_wrist_pose_moves_the_hand_rigidly(shadow):
     local = pose.clone()
     local.rot6d = torch.tensor([1.0, 0, 0, 0, 1, 0]).expand(4, 6).clone()
     local.trans = torch.zeros(4, 3)
-    T_world, T_local = shadow.link_poses(pose), shadow.link_poses(local)
+    T_world, T_local = shadow.link_poses(pose).matrix(), shadow.link_poses(local).matrix()
     expect = pose.root_transform()[:, None] @ T_local
     torch.testing.assert_close(T_world, expect)
 
@@ -113,3 +113,14 @@ def test_wrong_joint_count_is_refused(shadow):
     pose.qpos = torch.zeros(2, 16)
     with pytest.raises(ValueError, match="22"):
         shadow.link_poses(pose)
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_level_fk_equals_pytorch_kinematics(hand_models, name):
+    hand = hand_models(name, torch.float64)
+    pose = random_pose(hand, 8, seed=2, wrist=False)
+    ours = hand.link_poses(pose).matrix()
+    fk = hand.chain.forward_kinematics(hand.chain_q(pose.qpos))
+    ref = torch.stack([fk[n].get_matrix() for n in hand.link_names], dim=1)
+    # pytorch-kinematics builds its joint rotations through float32 constants: agree to 1e-7.
+    torch.testing.assert_close(ours, ref, atol=1e-7, rtol=0)

@@ -44,7 +44,8 @@ def test_sdf_agrees_with_trimesh(k):
     pts = _query(k) + prim.origin[:3, 3]
     ref = -trimesh.proximity.signed_distance(mesh, pts)  # trimesh: positive inside
     kind_index = {kind: torch.tensor([0] if kind == prim.kind else [], dtype=torch.long) for kind in KINDS}
-    ours = hand_sdf(torch.tensor(pts)[None], torch.tensor(prim.origin)[None, None], kind_index,
+    T = torch.tensor(prim.origin)[None, None]
+    ours = hand_sdf(torch.tensor(pts)[None], T[..., :3, :3], T[..., :3, 3], kind_index,
                     torch.tensor([prim.params], dtype=torch.float64))[0].numpy()
     assert (ref < 0).any() and (ref > 0).any(), "the query must probe both sides"
     np.testing.assert_allclose(ours, ref, atol=5e-4)
@@ -57,7 +58,7 @@ def test_sign_and_value_on_analytic_points():
     frames = torch.eye(4, dtype=torch.float64).repeat(1, 2, 1, 1)
     frames[0, 1, 0, 3] = 1.0  # the box sits 1 m away along x
     pts = torch.tensor([[[0, 0, 0], [0, 0, 0.03], [0, 0.05, 0], [1.0, 0, 0], [1.0, 0, 0.05]]], dtype=torch.float64)
-    d = primitive_sdf(pts, frames, kind_index, params)[0]
+    d = primitive_sdf(pts, frames[..., :3, :3], frames[..., :3, 3], kind_index, params)[0]
     torch.testing.assert_close(d[:, 0], torch.tensor([-0.01, 0.0, 0.04, 0.99, (1.0 ** 2 + 0.03 ** 2) ** 0.5 - 0.01],
                                                      dtype=torch.float64), atol=1e-6, rtol=0)
     torch.testing.assert_close(d[3:, 1], torch.tensor([-0.01, 0.04], dtype=torch.float64), atol=1e-6, rtol=0)
@@ -70,9 +71,11 @@ def test_hand_sdf_is_the_union_of_its_primitive_meshes(hand_models, name):
     hand = hand_models(name, torch.float64)
     pose = random_pose(hand, 1, seed=11, wrist=False)
     link_T = hand.link_poses(pose)
-    frames = hand.primitive_frames(link_T)[0].numpy()
+    R, t = hand.primitive_frames(link_T)
     meshes = []
-    for prim, T in zip(hand.primitives, frames):
+    for prim, Rk, tk in zip(hand.primitives, R[0].numpy(), t[0].numpy()):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rk, tk
         m = primitive_mesh(Primitive(prim.link, prim.kind, np.eye(4), prim.params))
         m.apply_transform(T)
         meshes.append(m)
@@ -116,8 +119,9 @@ def test_sapien_capsules_match_our_primitives(shadow):
     loader = scene.create_urdf_loader()
     art = loader.load(str(shadow.asset.urdf_novisual))
     art.set_qpos(np.zeros(art.dof))  # link poses are computed from qpos
-    link_T = shadow.link_poses(shadow.reference_pose(1))
-    ours = shadow.primitive_frames(link_T)[0].numpy()
+    R, t = shadow.primitive_frames(shadow.link_poses(shadow.reference_pose(1)))
+    ours = np.zeros((len(shadow.primitives), 4, 4))
+    ours[:, :3, :3], ours[:, :3, 3] = R[0].numpy(), t[0].numpy()
     for link in art.get_links():
         for shape in link.get_collision_shapes():
             if type(shape).__name__ != "PhysxCollisionShapeCapsule":

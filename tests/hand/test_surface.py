@@ -65,7 +65,7 @@ def test_contact_candidates_sit_on_the_pad_side(hand_models, name):
     for link, c in hand.spec.contact_links.items():
         k = hand.link_names.index(link)
         mask = hand.contact_link == k
-        want = link_T[0, k, :3, :3] @ torch.tensor(c.normal, dtype=torch.float32)
+        want = link_T.R[0, k] @ torch.tensor(c.normal, dtype=torch.float32)
         want = want / want.norm()
         assert ((nrm[0, mask] @ want) >= c.min_cos - 1e-5).all(), link
 
