@@ -37,10 +37,11 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=2048)
     ap.add_argument("--repeats", type=int, default=10)
     ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--compile-sdf", action="store_true", help="fuse the SDF tail with torch.compile")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
-    hand = HandModel.from_name(args.hand)
+    hand = HandModel.from_name(args.hand, compile_sdf=args.compile_sdf)
     g = torch.Generator().manual_seed(0)
     B = args.batch
     pose = hand.reference_pose(B)
@@ -50,7 +51,7 @@ def main() -> None:
     obj = 0.08 * torch.randn(args.points, 3, generator=g)  # object points, shared by all hands
 
     print(f"machine: {platform.processor() or platform.machine()}, torch {torch.__version__}, "
-          f"threads {torch.get_num_threads()}, fp32, hand {args.hand}, batch {B}")
+          f"threads {torch.get_num_threads()}, fp32, hand {args.hand}, batch {B}, compile_sdf {args.compile_sdf}")
 
     with torch.no_grad():
         t_fk = timed(lambda: hand.link_poses(pose), args.repeats)

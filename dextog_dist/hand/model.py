@@ -27,7 +27,8 @@ from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
 from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
 from dextog_dist.hand.kinematics import LevelFK
-from dextog_dist.hand.primitives import KINDS, hand_sdf, primitive_sdf, primitives_from_collisions
+from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, hand_sdf, primitive_sdf,
+                                         primitives_from_collisions)
 from dextog_dist.hand.spec import HandSpec, load_spec
 from dextog_dist.hand.urdf_geometry import read_urdf
 
@@ -54,7 +55,8 @@ class LinkPoses:
 
 class HandModel:
     def __init__(self, spec: HandSpec, n_surface_points: int = 1024, device: str | torch.device = "cpu",
-                 dtype: torch.dtype = torch.float32, self_collision_points: int = 32, seed: int = 0):
+                 dtype: torch.dtype = torch.float32, self_collision_points: int = 32, seed: int = 0,
+                 compile_sdf: bool = False):
         import pytorch_kinematics as pk
 
         if n_surface_points <= 0:
@@ -91,14 +93,16 @@ class HandModel:
         self.surface_link = torch.as_tensor(lidx, device=self.device)
         self._surface_groups = [(int(l), slice(int(s), int(e))) for l, s, e in _runs(lidx)]
 
-        self.primitives = primitives_from_collisions(tree.collisions, spec.mesh_collision)
+        prims = primitives_from_collisions(tree.collisions, spec.mesh_collision)
+        self.primitives = [prims[i] for i in PrimitiveTable.order([p.kind for p in prims])]
         self.prim_link = torch.tensor([L.index(p.link) for p in self.primitives], device=self.device)
         origin = t(np.stack([p.origin for p in self.primitives]))
         self.prim_R, self.prim_t = origin[:, :3, :3].contiguous(), origin[:, :3, 3].contiguous()
-        self.prim_params = t(np.array([p.params for p in self.primitives]))
-        self.prim_kind_index = {
-            k: torch.tensor([i for i, p in enumerate(self.primitives) if p.kind == k], device=self.device, dtype=torch.long)
-            for k in KINDS}
+        self.prim_table = PrimitiveTable([p.kind for p in self.primitives],
+                                         t(np.array([p.params for p in self.primitives])))
+        # Optional: fuse the elementwise tail of the dense distance pass with torch.compile
+        # (needs a C++ compiler; ~2x faster, a few seconds of compilation per process).
+        self._sdf_tail = torch.compile(_dense_tail) if compile_sdf else _dense_tail
 
         roles = spec.finger_roles
         self.finger_roles = roles
@@ -168,7 +172,7 @@ class HandModel:
         # Pairs that already overlap at the reference pose are part of the hand's build.
         lp = self.link_poses(self.reference_pose(1))
         d = primitive_sdf(self.points_on_links(self.selfcol_local, self.selfcol_link, lp),
-                          *self.primitive_frames(lp), self.prim_kind_index, self.prim_params)[0]
+                          *self.primitive_frames(lp), self.prim_table)[0]
         overlap = (d < -_REST_OVERLAP) & mask
         for q, k in overlap.nonzero().tolist():
             a, b = int(self.selfcol_link[q]), int(self.prim_link[k])
@@ -245,13 +249,13 @@ class HandModel:
         """points: B,P,3 (or P,3 shared by all hands) -> B,P signed distance to the hand (m)."""
         if points.dim() == 2:
             points = points.expand(lp.batch_size[0], -1, -1)
-        return hand_sdf(points, *self.primitive_frames(lp), self.prim_kind_index, self.prim_params)
+        return hand_sdf(points, *self.primitive_frames(lp), self.prim_table, tail=self._sdf_tail)
 
     def self_penetration(self, lp: LinkPoses) -> torch.Tensor:
         """B: summed depth (m) of each link's collision-surface samples inside other links'
         primitives, over non-adjacent pairs that do not overlap at the reference pose."""
         pts = self.points_on_links(self.selfcol_local, self.selfcol_link, lp)
-        d = primitive_sdf(pts, *self.primitive_frames(lp), self.prim_kind_index, self.prim_params)
+        d = primitive_sdf(pts, *self.primitive_frames(lp), self.prim_table)
         return (torch.relu(-d) * self.selfcol_mask).sum(dim=(1, 2))
 
 

@@ -3,6 +3,15 @@
 A hand's collision geometry is a set of capsules, boxes and cylinders, each rigidly attached to a
 link (a sphere is a capsule of zero length). Signed distances are exact for each primitive
 (negative inside); the hand's distance is the minimum over primitives. All functions are pure.
+
+Speed (the hot path of synthesis and refinement: thousands of object points against thousands
+of hands). Everything a primitive's distance needs that is linear in the query point comes out
+of one batched GEMM per chunk of hands: for an axial primitive (capsule, cylinder) with centre c
+and axis u, the axial coordinate s = p.u - c.u and |p - c|^2 = |p|^2 - 2 p.c + |c|^2; for a box
+its three local coordinates. The rest is a short elementwise tail on data that stays in cache.
+Gradients do not go back through that dense pass: the nearest primitive of each point is found
+without autograd and its distance recomputed exactly, differentiably, from the local frame
+(the gradient of a minimum is the gradient of its argmin, so this is the same gradient).
 """
 
 from __future__ import annotations
@@ -17,6 +26,7 @@ from dextog_dist.hand.urdf_geometry import UrdfGeom
 
 KINDS = ("capsule", "box", "cylinder")
 _EPS = 1e-12  # inside square roots: keeps gradients finite at exactly zero distance
+_CHUNK = 32  # hands per GEMM chunk: its intermediates (32 x P x ~40 floats) stay in cache
 
 
 @dataclass(frozen=True)
@@ -68,30 +78,52 @@ def primitives_from_collisions(collisions: tuple[UrdfGeom, ...], mesh_policy: st
 
 
 def capsule_sdf(p: torch.Tensor, radius: torch.Tensor, half_length: torch.Tensor) -> torch.Tensor:
-    """p: ...,K,P,3 in each capsule's frame; radius, half_length: K -> ...,K,P."""
-    r = radius[:, None]
-    h = half_length[:, None]
+    """p: ...,3 in the capsule's frame (axis z); radius, half_length broadcast to p[..., 0]."""
     z = p[..., 2]
-    dz = z - torch.maximum(torch.minimum(z, h), -h)
-    return torch.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2 + dz ** 2 + _EPS) - r
+    dz = z - torch.maximum(torch.minimum(z, half_length), -half_length)
+    return torch.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2 + dz ** 2 + _EPS) - radius
 
 
 def box_sdf(p: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
-    """p: ...,K,P,3 in each box's frame; half: K,3 half extents -> ...,K,P."""
-    q = p.abs() - half[:, None, :]
-    outside = torch.sqrt((q.clamp(min=0) ** 2).sum(-1) + _EPS)
-    inside = q.amax(-1).clamp(max=0)
+    """p: ...,3 in the box's frame; half: ...,3 half extents (broadcast)."""
+    q = p.abs() - half
     # sqrt(_EPS) is 1e-6 m: subtract it so a point exactly on a face reads ~0 rather than 1 um.
-    return outside - _EPS ** 0.5 + inside
+    return torch.sqrt((q.clamp(min=0) ** 2).sum(-1) + _EPS) - _EPS ** 0.5 + q.amax(-1).clamp(max=0)
 
 
 def cylinder_sdf(p: torch.Tensor, radius: torch.Tensor, half_length: torch.Tensor) -> torch.Tensor:
-    """p: ...,K,P,3 in each cylinder's frame -> ...,K,P."""
-    dr = torch.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2 + _EPS) - radius[:, None]
-    dz = p[..., 2].abs() - half_length[:, None]
-    d = torch.stack((dr, dz), -1)
-    outside = torch.sqrt((d.clamp(min=0) ** 2).sum(-1) + _EPS) - _EPS ** 0.5
+    """p: ...,3 in the cylinder's frame (axis z)."""
+    dr = torch.sqrt(p[..., 0] ** 2 + p[..., 1] ** 2 + _EPS) - radius
+    dz = p[..., 2].abs() - half_length
+    outside = torch.sqrt(dr.clamp(min=0) ** 2 + dz.clamp(min=0) ** 2 + _EPS) - _EPS ** 0.5
     return outside + torch.maximum(dr, dz).clamp(max=0)
+
+
+class PrimitiveTable:
+    """Constant description of K primitives, ordered capsules, then cylinders, then boxes."""
+
+    def __init__(self, kinds: list[str], params: torch.Tensor):
+        code = {"capsule": 0, "cylinder": 1, "box": 2}
+        bad = sorted(set(kinds) - set(code))
+        if bad:
+            raise ValueError(f"unknown primitive kinds {bad}")
+        order = sorted(range(len(kinds)), key=lambda i: code[kinds[i]])
+        if order != list(range(len(kinds))):
+            raise ValueError("primitives must be ordered capsules, cylinders, boxes (use PrimitiveTable.order)")
+        dev = params.device
+        self.kind = torch.tensor([code[k] for k in kinds], device=dev)
+        self.params = params  # K,3
+        self.n_capsule = kinds.count("capsule")
+        self.n_axial = self.n_capsule + kinds.count("cylinder")
+        self.n_box = kinds.count("box")
+
+    @staticmethod
+    def order(kinds: list[str]) -> list[int]:
+        code = {"capsule": 0, "cylinder": 1, "box": 2}
+        return sorted(range(len(kinds)), key=lambda i: code[kinds[i]])
+
+    def __len__(self) -> int:
+        return self.kind.numel()
 
 
 def to_local(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -100,35 +132,83 @@ def to_local(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor) -> torch.Te
     return (points[:, None, :, :] - t[:, :, None, :]) @ R
 
 
-def _kind_sdf(kind: str, local: torch.Tensor, prm: torch.Tensor) -> torch.Tensor:
-    if kind == "capsule":
-        return capsule_sdf(local, prm[:, 0], prm[:, 1])
-    if kind == "box":
-        return box_sdf(local, prm)
-    return cylinder_sdf(local, prm[:, 0], prm[:, 1])
+def _linear_weights(R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable) -> torch.Tensor:
+    """B,4,C: [p, 1] @ W gives, per axial primitive, s and (|p-c|^2 - |p|^2); per box, 3 coords."""
+    A = table.n_axial
+    u, c = R[:, :A, :, 2], t[:, :A]  # B,A,3
+    Ws = torch.cat((u, -(u * c).sum(-1, keepdim=True)), -1)  # B,A,4
+    Wq = torch.cat((-2 * c, (c * c).sum(-1, keepdim=True)), -1)
+    Rb, tb = R[:, A:].transpose(-1, -2), t[:, A:]  # rows = box axes
+    Wb = torch.cat((Rb, -(Rb @ tb[..., None])), -1).flatten(1, 2)  # B,3*Kb,4
+    return torch.cat((Ws, Wq, Wb), 1).transpose(1, 2)
 
 
-def primitive_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, kind_index: dict[str, torch.Tensor],
-                  params: torch.Tensor) -> torch.Tensor:
-    """Signed distance of every point to every primitive.
+def _dense_tail(Y: torch.Tensor, pp: torch.Tensor, table: PrimitiveTable) -> tuple[torch.Tensor, torch.Tensor]:
+    """Y: b,P,C from the GEMM, pp: b,P,1 = |p|^2 -> per-primitive distances (b,P,A), (b,P,Kb)."""
+    A, nc, prm = table.n_axial, table.n_capsule, table.params
+    s = Y[..., :A]
+    perp2 = (Y[..., A:2 * A] + pp - s * s).clamp(min=0)
+    r, h = prm[:A, 0], prm[:A, 1]
+    axial = []
+    if nc:
+        sc, hc = s[..., :nc], h[:nc]
+        e = sc - torch.maximum(torch.minimum(sc, hc), -hc)
+        axial.append(torch.sqrt(perp2[..., :nc] + e * e + _EPS) - r[:nc])
+    if A > nc:
+        dr = torch.sqrt(perp2[..., nc:] + _EPS) - r[nc:]
+        dz = s[..., nc:].abs() - h[nc:]
+        axial.append(torch.sqrt(dr.clamp(min=0) ** 2 + dz.clamp(min=0) ** 2 + _EPS) - _EPS ** 0.5
+                     + torch.maximum(dr, dz).clamp(max=0))
+    d_axial = torch.cat(axial, -1) if axial else Y.new_empty(*Y.shape[:2], 0)
+    if table.n_box:
+        local = Y[..., 2 * A:].unflatten(-1, (table.n_box, 3))
+        d_box = box_sdf(local, prm[A:])
+    else:
+        d_box = Y.new_empty(*Y.shape[:2], 0)
+    return d_axial, d_box
 
-    points: B,P,3; R: B,K,3,3 and t: B,K,3 (world pose of each primitive); params: K,3;
-    kind_index: kind -> indices into K. Returns B,P,K.
-    """
-    B, P, _ = points.shape
-    out = points.new_empty(B, R.shape[1], P)
-    for kind, idx in kind_index.items():
-        if idx.numel():
-            out = out.index_copy(1, idx, _kind_sdf(kind, to_local(points, R[:, idx], t[:, idx]), params[idx]))
-    return out.transpose(1, 2)
+
+def _dense(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable, reduce: bool, tail):
+    """Chunked dense pass: min and argmin over primitives (reduce) or all distances B,P,K."""
+    ph = torch.cat((points, torch.ones_like(points[..., :1])), -1)
+    pp = (points * points).sum(-1, keepdim=True)
+    W = _linear_weights(R, t, table)
+    out_d, out_k = [], []
+    for s in range(0, points.shape[0], _CHUNK):
+        sl = slice(s, s + _CHUNK)
+        d_axial, d_box = tail(torch.bmm(ph[sl], W[sl]), pp[sl], table)
+        d = torch.cat((d_axial, d_box), -1)
+        if reduce:
+            dmin, kmin = d.min(-1)
+            out_d.append(dmin)
+            out_k.append(kmin)
+        else:
+            out_d.append(d)
+    return (torch.cat(out_d), torch.cat(out_k)) if reduce else torch.cat(out_d)
 
 
-def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, kind_index: dict[str, torch.Tensor],
-             params: torch.Tensor) -> torch.Tensor:
-    """Signed distance from points (B,P,3) to the union of primitives -> B,P (negative inside)."""
-    d = None
-    for kind, idx in kind_index.items():
-        if idx.numel():
-            dk = _kind_sdf(kind, to_local(points, R[:, idx], t[:, idx]), params[idx]).amin(1)
-            d = dk if d is None else torch.minimum(d, dk)
+def _winner_sdf(points, R, t, table: PrimitiveTable, k: torch.Tensor) -> torch.Tensor:
+    """Exact, differentiable distance of each point (B,P) to its given primitive k (B,P)."""
+    b = torch.arange(points.shape[0], device=points.device)[:, None]
+    Rk, tk, prm, kind = R[b, k], t[b, k], table.params[k], table.kind[k]  # B,P,...
+    local = ((points - tk)[..., None, :] @ Rk)[..., 0, :]
+    d = capsule_sdf(local, prm[..., 0], prm[..., 1])
+    if table.n_axial > table.n_capsule:
+        d = torch.where(kind == 1, cylinder_sdf(local, prm[..., 0], prm[..., 1]), d)
+    if table.n_box:
+        d = torch.where(kind == 2, box_sdf(local, prm), d)
     return d
+
+
+def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
+             tail=_dense_tail) -> torch.Tensor:
+    """Signed distance from points (B,P,3) to the union of primitives (R B,K,3,3, t B,K,3) -> B,P."""
+    needs_grad = torch.is_grad_enabled() and (points.requires_grad or R.requires_grad or t.requires_grad)
+    with torch.no_grad():
+        d, k = _dense(points, R, t, table, reduce=True, tail=tail)
+    return _winner_sdf(points, R, t, table, k) if needs_grad else d
+
+
+def primitive_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable) -> torch.Tensor:
+    """Signed distance of every point to every primitive -> B,P,K (differentiable)."""
+    return _dense(points, R, t, table, reduce=False, tail=_dense_tail)

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from dextog_dist.hand.geometry import primitive_mesh
-from dextog_dist.hand.primitives import KINDS, Primitive, hand_sdf, primitive_sdf
+from dextog_dist.hand.primitives import Primitive, PrimitiveTable, hand_sdf, primitive_sdf
 from tests.conftest import HANDS, random_pose
 
 
@@ -43,22 +43,25 @@ def test_sdf_agrees_with_trimesh(k):
     mesh = primitive_mesh(prim)
     pts = _query(k) + prim.origin[:3, 3]
     ref = -trimesh.proximity.signed_distance(mesh, pts)  # trimesh: positive inside
-    kind_index = {kind: torch.tensor([0] if kind == prim.kind else [], dtype=torch.long) for kind in KINDS}
+    table = PrimitiveTable([prim.kind], torch.tensor([prim.params], dtype=torch.float64))
     T = torch.tensor(prim.origin)[None, None]
-    ours = hand_sdf(torch.tensor(pts)[None], T[..., :3, :3], T[..., :3, 3], kind_index,
-                    torch.tensor([prim.params], dtype=torch.float64))[0].numpy()
+    P = torch.tensor(pts)[None]
+    ours = hand_sdf(P, T[..., :3, :3], T[..., :3, 3], table)[0].numpy()
+    # The differentiable path (nearest primitive recomputed in its frame) gives the same values.
+    exact = hand_sdf(P.clone().requires_grad_(True), T[..., :3, :3], T[..., :3, 3], table)[0].detach().numpy()
+    np.testing.assert_allclose(exact, ours, atol=2e-6)
     assert (ref < 0).any() and (ref > 0).any(), "the query must probe both sides"
     np.testing.assert_allclose(ours, ref, atol=5e-4)
     assert ((ours < 0) == (ref < 0)).mean() > 0.99
 
 
 def test_sign_and_value_on_analytic_points():
-    kind_index = {"capsule": torch.tensor([0]), "box": torch.tensor([1]), "cylinder": torch.tensor([], dtype=torch.long)}
     params = torch.tensor([[0.01, 0.02, 0.0], [0.03, 0.02, 0.01]], dtype=torch.float64)
+    table = PrimitiveTable(["capsule", "box"], params)
     frames = torch.eye(4, dtype=torch.float64).repeat(1, 2, 1, 1)
     frames[0, 1, 0, 3] = 1.0  # the box sits 1 m away along x
     pts = torch.tensor([[[0, 0, 0], [0, 0, 0.03], [0, 0.05, 0], [1.0, 0, 0], [1.0, 0, 0.05]]], dtype=torch.float64)
-    d = primitive_sdf(pts, frames[..., :3, :3], frames[..., :3, 3], kind_index, params)[0]
+    d = primitive_sdf(pts, frames[..., :3, :3], frames[..., :3, 3], table)[0]
     torch.testing.assert_close(d[:, 0], torch.tensor([-0.01, 0.0, 0.04, 0.99, (1.0 ** 2 + 0.03 ** 2) ** 0.5 - 0.01],
                                                      dtype=torch.float64), atol=1e-6, rtol=0)
     torch.testing.assert_close(d[3:, 1], torch.tensor([-0.01, 0.04], dtype=torch.float64), atol=1e-6, rtol=0)
@@ -135,3 +138,37 @@ def test_sapien_capsules_match_our_primitives(shadow):
             assert abs(abs(ours[k, :3, 2] @ axis) - 1) < 1e-6
             assert np.isclose(shape.radius, shadow.primitives[k].params[0])
             assert np.isclose(shape.half_length, shadow.primitives[k].params[1])
+
+
+def _reference_sdf(points, R, t, table):
+    """The plain definition: every point in every primitive's frame, exact formula, minimum."""
+    from dextog_dist.hand.primitives import box_sdf, capsule_sdf, cylinder_sdf, to_local
+
+    local = to_local(points, R, t)  # B,K,P,3
+    prm = table.params[None, :, None, :]  # 1,K,1,3
+    d = torch.where(table.kind[None, :, None] == 0, capsule_sdf(local, prm[..., 0], prm[..., 1]),
+                    torch.where(table.kind[None, :, None] == 1, cylinder_sdf(local, prm[..., 0], prm[..., 1]),
+                                box_sdf(local, prm)))
+    return d.amin(1)
+
+
+@pytest.mark.parametrize("name", HANDS)
+def test_fast_sdf_value_and_gradient_equal_the_plain_definition(hand_models, name):
+    hand = hand_models(name, torch.float64)
+    pose = random_pose(hand, 3, seed=6)
+    q = pose.qpos.clone().requires_grad_(True)
+    pose.qpos = q
+    lp = hand.link_poses(pose)
+    pts = (hand.surface_points(lp).detach()[:, ::3] + 0.01 * torch.randn(3, 342, 3, dtype=torch.float64))
+    pts.requires_grad_(True)
+    R, t = hand.primitive_frames(lp)
+    fast = hand.signed_distance(pts, lp)
+    ref = _reference_sdf(pts, R, t, hand.prim_table)
+    torch.testing.assert_close(fast, ref, atol=1e-9, rtol=0)
+    w = torch.randn_like(ref)
+    g_fast = torch.autograd.grad((fast * w).sum(), (pts, q), retain_graph=True)
+    g_ref = torch.autograd.grad((ref * w).sum(), (pts, q))
+    for a, b in zip(g_fast, g_ref):
+        torch.testing.assert_close(a, b, atol=1e-8, rtol=1e-6)
+    with torch.no_grad():  # the dense pass expands |p - c|^2, which cancels: agree to 1e-7 m in fp64
+        torch.testing.assert_close(hand.signed_distance(pts, lp), ref, atol=1e-7, rtol=0)
