@@ -133,80 +133,150 @@ def to_local(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor) -> torch.Te
 
 
 def _linear_weights(R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable) -> torch.Tensor:
-    """B,4,C: [p, 1] @ W gives, per axial primitive, s and (|p-c|^2 - |p|^2); per box, 3 coords."""
+    """B,C,4: W @ [p; 1] gives, per axial primitive, s and |p-c|^2 - |p|^2; per box, 3 coords."""
     A = table.n_axial
     u, c = R[:, :A, :, 2], t[:, :A]  # B,A,3
     Ws = torch.cat((u, -(u * c).sum(-1, keepdim=True)), -1)  # B,A,4
     Wq = torch.cat((-2 * c, (c * c).sum(-1, keepdim=True)), -1)
     Rb, tb = R[:, A:].transpose(-1, -2), t[:, A:]  # rows = box axes
     Wb = torch.cat((Rb, -(Rb @ tb[..., None])), -1).flatten(1, 2)  # B,3*Kb,4
-    return torch.cat((Ws, Wq, Wb), 1).transpose(1, 2)
+    return torch.cat((Ws, Wq, Wb), 1)
 
 
-def _dense_tail(Y: torch.Tensor, pp: torch.Tensor, table: PrimitiveTable) -> tuple[torch.Tensor, torch.Tensor]:
-    """Y: b,P,C from the GEMM, pp: b,P,1 = |p|^2 -> per-primitive distances (b,P,A), (b,P,Kb)."""
-    A, nc, prm = table.n_axial, table.n_capsule, table.params
-    s = Y[..., :A]
-    perp2 = (Y[..., A:2 * A] + pp - s * s).clamp(min=0)
-    r, h = prm[:A, 0], prm[:A, 1]
-    axial = []
-    if nc:
-        sc, hc = s[..., :nc], h[:nc]
-        e = sc - torch.maximum(torch.minimum(sc, hc), -hc)
-        axial.append(torch.sqrt(perp2[..., :nc] + e * e + _EPS) - r[:nc])
-    if A > nc:
-        dr = torch.sqrt(perp2[..., nc:] + _EPS) - r[nc:]
-        dz = s[..., nc:].abs() - h[nc:]
-        axial.append(torch.sqrt(dr.clamp(min=0) ** 2 + dz.clamp(min=0) ** 2 + _EPS) - _EPS ** 0.5
-                     + torch.maximum(dr, dz).clamp(max=0))
-    d_axial = torch.cat(axial, -1) if axial else Y.new_empty(*Y.shape[:2], 0)
-    if table.n_box:
-        local = Y[..., 2 * A:].unflatten(-1, (table.n_box, 3))
-        d_box = box_sdf(local, prm[A:])
-    else:
-        d_box = Y.new_empty(*Y.shape[:2], 0)
-    return d_axial, d_box
+def _dense_tail(Y: torch.Tensor, pp: torch.Tensor, table: PrimitiveTable, reduce: bool):
+    """Y: b,C,P from the GEMM (primitives along dim 1, points contiguous), pp: b,1,P = |p|^2
+    -> distances b,K,P, or (min, argmin over K) b,P each."""
+    A, nc, nb, prm = table.n_axial, table.n_capsule, table.n_box, table.params
+    parts = []
+    if A:
+        s = Y[:, :A]
+        perp2 = (Y[:, A:2 * A] + pp - s * s).clamp(min=0)
+        r, h = prm[:A, 0, None], prm[:A, 1, None]
+        if nc:
+            sc, hc = s[:, :nc], h[:nc]
+            e = sc - torch.maximum(torch.minimum(sc, hc), -hc)
+            parts.append(torch.sqrt(perp2[:, :nc] + e * e + _EPS) - r[:nc])
+        if A > nc:
+            dr = torch.sqrt(perp2[:, nc:] + _EPS) - r[nc:]
+            dz = s[:, nc:].abs() - h[nc:]
+            parts.append(torch.sqrt(dr.clamp(min=0) ** 2 + dz.clamp(min=0) ** 2 + _EPS) - _EPS ** 0.5
+                         + torch.maximum(dr, dz).clamp(max=0))
+    if nb:
+        q = Y[:, 2 * A:].unflatten(1, (nb, 3)).abs() - prm[A:, :, None]  # b,Kb,3,P
+        qx, qy, qz = q.unbind(2)
+        out = torch.sqrt(qx.clamp(min=0) ** 2 + qy.clamp(min=0) ** 2 + qz.clamp(min=0) ** 2 + _EPS) - _EPS ** 0.5
+        parts.append(out + torch.maximum(torch.maximum(qx, qy), qz).clamp(max=0))
+    if not reduce:
+        return torch.cat(parts, 1)
+    if len(parts) == 1:
+        return parts[0].min(1)
+    best, arg = parts[0].min(1)
+    offset = parts[0].shape[1]
+    for d in parts[1:]:
+        dm, km = d.min(1)
+        closer = dm < best
+        best, arg = torch.where(closer, dm, best), torch.where(closer, km + offset, arg)
+        offset += d.shape[1]
+    return best, arg
 
 
 def _dense(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable, reduce: bool, tail):
     """Chunked dense pass: min and argmin over primitives (reduce) or all distances B,P,K."""
-    ph = torch.cat((points, torch.ones_like(points[..., :1])), -1)
-    pp = (points * points).sum(-1, keepdim=True)
+    pT = torch.cat((points, torch.ones_like(points[..., :1])), -1).transpose(1, 2).contiguous()  # B,4,P
+    pp = (points * points).sum(-1)[:, None, :]  # B,1,P
     W = _linear_weights(R, t, table)
     out_d, out_k = [], []
     for s in range(0, points.shape[0], _CHUNK):
         sl = slice(s, s + _CHUNK)
-        d_axial, d_box = tail(torch.bmm(ph[sl], W[sl]), pp[sl], table)
-        d = torch.cat((d_axial, d_box), -1)
+        res = tail(torch.bmm(W[sl], pT[sl]), pp[sl], table, reduce)
         if reduce:
-            dmin, kmin = d.min(-1)
-            out_d.append(dmin)
-            out_k.append(kmin)
+            out_d.append(res[0])
+            out_k.append(res[1])
         else:
-            out_d.append(d)
-    return (torch.cat(out_d), torch.cat(out_k)) if reduce else torch.cat(out_d)
+            out_d.append(res)
+    return (torch.cat(out_d), torch.cat(out_k)) if reduce else torch.cat(out_d).transpose(1, 2)
 
 
-def _winner_sdf(points, R, t, table: PrimitiveTable, k: torch.Tensor) -> torch.Tensor:
-    """Exact, differentiable distance of each point (B,P) to its given primitive k (B,P)."""
-    b = torch.arange(points.shape[0], device=points.device)[:, None]
-    Rk, tk, prm, kind = R[b, k], t[b, k], table.params[k], table.kind[k]  # B,P,...
-    local = ((points - tk)[..., None, :] @ Rk)[..., 0, :]
-    d = capsule_sdf(local, prm[..., 0], prm[..., 1])
+def _local_gradient(local: torch.Tensor, prm: torch.Tensor, kind: torch.Tensor, table: PrimitiveTable):
+    """Unit gradient of each point's distance to its own primitive, in that primitive's frame.
+
+    local: N,3; prm: N,3; kind: N -> N,3. Matches autograd of the exact formulas above (tests
+    compare the two), without building their graph for millions of points.
+    """
+    x, y, z = local.unbind(-1)
+    r, h = prm[..., 0], prm[..., 1]
+    ez = z - torch.maximum(torch.minimum(z, h), -h)
+    v = torch.stack((x, y, ez), -1)
+    n = v / torch.sqrt((v * v).sum(-1, keepdim=True) + _EPS)  # capsule
     if table.n_axial > table.n_capsule:
-        d = torch.where(kind == 1, cylinder_sdf(local, prm[..., 0], prm[..., 1]), d)
+        rho = torch.sqrt(x * x + y * y + _EPS)
+        dr, dz = rho - r, z.abs() - h
+        a, b = dr.clamp(min=0), dz.clamp(min=0)
+        norm = torch.sqrt(a * a + b * b + _EPS)
+        inside = (dr <= 0) & (dz <= 0)
+        radial = torch.where(inside, (dr > dz).to(x), a / norm)
+        axial = torch.where(inside, (dr <= dz).to(x), b / norm)
+        n_cyl = torch.stack((x / rho * radial, y / rho * radial, torch.sign(z) * axial), -1)
+        n = torch.where((kind == 1)[..., None], n_cyl, n)
     if table.n_box:
-        d = torch.where(kind == 2, box_sdf(local, prm), d)
-    return d
+        q = local.abs() - prm
+        qo = q.clamp(min=0)
+        out_norm = torch.sqrt((qo * qo).sum(-1, keepdim=True) + _EPS)
+        inside = (q <= 0).all(-1, keepdim=True)
+        face = torch.nn.functional.one_hot(q.argmax(-1), 3).to(local)
+        n_box = torch.sign(local) * torch.where(inside, face, qo / out_norm)
+        n = torch.where((kind == 2)[..., None], n_box, n)
+    return n
+
+
+class _HandSDF(torch.autograd.Function):
+    """Distance to the union of primitives, with the gradient of the nearest primitive only.
+
+    The backward pass visits only the points whose incoming gradient is non-zero: for a
+    penetration energy relu(-d) that is the few points inside the hand, not all B x P.
+    """
+
+    @staticmethod
+    def forward(ctx, points, R, t, table, tail):
+        d, k = _dense(points, R, t, table, reduce=True, tail=tail)
+        ctx.save_for_backward(points, R, t, k)
+        ctx.table = table
+        return d
+
+    @staticmethod
+    def backward(ctx, grad_d):
+        points, R, t, k = ctx.saved_tensors
+        table = ctx.table
+        B, P = k.shape
+        K = R.shape[1]
+        b, p = torch.nonzero(grad_d, as_tuple=True)
+        kk = k[b, p]
+        g = grad_d[b, p]
+        Rk, rel = R[b, kk], points[b, p] - t[b, kk]  # M,3,3 and M,3
+        local = (rel[:, :, None] * Rk).sum(-2)  # R^T (p - t)
+        n_local = _local_gradient(local, table.params[kk], table.kind[kk], table)
+        gp = g[:, None] * (Rk @ n_local[..., None])[..., 0]  # dd/dp = R n_local
+        grad_points = grad_R = grad_t = None
+        if ctx.needs_input_grad[0]:
+            grad_points = points.new_zeros(B, P, 3).index_put_((b, p), gp)
+        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
+            # local = R^T (p - t): dd/dR = (p - t) n_local^T and dd/dt = -R n_local.
+            gR = g[:, None, None] * rel[:, :, None] * n_local[:, None, :]
+            acc = points.new_zeros(B * K, 12).index_add_(0, b * K + kk, torch.cat((gR.flatten(1), -gp), -1))
+            grad_R, grad_t = acc[:, :9].reshape(B, K, 3, 3), acc[:, 9:].reshape(B, K, 3)
+        return grad_points, grad_R, grad_t, None, None
 
 
 def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
              tail=_dense_tail) -> torch.Tensor:
-    """Signed distance from points (B,P,3) to the union of primitives (R B,K,3,3, t B,K,3) -> B,P."""
+    """Signed distance from points (B,P,3) to the union of primitives (R B,K,3,3, t B,K,3) -> B,P.
+
+    Differentiable in points, R and t (first order). The gradient is the nearest primitive's.
+    """
     needs_grad = torch.is_grad_enabled() and (points.requires_grad or R.requires_grad or t.requires_grad)
-    with torch.no_grad():
-        d, k = _dense(points, R, t, table, reduce=True, tail=tail)
-    return _winner_sdf(points, R, t, table, k) if needs_grad else d
+    if not needs_grad:
+        return _dense(points, R, t, table, reduce=True, tail=tail)[0]
+    return _HandSDF.apply(points, R, t, table, tail)
 
 
 def primitive_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable) -> torch.Tensor:

@@ -48,8 +48,8 @@ def test_sdf_agrees_with_trimesh(k):
     P = torch.tensor(pts)[None]
     ours = hand_sdf(P, T[..., :3, :3], T[..., :3, 3], table)[0].numpy()
     # The differentiable path (nearest primitive recomputed in its frame) gives the same values.
-    exact = hand_sdf(P.clone().requires_grad_(True), T[..., :3, :3], T[..., :3, 3], table)[0].detach().numpy()
-    np.testing.assert_allclose(exact, ours, atol=2e-6)
+    with_grad = hand_sdf(P.clone().requires_grad_(True), T[..., :3, :3], T[..., :3, 3], table)[0].detach().numpy()
+    np.testing.assert_allclose(with_grad, ours, atol=0)
     assert (ref < 0).any() and (ref > 0).any(), "the query must probe both sides"
     np.testing.assert_allclose(ours, ref, atol=5e-4)
     assert ((ours < 0) == (ref < 0)).mean() > 0.99
@@ -164,11 +164,26 @@ def test_fast_sdf_value_and_gradient_equal_the_plain_definition(hand_models, nam
     R, t = hand.primitive_frames(lp)
     fast = hand.signed_distance(pts, lp)
     ref = _reference_sdf(pts, R, t, hand.prim_table)
-    torch.testing.assert_close(fast, ref, atol=1e-9, rtol=0)
+    # The dense pass expands |p - c|^2, which cancels: values agree to 1e-7 m in fp64.
+    torch.testing.assert_close(fast, ref, atol=1e-7, rtol=0)
     w = torch.randn_like(ref)
     g_fast = torch.autograd.grad((fast * w).sum(), (pts, q), retain_graph=True)
     g_ref = torch.autograd.grad((ref * w).sum(), (pts, q))
     for a, b in zip(g_fast, g_ref):
         torch.testing.assert_close(a, b, atol=1e-8, rtol=1e-6)
-    with torch.no_grad():  # the dense pass expands |p - c|^2, which cancels: agree to 1e-7 m in fp64
-        torch.testing.assert_close(hand.signed_distance(pts, lp), ref, atol=1e-7, rtol=0)
+    with torch.no_grad():  # the no-grad path returns the same values
+        torch.testing.assert_close(hand.signed_distance(pts, lp), fast.detach(), atol=0, rtol=0)
+
+
+@pytest.mark.parametrize("k", range(len(CASES)))
+def test_gradient_of_each_primitive_kind_matches_autograd_of_the_definition(k):
+    prim = _posed(CASES[k], seed=k)
+    table = PrimitiveTable([prim.kind], torch.tensor([prim.params], dtype=torch.float64))
+    T = torch.tensor(prim.origin)[None, None].requires_grad_(True)
+    P = torch.tensor(_query(k) + prim.origin[:3, 3])[None].requires_grad_(True)
+    R, t = T[..., :3, :3], T[..., :3, 3]
+    w = torch.randn(1, P.shape[1], dtype=torch.float64)
+    fast = (hand_sdf(P, R, t, table) * w).sum()
+    ref = (_reference_sdf(P, R, t, table) * w).sum()
+    for a, b in zip(torch.autograd.grad(fast, (P, T)), torch.autograd.grad(ref, (P, T))):
+        torch.testing.assert_close(a, b, atol=1e-8, rtol=1e-6)
