@@ -6,17 +6,21 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from dextog_dist.cli import main
 
 
-def test_hand_show_writes_png_and_glb(tmp_path: Path, shadow):
+@pytest.mark.parametrize("hand,qpos", [("shadow", "FFJ3=0.2"), ("allegro", "joint_0.0=0.2")])
+def test_hand_show_writes_png_and_glb(tmp_path: Path, hand_models, hand, qpos):
     import trimesh
 
     png, glb = tmp_path / "hand.png", tmp_path / "hand.glb"
-    assert main(["hand", "show", "--pose", "fist", "--qpos", "FFJ3=0.2", "--out", str(png), "--glb", str(glb)]) == 0
+    assert main(["hand", "show", "--hand", hand, "--pose", "fist", "--qpos", qpos,
+                 "--out", str(png), "--glb", str(glb)]) == 0
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
     scene = trimesh.load(glb)
-    assert len(scene.geometry) == len(shadow.visuals)
+    assert len(scene.geometry) == len(hand_models(hand).visuals)
 
 
 def test_hand_show_refuses_unknown_joint_and_pose(tmp_path: Path, capsys):

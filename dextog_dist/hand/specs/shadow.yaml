@@ -49,4 +49,4 @@ named_poses:
   # A loose fist: fingers curled, thumb opposed across them (pads face the palm).
   fist: {FFJ2: 0.8, FFJ1: 0.8, FFJ0: 0.8, MFJ2: 0.8, MFJ1: 0.8, MFJ0: 0.8,
          RFJ2: 0.8, RFJ1: 0.8, RFJ0: 0.8, LFJ2: 0.8, LFJ1: 0.8, LFJ0: 0.8,
-         THJ4: -1.0, THJ3: 0.7, THJ1: -0.35, THJ0: -1.0}
+         THJ4: 0.7, THJ3: 0.07, THJ2: -0.15, THJ1: -0.46, THJ0: -1.55}
