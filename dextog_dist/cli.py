@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+import yaml
+
 
 def _parse_qpos(text: str, joint_names: tuple[str, ...]) -> dict[str, float]:
     """"FFJ2=0.8,THJ4=1" (named) or "0,0.1,..." (all joints in order) -> joint -> value."""
@@ -66,6 +68,14 @@ def _hand_info(args) -> int:
     return 0
 
 
+def _config_show(args) -> int:
+    from dextog_dist.config import load_config, to_dict
+
+    cfg = load_config(args.config, args.set)
+    print(yaml.safe_dump(to_dict(cfg), sort_keys=False), end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dextog", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -82,17 +92,25 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", type=Path, default=Path("hand.png"))
     show.add_argument("--glb", type=Path, default=None, help="also write a glTF binary scene")
     show.set_defaults(func=_hand_show)
+
+    config = sub.add_parser("config", help="the resolved configuration")
+    csub = config.add_subparsers(dest="config_command", required=True)
+    cshow = csub.add_parser("show", help="print defaults + YAML file + overrides, as YAML")
+    cshow.add_argument("--config", type=Path, default=None, help="a YAML file of overrides (configs/*.yaml)")
+    cshow.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="override one field")
+    cshow.set_defaults(func=_config_show)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from dextog_dist.config import ConfigError
     from dextog_dist.hand.mjcf_to_urdf import HandAssetError
     from dextog_dist.hand.spec import HandSpecError
 
     try:
         return args.func(args)
-    except (HandSpecError, HandAssetError, KeyError) as e:
+    except (ConfigError, HandSpecError, HandAssetError, KeyError) as e:
         print(f"dextog: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
 

@@ -142,6 +142,11 @@ class HandModel:
     def from_name(cls, name: str | Path, **kw) -> HandModel:
         return cls(load_spec(name), **kw)
 
+    @classmethod
+    def from_config(cls, cfg, **kw) -> HandModel:
+        """From a ``config.HandConfig`` section."""
+        return cls(load_spec(cfg.name), n_surface_points=cfg.n_surface_points, compile_sdf=cfg.compile_sdf, **kw)
+
     @property
     def num_joints(self) -> int:
         return len(self.joint_names)

@@ -91,3 +91,11 @@ def test_spec_from_a_user_yaml_file(tmp_path: Path):
     p.write_text(yaml.safe_dump(d))
     hand = HandModel.from_name(p)
     assert hand.spec.name == "my_allegro" and hand.num_joints == 16
+
+
+def test_hand_from_config_section():
+    from dextog_dist.config import load_config
+
+    cfg = load_config(None, ["hand.name=allegro", "hand.n_surface_points=200"])
+    hand = HandModel.from_config(cfg.hand)
+    assert hand.spec.name == "allegro" and hand.surface_local.shape == (200, 3)

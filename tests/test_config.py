@@ -1,0 +1,58 @@
+"""Typed configs: defaults, YAML files, overrides, and errors that name the field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from dextog_dist.config import Config, ConfigError, load_config
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def test_defaults_and_shipped_files():
+    assert load_config() == Config()
+    for f in sorted(CONFIGS.glob("*.yaml")):
+        assert isinstance(load_config(f), Config), f
+    assert load_config(CONFIGS / "debug.yaml").hand.n_surface_points == 256
+
+
+def test_overrides_win_over_the_file_and_are_typed():
+    cfg = load_config(CONFIGS / "debug.yaml", ["hand.n_surface_points=128", "hand.compile_sdf=true", "seed=7"])
+    assert (cfg.hand.n_surface_points, cfg.hand.compile_sdf, cfg.seed) == (128, True, 7)
+    assert cfg.hand.name == "shadow"  # untouched fields keep their defaults
+
+
+@pytest.mark.parametrize("overrides,match", [
+    (["hand.n_surface_point=5"], "hand.n_surface_point"),
+    (["hand.n_surface_points=many"], "hand.n_surface_points: expected an integer"),
+    (["hand.n_surface_points=-3"], "must be positive"),
+    (["hand.compile_sdf=1"], "true or false"),
+    (["colour=red"], "colour"),
+    (["seed"], "section.field=value"),
+])
+def test_bad_values_name_the_field(overrides, match):
+    with pytest.raises(ConfigError, match=match):
+        load_config(None, overrides)
+
+
+def test_bad_files(tmp_path: Path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("hand: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_config(bad)
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_config(bad)
+
+
+def test_config_show_command(capsys):
+    from dextog_dist.cli import main
+
+    assert main(["config", "show", "--config", str(CONFIGS / "debug.yaml"), "--set", "seed=3"]) == 0
+    out = capsys.readouterr().out
+    assert "n_surface_points: 256" in out and "seed: 3" in out
+    assert main(["config", "show", "--set", "hand.bogus=1"]) == 2
