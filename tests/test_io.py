@@ -28,3 +28,12 @@ def test_atomic_directory_publishes_only_on_success(tmp_path: Path):
     with atomic_directory(target) as d:
         (d / "done.txt").write_text("x")
     assert (target / "done.txt").read_text() == "x"
+
+
+def test_written_files_get_normal_permissions(tmp_path: Path):
+    import os
+
+    p = atomic_write_text(tmp_path / "f.txt", "x")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert p.stat().st_mode & 0o777 == 0o666 & ~mask

@@ -27,8 +27,8 @@ from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
 from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
 from dextog_dist.hand.kinematics import LevelFK
-from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, hand_sdf, primitive_sdf,
-                                         primitives_from_collisions)
+from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, hand_sdf, masked_penetration,
+                                         primitive_sdf, primitives_from_collisions)
 from dextog_dist.hand.spec import HandSpec, load_spec
 from dextog_dist.hand.urdf_geometry import read_urdf
 
@@ -260,8 +260,7 @@ class HandModel:
         """B: summed depth (m) of each link's collision-surface samples inside other links'
         primitives, over non-adjacent pairs that do not overlap at the reference pose."""
         pts = self.points_on_links(self.selfcol_local, self.selfcol_link, lp)
-        d = primitive_sdf(pts, *self.primitive_frames(lp), self.prim_table)
-        return (torch.relu(-d) * self.selfcol_mask).sum(dim=(1, 2))
+        return masked_penetration(pts, *self.primitive_frames(lp), self.prim_table, self.selfcol_mask)
 
 
 def _runs(idx: np.ndarray):

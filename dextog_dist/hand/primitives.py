@@ -229,6 +229,29 @@ def _local_gradient(local: torch.Tensor, prm: torch.Tensor, kind: torch.Tensor, 
     return n
 
 
+def _sparse_backward(ctx_needs, points, R, t, table: PrimitiveTable, b, p, k, g):
+    """Gradients of sum_i g_i * d(points[b_i, p_i], primitive k_i) w.r.t. points, R and t.
+
+    Only the M listed (hand, point, primitive) triples are visited: the analytic gradient of a
+    primitive's distance is R n_local w.r.t. the point, -R n_local w.r.t. t and
+    (p - t) n_local^T w.r.t. R (local = R^T (p - t)).
+    """
+    B, P, _ = points.shape
+    K = R.shape[1]
+    Rk, rel = R[b, k], points[b, p] - t[b, k]  # M,3,3 and M,3
+    local = (rel[:, :, None] * Rk).sum(-2)
+    n_local = _local_gradient(local, table.params[k], table.kind[k], table)
+    gp = g[:, None] * (Rk @ n_local[..., None])[..., 0]
+    grad_points = grad_R = grad_t = None
+    if ctx_needs[0]:
+        grad_points = points.new_zeros(B, P, 3).index_put_((b, p), gp, accumulate=True)
+    if ctx_needs[1] or ctx_needs[2]:
+        gR = g[:, None, None] * rel[:, :, None] * n_local[:, None, :]
+        acc = points.new_zeros(B * K, 12).index_add_(0, b * K + k, torch.cat((gR.flatten(1), -gp), -1))
+        grad_R, grad_t = acc[:, :9].reshape(B, K, 3, 3), acc[:, 9:].reshape(B, K, 3)
+    return grad_points, grad_R, grad_t
+
+
 class _HandSDF(torch.autograd.Function):
     """Distance to the union of primitives, with the gradient of the nearest primitive only.
 
@@ -246,25 +269,34 @@ class _HandSDF(torch.autograd.Function):
     @staticmethod
     def backward(ctx, grad_d):
         points, R, t, k = ctx.saved_tensors
-        table = ctx.table
-        B, P = k.shape
-        K = R.shape[1]
         b, p = torch.nonzero(grad_d, as_tuple=True)
-        kk = k[b, p]
-        g = grad_d[b, p]
-        Rk, rel = R[b, kk], points[b, p] - t[b, kk]  # M,3,3 and M,3
-        local = (rel[:, :, None] * Rk).sum(-2)  # R^T (p - t)
-        n_local = _local_gradient(local, table.params[kk], table.kind[kk], table)
-        gp = g[:, None] * (Rk @ n_local[..., None])[..., 0]  # dd/dp = R n_local
-        grad_points = grad_R = grad_t = None
-        if ctx.needs_input_grad[0]:
-            grad_points = points.new_zeros(B, P, 3).index_put_((b, p), gp)
-        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
-            # local = R^T (p - t): dd/dR = (p - t) n_local^T and dd/dt = -R n_local.
-            gR = g[:, None, None] * rel[:, :, None] * n_local[:, None, :]
-            acc = points.new_zeros(B * K, 12).index_add_(0, b * K + kk, torch.cat((gR.flatten(1), -gp), -1))
-            grad_R, grad_t = acc[:, :9].reshape(B, K, 3, 3), acc[:, 9:].reshape(B, K, 3)
-        return grad_points, grad_R, grad_t, None, None
+        grads = _sparse_backward(ctx.needs_input_grad, points, R, t, ctx.table, b, p, k[b, p], grad_d[b, p])
+        return (*grads, None, None)
+
+
+class _MaskedPenetration(torch.autograd.Function):
+    """sum over (point, primitive) pairs allowed by ``mask`` of relu(-d), per hand -> B."""
+
+    @staticmethod
+    def forward(ctx, points, R, t, table, mask):
+        d = _dense(points, R, t, table, reduce=False, tail=_dense_tail)  # B,P,K
+        inside = (d < 0) & mask
+        ctx.save_for_backward(points, R, t, inside)
+        ctx.table = table
+        return torch.where(inside, -d, 0).sum(dim=(1, 2))
+
+    @staticmethod
+    def backward(ctx, grad_e):
+        points, R, t, inside = ctx.saved_tensors
+        b, p, k = torch.nonzero(inside, as_tuple=True)
+        grads = _sparse_backward(ctx.needs_input_grad, points, R, t, ctx.table, b, p, k, -grad_e[b])
+        return (*grads, None, None)
+
+
+def masked_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
+                       mask: torch.Tensor) -> torch.Tensor:
+    """B: summed depth of points (B,P,3) inside primitives, over pairs where mask (P,K) is True."""
+    return _MaskedPenetration.apply(points, R, t, table, mask)
 
 
 def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,

@@ -105,3 +105,23 @@ def test_self_collision_pairs_exclude_adjacent_links(shadow):
     assert ("ffproximal", "palm") not in link_pairs  # through the geometry-less knuckle
     assert ("ffdistal", "mfdistal") in link_pairs
     assert ("thdistal", "ffdistal") in link_pairs
+
+
+def test_self_penetration_gradient_equals_autograd_of_the_definition(hand_models):
+    from dextog_dist.hand.primitives import primitive_sdf
+
+    hand = hand_models("shadow", torch.float64)
+    pose = random_pose(hand, 16, seed=12)
+    q = pose.qpos.clone().requires_grad_(True)
+    pose.qpos = q
+    lp = hand.link_poses(pose)
+    fast = hand.self_penetration(lp)
+    pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp)
+    d = primitive_sdf(pts, *hand.primitive_frames(lp), hand.prim_table)
+    ref = (torch.relu(-d) * hand.selfcol_mask).sum(dim=(1, 2))
+    assert (ref > 0).sum() >= 4  # random poses do collide
+    torch.testing.assert_close(fast, ref)
+    w = torch.rand(16, dtype=torch.float64)
+    (g_fast,) = torch.autograd.grad((fast * w).sum(), q, retain_graph=True)
+    (g_ref,) = torch.autograd.grad((ref * w).sum(), q)
+    torch.testing.assert_close(g_fast, g_ref, atol=1e-8, rtol=1e-6)
