@@ -227,11 +227,16 @@ class HandModel:
         parts = [self.surface_local[s] @ lp.R[:, l].transpose(1, 2) + lp.t[:, l, None] for l, s in self._surface_groups]
         return torch.cat(parts, dim=1)
 
+    @staticmethod
+    def oriented_points_on_links(local: torch.Tensor, normal: torch.Tensor, link: torch.Tensor,
+                                 lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
+        """Points (P,3) with directions (P,3) fixed to links (P) -> both B,P,3 in the object frame."""
+        R = lp.R[:, link]
+        return (R @ local[None, :, :, None])[..., 0] + lp.t[:, link], (R @ normal[None, :, :, None])[..., 0]
+
     def fingertips(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (tip points B,F,3, pad normals B,F,3), F in ``finger_roles`` order."""
-        R = lp.R[:, self.tip_link]
-        pts = (R @ self.tip_local[None, :, :, None])[..., 0] + lp.t[:, self.tip_link]
-        return pts, (R @ self.pad_normal_local[None, :, :, None])[..., 0]
+        return self.oriented_points_on_links(self.tip_local, self.pad_normal_local, self.tip_link, lp)
 
     def palm(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (palm centre B,3, palm normal B,3)."""
@@ -240,9 +245,7 @@ class HandModel:
 
     def contact_points(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (contact candidates B,C,3, outward normals B,C,3)."""
-        R = lp.R[:, self.contact_link]
-        pts = (R @ self.contact_local[None, :, :, None])[..., 0] + lp.t[:, self.contact_link]
-        return pts, (R @ self.contact_normal_local[None, :, :, None])[..., 0]
+        return self.oriented_points_on_links(self.contact_local, self.contact_normal_local, self.contact_link, lp)
 
     # ------------------------------------------------------------------ collision geometry
     def primitive_frames(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
