@@ -96,3 +96,24 @@ def test_malformed_urdf_and_missing_mesh(tmp_path: Path):
 def test_source_hash_is_stable():
     c = _shadow_conversion(load_spec("shadow").asset.resolve())
     assert source_hash(c) == source_hash(c)
+
+
+@pytest.mark.parametrize("suffix,content", [(".stl", b"solid nonsense\n this is not a mesh\n"), (".obj", b"v nan nan nan\nf 1 1 1\n")])
+def test_malformed_mesh_is_named(tmp_path: Path, suffix, content):
+    import dataclasses
+
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.hand.spec import AssetSpec
+
+    spec = load_spec("allegro")
+    src = spec.asset.resolve()
+    bad_mesh = tmp_path / f"broken{suffix}"
+    bad_mesh.write_bytes(content)
+    tree = ET.parse(src)
+    for m in tree.getroot().iter("mesh"):
+        m.set("filename", str(src.parent / m.get("filename")))
+    tree.getroot().find("link/visual/geometry/mesh").set("filename", str(bad_mesh))
+    urdf = tmp_path / "bad_mesh.urdf"
+    tree.write(urdf)
+    with pytest.raises(HandAssetError, match=f"broken{suffix}"):
+        HandModel(dataclasses.replace(spec, asset=AssetSpec(kind="urdf", path=str(urdf))))
