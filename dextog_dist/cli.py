@@ -105,12 +105,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from dextog_dist.config import ConfigError
-    from dextog_dist.hand.mjcf_to_urdf import HandAssetError
+    from dextog_dist.errors import AssetError
     from dextog_dist.hand.spec import HandSpecError
 
     try:
         return args.func(args)
-    except (ConfigError, HandSpecError, HandAssetError, KeyError) as e:
+    except (ConfigError, HandSpecError, AssetError, KeyError, ValueError) as e:
         print(f"dextog: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
 

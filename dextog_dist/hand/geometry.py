@@ -15,7 +15,7 @@ import numpy as np
 
 from dextog_dist.hand.mjcf_to_urdf import HandAssetError
 from dextog_dist.hand.primitives import Primitive
-from dextog_dist.hand.urdf_geometry import UrdfGeom
+from dextog_dist.urdf import UrdfGeom
 
 
 def geom_mesh(g: UrdfGeom):

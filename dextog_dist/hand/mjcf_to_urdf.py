@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dextog_dist.errors import AssetError
 from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text, cache_root
 
 # Bump when the output of this converter changes, so cached URDFs are rebuilt.
@@ -34,7 +35,7 @@ _GEOM_SPHERE, _GEOM_CAPSULE, _GEOM_CYLINDER, _GEOM_BOX, _GEOM_MESH = 2, 3, 5, 6,
 _JOINT_SLIDE, _JOINT_HINGE = 2, 3
 
 
-class HandAssetError(ValueError):
+class HandAssetError(AssetError):
     """A hand asset (MJCF, URDF or mesh) is missing or malformed."""
 
 

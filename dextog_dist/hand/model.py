@@ -30,7 +30,7 @@ from dextog_dist.hand.kinematics import LevelFK
 from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, hand_sdf, masked_penetration,
                                          primitive_sdf, primitives_from_collisions)
 from dextog_dist.hand.spec import HandSpec, load_spec
-from dextog_dist.hand.urdf_geometry import read_urdf
+from dextog_dist.urdf import read_urdf
 
 # Self-collision: a point deeper than this inside another link's primitive at the reference pose
 # marks the pair as structurally overlapping (e.g. the Shadow thumb base inside the palm box).

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from dextog_dist.hand.mjcf_to_urdf import HandAssetError
-from dextog_dist.hand.urdf_geometry import UrdfGeom
+from dextog_dist.urdf import UrdfGeom
 
 KINDS = ("capsule", "box", "cylinder")
 _EPS = 1e-12  # inside square roots: keeps gradients finite at exactly zero distance

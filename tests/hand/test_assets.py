@@ -11,7 +11,7 @@ import pytest
 from dextog_dist.hand.assets import hand_asset
 from dextog_dist.hand.mjcf_to_urdf import HandAssetError, MjcfConversion, converted_hand, source_hash
 from dextog_dist.hand.spec import load_spec
-from dextog_dist.hand.urdf_geometry import read_urdf
+from dextog_dist.urdf import read_urdf
 from tests.conftest import HANDS
 
 

@@ -1,6 +1,6 @@
 """Read the geometry and tree of a URDF: link visuals and collisions, and each link's parent.
 
-Only what the hand model needs, read with ElementTree. (pytorch-kinematics reads the joints; its
+Only what the hand and object models need, read with ElementTree. (pytorch-kinematics reads the joints; its
 vendored urdf_parser_py warns on legal attributes and breaks on Python 3.10+ when printed, and
 SAPIEN's loader needs a scene, so neither is a good geometry reader here.)
 """
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dextog_dist.hand.mjcf_to_urdf import HandAssetError
+from dextog_dist.errors import AssetError
 
 
 @dataclass(frozen=True)
@@ -51,9 +51,9 @@ def _floats(s: str | None, n: int, default: float, what: str) -> tuple[float, ..
     try:
         v = tuple(float(x) for x in s.split())
     except ValueError as e:
-        raise HandAssetError(f"{what}: not numbers: {s!r}") from e
+        raise AssetError(f"{what}: not numbers: {s!r}") from e
     if len(v) != n or not np.isfinite(v).all():
-        raise HandAssetError(f"{what}: expected {n} finite numbers, got {s!r}")
+        raise AssetError(f"{what}: expected {n} finite numbers, got {s!r}")
     return v
 
 
@@ -65,7 +65,7 @@ def _geom(el: ET.Element, link: str, base: Path) -> UrdfGeom | None:
         T[:3, 3] = _floats(o.get("xyz"), 3, 0.0, f"{link} origin xyz")
     g = el.find("geometry")
     if g is None or len(g) == 0:
-        raise HandAssetError(f"link {link!r}: a <{el.tag}> has no geometry")
+        raise AssetError(f"link {link!r}: a <{el.tag}> has no geometry")
     shape = g[0]
     if shape.tag == "box":
         return UrdfGeom(link, "box", T, _floats(shape.get("size"), 3, 0.0, f"{link} box size"))
@@ -79,24 +79,24 @@ def _geom(el: ET.Element, link: str, base: Path) -> UrdfGeom | None:
         fn = shape.get("filename", "").removeprefix("file://")
         p = Path(fn) if Path(fn).is_absolute() else base / fn
         if not p.is_file():
-            raise HandAssetError(f"link {link!r}: mesh file not found: {p}")
+            raise AssetError(f"link {link!r}: mesh file not found: {p}")
         scale = _floats(shape.get("scale"), 3, 1.0, f"{link} mesh scale")
         return UrdfGeom(link, "mesh", T, (), p, scale)  # type: ignore[arg-type]
-    raise HandAssetError(f"link {link!r}: unsupported geometry <{shape.tag}>")
+    raise AssetError(f"link {link!r}: unsupported geometry <{shape.tag}>")
 
 
 def read_urdf(path: Path) -> UrdfTree:
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
-        raise HandAssetError(f"malformed URDF {path}: {e}") from e
+        raise AssetError(f"malformed URDF {path}: {e}") from e
     links = tuple(l.get("name") for l in root.findall("link"))
     parent: dict[str, str | None] = {l: None for l in links}
     joints = {}
     for j in root.findall("joint"):
         p, c = j.find("parent"), j.find("child")
         if p is None or c is None or p.get("link") not in parent or c.get("link") not in parent:
-            raise HandAssetError(f"{path}: joint {j.get('name')!r} names a missing parent or child link")
+            raise AssetError(f"{path}: joint {j.get('name')!r} names a missing parent or child link")
         parent[c.get("link")] = p.get("link")
         if j.get("type") != "fixed":
             joints[j.get("name")] = c.get("link")

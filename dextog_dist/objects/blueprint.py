@@ -1,0 +1,89 @@
+"""What a procedural object is before it is written to disk: links of convex pieces, one joint,
+labelled parts, and the shape parameters it was drawn from.
+
+Conventions (every family): base frame z up, the object resting on the ground plane z = 0 in its
+natural placement, origin under the footprint centre; lengths in metres (parameters are drawn
+and recorded in millimetres, the unit product sheets use). The joint's q = 0 is the rest state
+and ``theta = clip(q / q_one, 0, 1)`` is the paper's normalised joint value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+BASE = "base"
+
+
+@dataclass(frozen=True)
+class Piece:
+    part: str  # semantic part ("arm", "cap", "trigger", ...)
+    mesh: object  # convex trimesh.Trimesh in its link's frame
+
+
+@dataclass(frozen=True)
+class JointDef:
+    type: str  # "revolute" | "prismatic"
+    child: str  # the moving link (its parent is the base)
+    origin: tuple[float, float, float]  # child link frame in the base frame (no rotation)
+    axis: tuple[float, float, float]  # unit, positive q = the task's motion
+    upper: float  # rad or m; lower is 0 (rest)
+    q_one: float  # q at which theta reaches 1
+    damping: float = 0.05
+    stiffness: float = 0.0  # a return spring (stapler, pump, pen button, trigger)
+
+
+@dataclass(frozen=True)
+class SurfaceLabel:
+    """A labelled surface: faces of ``link``'s pieces of ``part`` facing ``direction``."""
+
+    name: str
+    link: str
+    part: str
+    direction: tuple[float, float, float] | None  # None: every face of the part
+    min_cos: float = 0.8
+
+
+@dataclass(frozen=True)
+class PointLabel:
+    name: str
+    link: str
+    position: tuple[float, float, float]  # in the link frame
+
+
+@dataclass
+class Blueprint:
+    family: str
+    seed: int
+    params_mm: dict[str, float]
+    links: dict[str, list[Piece]]  # BASE first
+    joint: JointDef
+    surfaces: list[SurfaceLabel]
+    points: list[PointLabel] = field(default_factory=list)
+    mass_kg: float = 0.3
+
+    @property
+    def object_id(self) -> str:
+        return f"{self.family}_{self.seed:03d}"
+
+
+class ParamSpace:
+    """Named parameter ranges in millimetres (or unitless/degrees where a name says so)."""
+
+    def __init__(self, ranges: dict[str, tuple[float, float]], choices: dict[str, tuple] | None = None):
+        self.ranges = ranges
+        self.choices = choices or {}
+
+    def sample(self, seed: int, family: str) -> dict[str, float]:
+        # A family-specific stream so stapler 3 and pen 3 do not share draws.
+        rng = np.random.default_rng([seed, sum(map(ord, family))])
+        out = {k: float(rng.uniform(lo, hi)) for k, (lo, hi) in self.ranges.items()}
+        for k, options in self.choices.items():
+            out[k] = options[int(rng.integers(len(options)))]
+        return out
+
+    def check(self, params: dict[str, float]) -> None:
+        for k, (lo, hi) in self.ranges.items():
+            if not lo <= params[k] <= hi:
+                raise ValueError(f"parameter {k}={params[k]} outside [{lo}, {hi}]")
