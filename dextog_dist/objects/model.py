@@ -1,0 +1,256 @@
+"""ObjectModel: an articulated object folder (generated or imported) as batched torch geometry.
+
+    obj = ObjectModel.load(folder)
+    R, t = obj.link_poses(q)                   # B,L,3,3 and B,L,3 at joint states q (B)
+    pts, nrm = obj.surface_points(q, n=2048)   # B,N1,3 full cloud (fixed sample per seed)
+    pts = obj.partial_points(q, view, n=2048)  # single-view cloud, seen from direction `view`
+    d = obj.signed_distance(points, q)         # B,P (negative inside), differentiable in points
+    lab = obj.label_points("top_surface", q)   # B,M,3 labelled surface samples (and normals)
+
+Objects have one movable joint between the base and one child link (every DexTOG task).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dextog_dist.objects.blueprint import BASE
+from dextog_dist.objects.sdf import LinkSDF, convex_planes, inside_convex, link_sdf
+from dextog_dist.objects.validate import ObjectAssetError, validate_object_folder
+
+
+@dataclass(frozen=True)
+class JointInfo:
+    name: str
+    type: str  # revolute | prismatic
+    child: str
+    origin: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    lower: float
+    upper: float
+    q_one: float
+
+
+def _axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    x, y, z = axis
+    K = torch.stack([torch.zeros_like(x), -z, y, z, torch.zeros_like(x), -x, -y, x, torch.zeros_like(x)]).view(3, 3)
+    s, c = torch.sin(angle)[:, None, None], torch.cos(angle)[:, None, None]
+    return torch.eye(3, dtype=axis.dtype, device=axis.device) + s * K + (1 - c) * (K @ K)
+
+
+class ObjectModel:
+    def __init__(self, folder: Path, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
+                 seed: int = 0):
+        import trimesh
+
+        self.folder = Path(folder)
+        asset = validate_object_folder(self.folder)
+        self.parts_doc = asset.parts
+        self.id, self.family = asset.parts["id"], asset.parts.get("family", "external")
+        self.mass_kg = float(asset.parts["mass_kg"])
+        j = asset.parts["joint"]
+        self.joint = JointInfo(j["name"], j["type"], j["child"], tuple(j["origin"]), tuple(j["axis"]),
+                               float(j["lower"]), float(j["upper"]), float(j["q_one"]))
+        self.device, self.dtype = torch.device(device), dtype
+        self.links = (BASE, self.joint.child)
+        self.urdf, self.urdf_novisual = asset.urdf, asset.urdf_novisual
+        self.pieces = {l: [trimesh.load(p, force="mesh") for p in asset.collisions[l]] for l in self.links}
+        self.visuals = {l: [trimesh.load(p, force="mesh") for p in asset.visuals.get(l, [])] for l in self.links}
+        # Generated objects' visual meshes are their (overlapping) convex pieces: their cloud must
+        # skip surface buried inside another piece. Imported visuals are taken as they are.
+        self._visual_is_pieces = bool(asset.parts.get("generator_version"))
+        self._sdf: dict[str, LinkSDF] | None = None
+        self.seed = seed
+        t = lambda x: torch.as_tensor(np.asarray(x), device=self.device, dtype=dtype)  # noqa: E731
+        self._axis = t(self.joint.axis)
+        self._origin = t(self.joint.origin)
+        self.labels = {name: (self.links.index(lab["link"]), t(lab["points"]), t(lab["normals"]), t(lab["mean_normal"]))
+                       for name, lab in asset.parts["parts"].items()}
+        self.label_positions = {name: (self.links.index(p["link"]), t(p["position"]))
+                                for name, p in asset.parts.get("points", {}).items()}
+
+    @classmethod
+    def load(cls, folder, **kw) -> ObjectModel:
+        return cls(Path(folder), **kw)
+
+    @classmethod
+    def generated(cls, family: str, seed: int, **kw) -> ObjectModel:
+        from dextog_dist.objects.export import generated_object
+
+        return cls(generated_object(family, seed), **kw)
+
+    # ------------------------------------------------------------------ joint
+    def theta(self, q: torch.Tensor) -> torch.Tensor:
+        """Normalised joint value in [0, 1] (the paper's theta)."""
+        return (q / self.joint.q_one).clamp(0, 1)
+
+    def q_of_theta(self, theta: torch.Tensor | float) -> torch.Tensor:
+        return torch.as_tensor(theta, device=self.device, dtype=self.dtype) * self.joint.q_one
+
+    def _q(self, q, batch: int | None = None) -> torch.Tensor:
+        q = torch.as_tensor(q, device=self.device, dtype=self.dtype)
+        q = q.reshape(-1) if q.dim() else q.reshape(1)
+        if batch is not None and q.numel() == 1:
+            q = q.expand(batch)
+        if not torch.isfinite(q).all():
+            raise ValueError(f"{self.id}: non-finite joint state")
+        return q
+
+    def link_poses(self, q) -> tuple[torch.Tensor, torch.Tensor]:
+        """q: B joint states -> (R B,2,3,3, t B,2,3): base and child link poses in the base frame.
+
+        Positive q turns (revolute) or slides (prismatic) the child along the joint axis, about
+        the joint origin; the child link frame is the joint frame (no fixed rotation).
+        """
+        q = self._q(q)
+        B = q.shape[0]
+        eye = torch.eye(3, device=self.device, dtype=self.dtype).expand(B, 3, 3)
+        if self.joint.type == "revolute":
+            Rc, tc = _axis_angle(self._axis, q), self._origin.expand(B, 3)
+        else:
+            Rc, tc = eye, self._origin + q[:, None] * self._axis
+        return torch.stack((eye, Rc), 1), torch.stack((torch.zeros_like(tc), tc), 1)
+
+    def _place(self, local: torch.Tensor, link: torch.Tensor, q, normals: torch.Tensor | None = None):
+        """Points fixed to links (P,3 in link frames, link indices P) -> B,P,3 at joint states q."""
+        R, t = self.link_poses(q)
+        Rl, tl = R[:, link], t[:, link]
+        pts = (Rl @ local[None, :, :, None])[..., 0] + tl
+        if normals is None:
+            return pts
+        return pts, (Rl @ normals[None, :, :, None])[..., 0]
+
+    def _to_link_frame(self, rest: torch.Tensor, link: int) -> torch.Tensor:
+        """Base-frame rest coordinates (q = 0) of a child-link feature -> child link frame."""
+        return rest - self._origin if link == 1 else rest
+
+    # ------------------------------------------------------------------ clouds
+    def _cloud(self, n: int, seed: int):
+        import trimesh
+
+        key = (n, seed)
+        cache = self.__dict__.setdefault("_clouds", {})
+        if key in cache:
+            return cache[key]
+        meshes = [trimesh.util.concatenate(self.visuals[l] or self.pieces[l]) for l in self.links]
+        areas = np.array([m.area for m in meshes])
+        counts = np.floor(areas / areas.sum() * n).astype(int)
+        counts[np.argmax(areas)] += n - counts.sum()
+        pts, nrm, link = [], [], []
+        rest_offset = [np.zeros(3), np.asarray(self.joint.origin)]
+        # Pieces of both links at rest (the child's shifted by the joint origin).
+        all_planes = [(i, convex_planes(m.copy().apply_translation(rest_offset[i])))
+                      for i, l in enumerate(self.links) for m in self.pieces[l]]
+        for i, (m, c) in enumerate(zip(meshes, counts)):
+            # Oversample, then drop buried samples (generated objects) and keep exactly c.
+            p, f = trimesh.sample.sample_surface(m, int(c) * 3 + 16, seed=seed + i)
+            p, nn = np.asarray(p), np.asarray(m.face_normals)[f]
+            if self._visual_is_pieces:
+                rest = p + rest_offset[i]
+                # A sample of piece k lies on k's own boundary, never strictly inside k itself.
+                keep = ~inside_convex(rest, [pl for _, pl in all_planes], tol=1e-6)
+                p, nn = p[keep], nn[keep]
+            if len(p) < c:
+                raise ObjectAssetError(f"{self.id}: could not sample {c} surface points on link {self.links[i]}")
+            pts.append(p[:c]), nrm.append(nn[:c]), link.append(np.full(c, i))
+        tt = lambda x: torch.as_tensor(np.concatenate(x), device=self.device)  # noqa: E731
+        out = (tt(pts).to(self.dtype), tt(nrm).to(self.dtype), tt(link))
+        cache[key] = out
+        return out
+
+    def surface_points(self, q=0.0, n: int = 2048, seed: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """-> (points B,n,3, outward normals B,n,3): a fixed, area-weighted sample per seed.
+
+        Away from rest, parts slide into each other (a pen button into its barrel); samples
+        buried more than 0.5 mm inside the object are then replaced by spare ones.
+        """
+        if n <= 0:
+            raise ValueError(f"n must be positive, got {n}")
+        seed = self.seed if seed is None else seed
+        q = self._q(q)
+        if bool((q == 0).all()):
+            local, nrm, link = self._cloud(n, seed)
+            return self._place(local, link, q, nrm)
+        local, nrm, link = self._cloud(n + n // 2, seed)
+        pts, nrm = self._place(local, link, q, nrm)
+        with torch.no_grad():
+            exposed = self.signed_distance(pts, q) > -5e-4
+        order = torch.argsort((~exposed).to(torch.int8), dim=1, stable=True)[:, :n]
+        return torch.gather(pts, 1, order[..., None].expand(-1, -1, 3)), torch.gather(nrm, 1, order[..., None].expand(-1, -1, 3))
+
+    def partial_points(self, q=0.0, view=(1.0, 0.0, 0.0), n: int = 2048, seed: int | None = None,
+                       pixel: float = 2e-3) -> torch.Tensor:
+        """A single-view cloud: the part of the surface a camera in direction ``view`` (from the
+        object towards the camera) sees, by a z-buffer on a ``pixel`` grid -> B,n,3.
+
+        Visible samples are drawn with replacement when fewer than n are visible.
+        """
+        v = torch.as_tensor(view, device=self.device, dtype=self.dtype)
+        if v.shape != (3,) or not torch.isfinite(v).all() or v.norm() < 1e-9:
+            raise ValueError(f"view must be a non-zero 3-vector, got {view}")
+        v = v / v.norm()
+        seed = self.seed if seed is None else seed
+        pts, nrm = self.surface_points(q, 8 * n, seed)
+        # Image-plane axes orthogonal to v.
+        helper = torch.tensor([0.0, 0.0, 1.0], dtype=self.dtype, device=self.device)
+        if abs(float(v @ helper)) > 0.9:
+            helper = torch.tensor([1.0, 0.0, 0.0], dtype=self.dtype, device=self.device)
+        a = torch.linalg.cross(v, helper)
+        a = a / a.norm()
+        b = torch.linalg.cross(v, a)
+        out = []
+        g = torch.Generator(device="cpu").manual_seed(seed)
+        for k in range(pts.shape[0]):
+            p = pts[k]
+            depth = p @ v  # larger = nearer the camera
+            u = torch.stack((p @ a, p @ b), -1)
+            cell = torch.floor((u - u.min(0).values) / pixel).long()
+            cid = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
+            best = torch.full((int(cid.max()) + 1,), -float("inf"), dtype=self.dtype, device=self.device)
+            best = best.scatter_reduce(0, cid, depth, reduce="amax")
+            visible = (depth >= best[cid] - pixel) & ((nrm[k] @ v) > 0)
+            idx = torch.nonzero(visible).squeeze(1)
+            pick = idx[torch.randint(len(idx), (n,), generator=g)] if len(idx) < n else \
+                idx[torch.randperm(len(idx), generator=g)[:n]]
+            out.append(p[pick])
+        return torch.stack(out)
+
+    # ------------------------------------------------------------------ distance
+    def sdf_grids(self) -> dict[str, LinkSDF]:
+        if self._sdf is None:
+            self._sdf = {l: link_sdf(self.pieces[l]).to(self.device, self.dtype) for l in self.links}
+        return self._sdf
+
+    def signed_distance(self, points: torch.Tensor, q=0.0) -> torch.Tensor:
+        """points: B,P,3 (base frame) at joint states q (B or scalar) -> B,P signed distance (m)."""
+        if points.dim() != 3 or points.shape[-1] != 3:
+            raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")
+        R, t = self.link_poses(self._q(q, points.shape[0]))
+        grids = self.sdf_grids()
+        d = None
+        for i, l in enumerate(self.links):
+            local = ((points - t[:, i, None]) @ R[:, i])  # R^T (p - t) for row vectors
+            di = grids[l](local)
+            d = di if d is None else torch.minimum(d, di)
+        return d
+
+    def label_points(self, name: str, q=0.0) -> tuple[torch.Tensor, torch.Tensor]:
+        """Samples of a labelled surface at joint states q -> (B,M,3, B,M,3 normals)."""
+        if name not in self.labels:
+            raise KeyError(f"{self.id} has no labelled part {name!r}; parts: {sorted(self.labels)}")
+        link, pts, nrm, _ = self.labels[name]
+        local = self._to_link_frame(pts, link)
+        return self._place(local, torch.full((len(pts),), link, device=self.device), q, nrm)
+
+    def label_point(self, name: str, q=0.0) -> torch.Tensor:
+        """A labelled point (e.g. the cap centre) at joint states q -> B,3."""
+        if name not in self.label_positions:
+            raise KeyError(f"{self.id} has no labelled point {name!r}; points: {sorted(self.label_positions)}")
+        link, pos = self.label_positions[name]
+        local = self._to_link_frame(pos[None], link)
+        return self._place(local, torch.tensor([link], device=self.device), q)[:, 0]
