@@ -68,6 +68,32 @@ def _hand_info(args) -> int:
     return 0
 
 
+def _objects_build(args) -> int:
+    from dextog_dist.objects.library import build_benchmark, benchmark_set
+
+    entries = benchmark_set(tuple(args.families), args.per_family)
+    out = build_benchmark(entries, with_sdf=not args.no_sdf)
+    seen = sum(e.split == "seen" for e in entries)
+    print(f"{len(entries)} objects ({seen} seen, {len(entries) - seen} unseen); listing: {out}")
+    return 0
+
+
+def _objects_show(args) -> int:
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.objects.visual import object_sheet
+
+    obj = ObjectModel.generated(args.family, args.seed) if args.folder is None else ObjectModel.load(args.folder)
+    print(f"wrote {object_sheet(obj, args.out)}")
+    return 0
+
+
+def _objects_import(args) -> int:
+    from dextog_dist.objects.validate import import_object
+
+    print(f"imported into {import_object(args.folder)}")
+    return 0
+
+
 def _config_show(args) -> int:
     from dextog_dist.config import load_config, to_dict
 
@@ -92,6 +118,25 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--out", type=Path, default=Path("hand.png"))
     show.add_argument("--glb", type=Path, default=None, help="also write a glTF binary scene")
     show.set_defaults(func=_hand_show)
+
+    objects = sub.add_parser("objects", help="the articulated object library")
+    osub = objects.add_subparsers(dest="objects_command", required=True)
+    from dextog_dist.objects.library import FAMILY_ORDER, SEEDS_PER_FAMILY
+
+    ob = osub.add_parser("build", help="generate the benchmark set (and SDF grids) into the cache")
+    ob.add_argument("--families", nargs="+", default=list(FAMILY_ORDER), choices=FAMILY_ORDER)
+    ob.add_argument("--per-family", type=int, default=SEEDS_PER_FAMILY)
+    ob.add_argument("--no-sdf", action="store_true", help="skip building the signed-distance grids")
+    ob.set_defaults(func=_objects_build)
+    osh = osub.add_parser("show", help="draw an object at rest and at its joint limit with its labels")
+    osh.add_argument("family", nargs="?", choices=FAMILY_ORDER)
+    osh.add_argument("seed", nargs="?", type=int, default=0)
+    osh.add_argument("--folder", type=Path, default=None, help="an object folder instead of family/seed")
+    osh.add_argument("--out", type=Path, default=Path("object.png"))
+    osh.set_defaults(func=_objects_show)
+    oi = osub.add_parser("import", help="validate an external object folder and add it to the cache")
+    oi.add_argument("folder", type=Path)
+    oi.set_defaults(func=_objects_import)
 
     config = sub.add_parser("config", help="the resolved configuration")
     csub = config.add_subparsers(dest="config_command", required=True)
