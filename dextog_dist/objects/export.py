@@ -25,9 +25,10 @@ from dextog_dist.objects.blueprint import BASE, Blueprint
 from dextog_dist.objects.sdf import convex_planes, inside_convex
 from dextog_dist.objects.validate import PARTS_FORMAT, PARTS_VERSION
 
-GENERATOR_VERSION = "1"  # bump when any family's output changes: cached objects are rebuilt
+GENERATOR_VERSION = "3"  # bump when any family's output changes: cached objects are rebuilt
 LABEL_POINTS = 256  # surface samples per labelled part
 _DIGITS = 6  # decimals in files (micrometres)
+EXPOSED_STEP = 2e-4  # m: how far outward a surface sample is probed to decide it is exposed
 
 
 def obj_text(vertices: np.ndarray, faces: np.ndarray) -> str:
@@ -75,7 +76,9 @@ def label_samples(bp: Blueprint, label, n: int = LABEL_POINTS, seed: int = 0):
               for l, ps in bp.links.items() for p in ps if p.mesh not in pieces]
     pts, face = trimesh.sample.sample_surface(surf, 4 * n, seed=seed)
     pts = np.asarray(pts) + offset
-    exposed = ~inside_any(pts, others, tol=1e-5)
+    # Exposed: a small step outward stays out of every other piece (a face pressed against
+    # another piece, like a cap's underside on the neck, is not a surface anyone can touch).
+    exposed = ~inside_any(pts + EXPOSED_STEP * nrm[face], others, tol=0.0)
     pts, normals = pts[exposed][:n], nrm[face][exposed][:n]
     if len(pts) < n // 4:
         raise ValueError(f"{bp.object_id}: label {label.name!r} is mostly covered by other pieces")

@@ -59,8 +59,9 @@ def stapler(seed: int) -> Blueprint:
 
 
 # ------------------------------------------------------------------------------------ spray_press
-# Pump sprayers (perfume, nasal, fine-mist bottles): body diameter 30-75 mm, body height
-# 70-170 mm, neck 16-30 mm wide, actuator 16-30 mm wide, pump stroke 4-10 mm.
+# Pump sprayers (perfume, nasal, fine-mist and lotion bottles): body diameter 30-75 mm, body
+# height 70-170 mm (overall 100-240 mm with the pump), neck 16-30 mm wide, actuator 16-30 mm
+# wide, pump stroke 4-10 mm.
 SPRAY_PRESS = ParamSpace({
     "body_radius": (15, 37), "body_height": (70, 170), "shoulder_height": (5, 25),
     "neck_radius": (8, 15), "neck_height": (6, 18), "head_radius": (8, 15), "head_height": (12, 25),
@@ -91,8 +92,9 @@ def spray_press(seed: int) -> Blueprint:
 
 
 # ---------------------------------------------------------------------------------- spray_trigger
-# Trigger sprayers (household cleaners): body 60-110 mm wide, 150-240 mm tall; the sprayer head
-# (shroud) 55-95 mm long, 25-45 mm tall; trigger 30-55 mm long, travel 10-22 degrees.
+# Trigger sprayers (household cleaners, 0.5-1 l): body 60-110 mm wide, 130-200 mm tall, overall
+# 220-320 mm with the sprayer; the shroud 55-95 mm long, 25-45 mm tall; trigger 30-55 mm long,
+# travel 10-22 degrees.
 SPRAY_TRIGGER = ParamSpace({
     "body_width": (60, 110), "body_depth": (40, 70), "body_height": (130, 200), "corner": (8, 25),
     "neck_radius": (12, 18), "neck_height": (15, 30), "shroud_length": (55, 95), "shroud_height": (25, 45),
@@ -184,11 +186,11 @@ def bottle(seed: int) -> Blueprint:
 
 
 # -------------------------------------------------------------------------------------------- pen
-# Retractable ballpoint pens: 130-150 mm long, barrel 8-14 mm across, push button 4-8 mm wide
-# protruding 5-12 mm, stroke 2-5 mm; round or hexagonal barrels, with a pocket clip.
+# Retractable ballpoint pens: 115-165 mm long, barrel 8-14 mm across, push button 4-8 mm wide
+# protruding 5-10 mm, stroke 2-5 mm; round or hexagonal barrels, with a pocket clip.
 PEN = ParamSpace({
-    "barrel_radius": (4, 7), "barrel_length": (95, 125), "grip_length": (15, 35), "grip_extra": (0, 1.5),
-    "tip_length": (8, 18), "button_radius": (2, 4), "button_length": (5, 12), "stroke": (2, 5),
+    "barrel_radius": (4, 7), "barrel_length": (85, 110), "grip_length": (15, 30), "grip_extra": (0, 1.5),
+    "tip_length": (8, 15), "button_radius": (2, 4), "button_length": (5, 10), "stroke": (2, 5),
     "clip_length": (30, 50), "clip_width": (3, 6),
 }, {"barrel_sides": (6, 32), "grip_sides": (32,)})
 
@@ -230,6 +232,16 @@ def _rot4(R: np.ndarray) -> np.ndarray:
     T[:3, :3] = R
     return T
 
+
+# Overall extents at rest (x, y, z) in millimetres that every generated object must respect:
+# the envelope of the real products named above each family.
+OVERALL_MM = {
+    "stapler": ((120, 180), (30, 45), (35, 75)),
+    "spray_press": ((30, 75), (20, 75), (100, 240)),
+    "spray_trigger": ((80, 140), (40, 70), (220, 320)),
+    "bottle": ((50, 90), (40, 90), (150, 300)),
+    "pen": ((110, 170), (8, 16), (8, 18)),
+}
 
 FAMILIES = {
     "stapler": stapler,

@@ -144,7 +144,7 @@ class ObjectModel:
         pts, nrm, link = [], [], []
         rest_offset = [np.zeros(3), np.asarray(self.joint.origin)]
         # Pieces of both links at rest (the child's shifted by the joint origin).
-        all_planes = [(i, convex_planes(m.copy().apply_translation(rest_offset[i])))
+        all_planes = [convex_planes(m.copy().apply_translation(rest_offset[i]))
                       for i, l in enumerate(self.links) for m in self.pieces[l]]
         for i, (m, c) in enumerate(zip(meshes, counts)):
             # Oversample, then drop buried samples (generated objects) and keep exactly c.
@@ -152,8 +152,9 @@ class ObjectModel:
             p, nn = np.asarray(p), np.asarray(m.face_normals)[f]
             if self._visual_is_pieces:
                 rest = p + rest_offset[i]
-                # A sample of piece k lies on k's own boundary, never strictly inside k itself.
-                keep = ~inside_convex(rest, [pl for _, pl in all_planes], tol=1e-6)
+                # Exposed: a small outward step enters no piece (the sample's own piece included:
+                # stepping out of a face leaves it).
+                keep = ~inside_convex(rest + 2e-4 * nn, all_planes)
                 p, nn = p[keep], nn[keep]
             if len(p) < c:
                 raise ObjectAssetError(f"{self.id}: could not sample {c} surface points on link {self.links[i]}")

@@ -11,8 +11,9 @@ collision pieces (what the simulator collides with):
   2.5 mm apart beyond (error there ~ spacing^2 / d, a fraction of a millimetre);
 * sign: inside any convex piece (all its face planes), exact.
 
-Grid spacing 1.5 mm with a 2.5 cm margin around the link; trilinear error near the surface is
-a fraction of the spacing (tests hold it to 1 mm against trimesh). Outside the grid the
+Grid spacing 0.6-1.5 mm (about 1.5 million cells per link) with a 2.5 cm margin around the link;
+trilinear error near the surface is a fraction of the spacing (tests hold it to 1 mm against
+trimesh). Outside the grid the
 distance continues as (distance at the grid border) + (distance to the border): a bound that
 is only used more than 2.5 cm from the object. Grids are cached by a hash of the pieces.
 """
@@ -30,7 +31,7 @@ import torch.nn.functional as F
 
 from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text, cache_root
 
-SDF_VERSION = "1"
+SDF_VERSION = "2"
 
 
 @dataclass
@@ -88,12 +89,23 @@ def _union_surface_samples(pieces: list, spacing: float, seed: int = 0) -> np.nd
     out = []
     for k, m in enumerate(pieces):
         n = int(np.clip(m.area / spacing ** 2, 200, 400_000))
-        pts, _ = trimesh.sample.sample_surface(m, n, seed=seed + k)
+        pts, face = trimesh.sample.sample_surface(m, n, seed=seed + k)
         pts = np.asarray(pts)
         others = [pl for j, pl in enumerate(planes) if j != k]
-        keep = ~inside_convex(pts, others, tol=1e-6) if others else np.ones(len(pts), bool)
+        # Keep samples whose small outward step stays out of the other pieces: faces buried in or
+        # pressed against another piece are not part of the union's surface.
+        probe = pts + 2e-4 * np.asarray(m.face_normals)[face]
+        keep = ~inside_convex(probe, others) if others else np.ones(len(pts), bool)
         out.append(pts[keep])
     return np.concatenate(out)
+
+
+def grid_voxel(pieces: list, margin: float = 0.025, cells: float = 1.5e6) -> float:
+    """Voxel size for a link: about ``cells`` cells over its padded box, between 0.6 and 1.5 mm
+    (small links such as a pen button get a finer grid for the same memory)."""
+    verts = np.concatenate([np.asarray(m.vertices) for m in pieces])
+    box = verts.max(0) - verts.min(0) + 2 * margin
+    return float(np.clip((box.prod() / cells) ** (1 / 3), 6e-4, 1.5e-3))
 
 
 def build_grid(pieces: list, voxel: float = 1.5e-3, margin: float = 0.025, spacing: float = 7e-4):
@@ -127,8 +139,9 @@ def _key(pieces: list, voxel: float, margin: float) -> str:
     return h.hexdigest()[:20]
 
 
-def link_sdf(pieces: list, voxel: float = 1.5e-3, margin: float = 0.025) -> LinkSDF:
+def link_sdf(pieces: list, voxel: float | None = None, margin: float = 0.025) -> LinkSDF:
     """The SDF of a link's convex pieces, built once and cached on disk."""
+    voxel = grid_voxel(pieces, margin) if voxel is None else voxel
     folder: Path = cache_root() / "sdf" / _key(pieces, voxel, margin)
     if not (folder / "meta.json").is_file():
         grid, lo, vx = build_grid(pieces, voxel, margin)

@@ -63,7 +63,7 @@ def _check_mesh(path: Path) -> np.ndarray:
     import trimesh
 
     try:
-        m = trimesh.load(path, force="mesh")
+        m = trimesh.load(path, force="mesh", process=False)  # processing would drop NaN vertices
     except Exception as e:
         raise ObjectAssetError(f"could not read mesh {path}: {e}") from e
     v = np.asarray(m.vertices)

@@ -1,0 +1,131 @@
+"""Labelled parts on the surface with outward normals; the SDF against trimesh; clouds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from tests.objects.conftest import FAMILY_NAMES
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_labels_lie_on_the_surface_with_outward_normals(objects, family):
+    import trimesh
+
+    obj = objects(family, 1)
+    R, t = obj.link_poses(0.0)
+    meshes = []
+    for i, link in enumerate(obj.links):
+        for m in obj.pieces[link]:
+            meshes.append(m.copy().apply_translation(t[0, i].numpy()))
+    union = trimesh.util.concatenate(meshes)
+    for name in obj.labels:
+        pts, nrm = obj.label_points(name, 0.0)
+        p, n = pts[0].numpy(), nrm[0].numpy()
+        _, dist, _ = trimesh.proximity.closest_point(union, p)
+        assert dist.max() < 1e-3, name
+        # Outward: a step along the normal leaves the object, a step against it enters.
+        out = obj.signed_distance(torch.tensor(p + 2e-3 * n, dtype=torch.float32)[None])[0]
+        inn = obj.signed_distance(torch.tensor(p - 1.5e-3 * n, dtype=torch.float32)[None])[0]
+        # (Inward steps from samples at a thin part's rim land within a fraction of a millimetre
+        # of another face, where the grid's sign may flip: hence 95 % rather than all.)
+        assert (out > 0).float().mean() > 0.97 and (inn < 0).float().mean() > 0.95, name
+
+
+def test_labels_follow_the_joint(objects):
+    obj = objects("spray_press", 0)
+    rest, _ = obj.label_points("button_top_surface", 0.0)
+    pressed, _ = obj.label_points("button_top_surface", obj.joint.upper)
+    torch.testing.assert_close(pressed - rest, torch.tensor([0, 0, -obj.joint.upper]).expand_as(rest))
+    cap = objects("bottle", 0)
+    centre = cap.label_point("cap_centre", torch.tensor([0.0, 2.0]))
+    torch.testing.assert_close(centre[0], centre[1])  # on the axis of rotation
+    assert abs(float(centre[0, 0])) < 1e-6 and abs(float(centre[0, 1])) < 1e-6
+
+
+@pytest.mark.parametrize("family", ["bottle", "stapler"])
+def test_sdf_agrees_with_trimesh_near_the_surface(objects, family):
+    import trimesh
+
+    obj = objects(family, 0)
+    q = obj.joint.upper * 0.5
+    R, t = obj.link_poses(q)
+    meshes = []
+    for i, link in enumerate(obj.links):
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R[0, i].double().numpy(), t[0, i].double().numpy()
+        meshes += [m.copy().apply_transform(T) for m in obj.pieces[link]]
+    pts, _ = obj.surface_points(q, 1500, seed=3)
+    probe = pts[0].double().numpy() + np.random.default_rng(0).normal(scale=0.008, size=(1500, 3))
+    inside = np.zeros(len(probe), bool)
+    for m in meshes:
+        inside |= m.contains(probe)
+    # Outside a union of convex pieces the distance is the minimum over the pieces.
+    ref = np.min([-trimesh.proximity.signed_distance(m, probe) for m in meshes], axis=0)
+    ours = obj.signed_distance(torch.tensor(probe, dtype=torch.float32)[None], q)[0].numpy()
+    near = (~inside) & (ref < 0.02)
+    assert near.sum() > 500
+    assert np.abs(ours[near] - ref[near]).max() < 1e-3
+    deep = inside & (ours < 0)
+    assert inside.sum() > 100 and deep.sum() / inside.sum() > 0.97  # inside reads negative
+
+
+def test_sdf_analytic_probes_and_gradient(objects):
+    obj = objects("bottle", 0)
+    rb = obj.parts_doc["params_mm"]["body_radius"] * 1e-3
+    squash = obj.parts_doc["params_mm"]["body_squash"]
+    zmid = obj.parts_doc["params_mm"]["body_height"] * 1e-3 * 0.3
+    # The side probe sits just above the base, where the body (which may narrow to a waist
+    # higher up) has its full radius.
+    p = torch.tensor([[[0.0, 0.0, zmid], [rb + 0.01, 0.0, 0.002], [0.0, 0.0, -0.01], [0.0, 0.0, 0.5]]],
+                     requires_grad=True)
+    d = obj.signed_distance(p)
+    waist = obj.parts_doc["params_mm"]["waist_depth"] * 1e-3
+    assert d[0, 0] < -0.9 * (rb - waist) * squash  # deep inside the body: about the short radius in
+    assert abs(float(d[0, 1]) - 0.01) < 1e-3  # 1 cm outside the side wall (x is the long axis)
+    assert abs(float(d[0, 2]) - 0.01) < 1e-3  # 1 cm below the bottom
+    assert d[0, 3] > 0.1  # far above: positive, large
+    (g,) = torch.autograd.grad(d[0, 1], p)
+    # The gradient points away from the side wall, with about unit length (trilinear near the
+    # bottom edge tilts it by a few degrees).
+    assert g[0, 1, 0] > 0.97 and 0.9 < float(g[0, 1].norm()) < 1.1
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_surface_cloud_deterministic_and_on_the_surface(objects, family):
+    obj = objects(family, 0)
+    a, na = obj.surface_points(0.0, 1024, seed=7)
+    b, _ = obj.surface_points(0.0, 1024, seed=7)
+    c, _ = obj.surface_points(0.0, 1024, seed=8)
+    assert a.shape == (1, 1024, 3)
+    torch.testing.assert_close(a, b)
+    assert not torch.equal(a, c)
+    assert obj.signed_distance(a).abs().max() < 1e-3
+    torch.testing.assert_close(na.norm(dim=-1), torch.ones(1, 1024))
+
+
+def test_partial_view_sees_the_facing_side(objects):
+    obj = objects("bottle", 2)
+    view = torch.tensor([1.0, 0.0, 0.0])
+    part = obj.partial_points(0.0, view=tuple(view.tolist()), n=512)
+    full, _ = obj.surface_points(0.0, 512)
+    assert part.shape == (1, 512, 3)
+    # A camera on +x sees the +x half: the partial cloud sits on that side, the full one does not.
+    assert (part[0, :, 0] > -2e-3).float().mean() > 0.95
+    assert (full[0, :, 0] < -5e-3).float().mean() > 0.3
+    assert obj.signed_distance(part).abs().max() < 1e-3
+
+
+def test_bad_queries_are_refused(objects):
+    obj = objects("pen", 0)
+    with pytest.raises(ValueError, match="non-finite"):
+        obj.signed_distance(torch.zeros(1, 4, 3), float("nan"))
+    with pytest.raises(ValueError, match="B,P,3"):
+        obj.signed_distance(torch.zeros(4, 3))
+    with pytest.raises(ValueError, match="positive"):
+        obj.surface_points(0.0, 0)
+    with pytest.raises(ValueError, match="non-zero"):
+        obj.partial_points(0.0, view=(0, 0, 0))
+    with pytest.raises(KeyError, match="button_top_surface"):
+        obj.label_points("lid")

@@ -1,0 +1,144 @@
+"""Objects in SAPIEN, the importer, the benchmark set and the show command."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dextog_dist.objects.export import generated_object
+from dextog_dist.objects.library import FAMILY_ORDER, benchmark_set
+from dextog_dist.objects.validate import ObjectAssetError, import_object
+from tests.objects.conftest import FAMILY_NAMES
+
+
+def _scene():
+    import sapien
+
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
+    scene.set_timestep(1 / 240)
+    scene.add_ground(0, render=False)
+    return scene
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_joint_reaches_its_limit_and_returns_in_sapien(family):
+    import sapien
+
+    folder = generated_object(family, 0)
+    scene = _scene()
+    loader = scene.create_urdf_loader()
+    loader.fix_root_link = True
+    art = loader.load(str(folder / "object_novisual.urdf"))
+    art.set_root_pose(sapien.Pose([0, 0, 0.001]))
+    (j,) = art.get_active_joints()
+    lo, hi = j.limits[0]
+    assert lo == 0 and hi > 0
+    # Stiff enough that gravity on a pump head or button (a few grams) moves it < 5 % of a stroke.
+    j.set_drive_property(stiffness=50, damping=5) if j.type == "revolute" else j.set_drive_property(3000, 50)
+    j.set_drive_target(hi)
+    for _ in range(480):
+        scene.step()
+    assert art.qpos[0] > 0.97 * hi
+    j.set_drive_target(0.0)
+    for _ in range(480):
+        scene.step()
+    assert abs(art.qpos[0]) < 0.05 * hi
+
+
+@pytest.mark.parametrize("family", FAMILY_NAMES)
+def test_free_drop_is_stable(family):
+    import sapien
+
+    folder = generated_object(family, 0)
+    scene = _scene()
+    loader = scene.create_urdf_loader()
+    loader.fix_root_link = False
+    art = loader.load(str(folder / "object_novisual.urdf"))
+    art.set_root_pose(sapien.Pose([0, 0, 0.05]))
+    for _ in range(720):  # 3 s
+        scene.step()
+    p = art.root_pose.p
+    assert np.isfinite(p).all() and np.isfinite(art.qpos).all()
+    assert -0.01 < p[2] < 0.06 and np.linalg.norm(p[:2]) < 0.1  # it landed, near where it fell
+    assert np.linalg.norm(art.root_linear_velocity) < 0.05  # and came to rest
+
+
+def test_importer_round_trips_a_generated_object(tmp_path: Path):
+    from dextog_dist.objects.model import ObjectModel
+
+    src = tmp_path / "mine"
+    shutil.copytree(generated_object("pen", 3), src)
+    (src / "object_novisual.urdf").unlink()  # external objects need not bring it
+    dest = import_object(src)
+    assert (dest / "object_novisual.urdf").is_file()
+    a, b = ObjectModel.generated("pen", 3), ObjectModel.load(dest)
+    assert a.joint == b.joint and sorted(a.labels) == sorted(b.labels)
+    np.testing.assert_allclose(a.surface_points(0.0, 256)[0].numpy(), b.surface_points(0.0, 256)[0].numpy())
+
+
+def _broken_copy(tmp_path: Path, how: str) -> Path:
+    src = tmp_path / how
+    shutil.copytree(generated_object("stapler", 0), src)
+    parts = json.loads((src / "parts.json").read_text())
+    if how == "missing_mesh":
+        (src / "meshes" / "arm_0.obj").unlink()
+    elif how == "no_joint":
+        text = (src / "object.urdf").read_text().replace('type="revolute"', 'type="fixed"')
+        (src / "object.urdf").write_text(text)
+    elif how == "bad_label":
+        parts["parts"]["top_surface"]["link"] = "lever"
+    elif how == "nan_vertex":
+        mesh = src / "meshes" / "base_0.obj"
+        lines = mesh.read_text().splitlines()
+        lines[0] = "v nan 0.0 0.0"
+        mesh.write_text("\n".join(lines) + "\n")
+    elif how == "huge":
+        for mesh in (src / "meshes").glob("*_*.obj"):
+            mesh.write_text("\n".join(
+                " ".join(["v"] + [f"{1000 * float(x):.3f}" for x in l.split()[1:]]) if l.startswith("v ") else l
+                for l in mesh.read_text().splitlines()) + "\n")
+    elif how == "tiny":
+        for mesh in (src / "meshes").glob("*_*.obj"):
+            mesh.write_text("\n".join(
+                " ".join(["v"] + [f"{0.01 * float(x):.9f}" for x in l.split()[1:]]) if l.startswith("v ") else l
+                for l in mesh.read_text().splitlines()) + "\n")
+    (src / "parts.json").write_text(json.dumps(parts))
+    return src
+
+
+@pytest.mark.parametrize("how,match", [
+    ("missing_mesh", "arm_0.obj"),
+    ("no_joint", "no movable joint"),
+    ("bad_label", "top_surface"),
+    ("nan_vertex", "non-finite"),
+    ("huge", "absurd scale"),
+    ("tiny", "absurd scale"),
+])
+def test_importer_rejects_broken_objects(tmp_path: Path, how, match):
+    with pytest.raises(ObjectAssetError, match=match) if how != "missing_mesh" else pytest.raises(Exception, match=match):
+        import_object(_broken_copy(tmp_path, how))
+
+
+def test_benchmark_set_and_split():
+    entries = benchmark_set()
+    assert len(entries) == 80 and len({e.object_id for e in entries}) == 80
+    for f in FAMILY_ORDER:
+        mine = [e for e in entries if e.family == f]
+        assert len(mine) == 16 and 1 <= sum(e.split == "unseen" for e in mine) <= 2
+    assert sum(e.split == "unseen" for e in entries) == 8
+    assert benchmark_set() == entries  # fixed
+    with pytest.raises(ValueError, match="unknown families"):
+        benchmark_set(("teapot",))
+
+
+def test_objects_show_and_build_commands(tmp_path: Path):
+    from dextog_dist.cli import main
+
+    out = tmp_path / "sheet.png"
+    assert main(["objects", "show", "spray_trigger", "2", "--out", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert main(["objects", "build", "--families", "pen", "--per-family", "2", "--no-sdf"]) == 0
