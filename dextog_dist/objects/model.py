@@ -232,13 +232,18 @@ class ObjectModel:
         if points.dim() != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")
         R, t = self.link_poses(self._q(q, points.shape[0]))
-        grids = self.sdf_grids()
-        d = None
-        for i, l in enumerate(self.links):
-            local = ((points - t[:, i, None]) @ R[:, i])  # R^T (p - t) for row vectors
-            di = grids[l](local)
-            d = di if d is None else torch.minimum(d, di)
-        return d
+        base, child = (self.sdf_grids()[l] for l in self.links)
+        d = base(points)  # the base frame is the object frame
+        # The moving link only matters where its bounding box is nearer than the base surface:
+        # a small cap or button is looked up for a small share of the points.
+        local = (points - t[:, 1, None]) @ R[:, 1]  # R^T (p - t) for row vectors
+        with torch.no_grad():
+            near = child.lower_bound(local) < d
+        idx = near.flatten().nonzero().squeeze(1)
+        if idx.numel() == 0:
+            return d
+        d_child = child(local.reshape(-1, 3)[idx])
+        return d.flatten().index_put((idx,), torch.minimum(d.flatten()[idx], d_child)).view_as(d)
 
     def label_points(self, name: str, q=0.0) -> tuple[torch.Tensor, torch.Tensor]:
         """Samples of a labelled surface at joint states q -> (B,M,3, B,M,3 normals)."""

@@ -39,6 +39,7 @@ class LinkSDF:
     grid: torch.Tensor  # 1,1,D,H,W (z, y, x) signed distance, metres
     lo: torch.Tensor  # 3: grid origin (x, y, z) in the link frame
     span: torch.Tensor  # 3: (size - 1) * voxel per axis (x, y, z)
+    margin: float  # the grid box is the link's bounding box grown by this much
 
     def __call__(self, p: torch.Tensor) -> torch.Tensor:
         """p: ...,3 in the link frame -> signed distance ...; differentiable in p."""
@@ -46,15 +47,20 @@ class LinkSDF:
         flat = p.reshape(-1, 3)
         hi = self.lo + self.span
         inside_box = torch.maximum(torch.minimum(flat, hi), self.lo)
-        coords = (inside_box - self.lo) / self.span * 2 - 1  # x, y, z order = W, H, D
+        coords = torch.addcmul(-1 - 2 * self.lo / self.span, inside_box, 2 / self.span)  # x,y,z = W,H,D
         d = F.grid_sample(self.grid, coords.view(1, 1, 1, -1, 3), mode="bilinear", padding_mode="border",
                           align_corners=True).view(-1)
         outside = (flat - inside_box).norm(dim=-1)
         return (d + outside).view(shape)
 
+    def lower_bound(self, p: torch.Tensor) -> torch.Tensor:
+        """A lower bound of the distance (the distance to the link's bounding box), ...,3 -> ..."""
+        lo, hi = self.lo + self.margin, self.lo + self.span - self.margin
+        return (p - torch.maximum(torch.minimum(p, hi), lo)).norm(dim=-1)
+
     def to(self, device=None, dtype=None) -> LinkSDF:
         return LinkSDF(self.grid.to(device=device, dtype=dtype), self.lo.to(device=device, dtype=dtype),
-                       self.span.to(device=device, dtype=dtype))
+                       self.span.to(device=device, dtype=dtype), self.margin)
 
 
 def convex_planes(mesh):
@@ -156,4 +162,4 @@ def link_sdf(pieces: list, voxel: float | None = None, margin: float = 0.025) ->
     grid = torch.from_numpy(np.load(folder / "grid.npy"))
     D, H, W = grid.shape
     span = torch.tensor([(W - 1), (H - 1), (D - 1)], dtype=torch.float32) * meta["voxel"]
-    return LinkSDF(grid[None, None], torch.tensor(meta["lo"], dtype=torch.float32), span)
+    return LinkSDF(grid[None, None], torch.tensor(meta["lo"], dtype=torch.float32), span, margin)
