@@ -59,7 +59,15 @@ def load_parts(path: Path) -> dict:
     return doc
 
 
-def _check_mesh(path: Path) -> np.ndarray:
+def _is_convex(mesh, tol: float = 1e-5) -> bool:
+    """Every vertex on the inner side of every face plane, within ``tol`` metres (files store
+    micrometres, which makes trimesh's exact test fail on many-sided cylinders)."""
+    n = np.asarray(mesh.face_normals)
+    d = np.einsum("ij,ij->i", n, np.asarray(mesh.triangles_center))
+    return bool(((np.asarray(mesh.vertices) @ n.T) - d <= tol).all())
+
+
+def _check_mesh(path: Path, convex: bool = False) -> np.ndarray:
     import trimesh
 
     try:
@@ -71,6 +79,9 @@ def _check_mesh(path: Path) -> np.ndarray:
         raise ObjectAssetError(f"mesh {path} is empty")
     if not np.isfinite(v).all():
         raise ObjectAssetError(f"mesh {path} has non-finite vertices")
+    if convex and not _is_convex(trimesh.Trimesh(v, m.faces, process=False)):
+        raise ObjectAssetError(f"collision mesh {path} is not convex: give one convex piece per file "
+                               "(decompose it first, e.g. with CoACD)")
     return v
 
 
@@ -117,7 +128,7 @@ def validate_object_folder(folder: Path) -> ObjectAsset:
             raise ObjectAssetError(f"link {g.link!r}: object collisions must be convex meshes, got <{g.kind}>")
         if not np.allclose(g.origin, np.eye(4)) or g.scale != (1.0, 1.0, 1.0):
             raise ObjectAssetError(f"link {g.link!r}: collision meshes must have an identity origin and scale")
-        verts.append(_check_mesh(g.mesh))
+        verts.append(_check_mesh(g.mesh, convex=True))
         collisions[g.link].append(g.mesh)
     for g in tree.visuals:
         if g.kind == "mesh":

@@ -96,6 +96,14 @@ def _broken_copy(tmp_path: Path, how: str) -> Path:
         lines = mesh.read_text().splitlines()
         lines[0] = "v nan 0.0 0.0"
         mesh.write_text("\n".join(lines) + "\n")
+    elif how == "concave":  # an L-shaped collision piece
+        import trimesh
+
+        from dextog_dist.objects.export import obj_text
+
+        L = trimesh.util.concatenate([trimesh.creation.box((0.1, 0.02, 0.02)),
+                                      trimesh.creation.box((0.02, 0.02, 0.08)).apply_translation((0.04, 0, 0.04))])
+        (src / "meshes" / "base_0.obj").write_text(obj_text(L.vertices, L.faces))
     elif how == "huge":
         for mesh in (src / "meshes").glob("*_*.obj"):
             mesh.write_text("\n".join(
@@ -115,6 +123,7 @@ def _broken_copy(tmp_path: Path, how: str) -> Path:
     ("no_joint", "no movable joint"),
     ("bad_label", "top_surface"),
     ("nan_vertex", "non-finite"),
+    ("concave", "not convex"),
     ("huge", "absurd scale"),
     ("tiny", "absurd scale"),
 ])
