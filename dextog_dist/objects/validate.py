@@ -59,12 +59,12 @@ def load_parts(path: Path) -> dict:
     return doc
 
 
-def _is_convex(mesh, tol: float = 1e-5) -> bool:
-    """Every vertex on the inner side of every face plane, within ``tol`` metres (files store
-    micrometres, which makes trimesh's exact test fail on many-sided cylinders)."""
-    n = np.asarray(mesh.face_normals)
-    d = np.einsum("ij,ij->i", n, np.asarray(mesh.triangles_center))
-    return bool(((np.asarray(mesh.vertices) @ n.T) - d <= tol).all())
+def _is_convex(mesh, rel: float = 1e-3) -> bool:
+    """Convex when its volume is its hull's (within ``rel``): robust to the micrometre rounding of
+    mesh files, which makes exact face-plane tests fail on sliver triangles."""
+    hull = mesh.convex_hull
+    vol = abs(float(mesh.volume))
+    return hull.volume > 0 and abs(hull.volume - vol) <= rel * hull.volume
 
 
 def _check_mesh(path: Path, convex: bool = False) -> np.ndarray:

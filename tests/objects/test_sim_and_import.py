@@ -151,3 +151,11 @@ def test_objects_show_and_build_commands(tmp_path: Path):
     assert main(["objects", "show", "spray_trigger", "2", "--out", str(out)]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG"
     assert main(["objects", "build", "--families", "pen", "--per-family", "2", "--no-sdf"]) == 0
+
+
+def test_every_benchmark_object_is_a_valid_folder():
+    from dextog_dist.objects.validate import validate_object_folder
+
+    for e in benchmark_set():
+        asset = validate_object_folder(generated_object(e.family, e.seed))
+        assert asset.parts["id"] == e.object_id and asset.urdf_novisual is not None
