@@ -94,6 +94,22 @@ def _objects_import(args) -> int:
     return 0
 
 
+def _filter(args) -> int:
+    from dextog_dist.config import load_config
+    from dextog_dist.grasp.filtering import filter_dataset
+
+    cfg = load_config(args.config, args.set)
+    out = args.out or Path(f"{args.dataset}_{args.task}")
+    rep = filter_dataset(args.dataset, args.task, out, cfg.rules, seed=cfg.seed, overwrite=args.overwrite)
+    print(f"task {rep['task']}: {rep['passed']} of {rep['candidates']} task-agnostic grasps pass "
+          f"({100 * rep['rate']:.3f} %)")
+    print(f"{'object':22s} {'split':7s} {'candidates':>10s} {'passed':>7s} {'rate %':>8s}")
+    for r in rep["objects"]:
+        print(f"{r['object']:22s} {r['split']:7s} {r['candidates']:10d} {r['passed']:7d} {100 * r['rate']:8.3f}")
+    print(f"wrote {out} (with filter_report.json)")
+    return 0
+
+
 def _config_show(args) -> int:
     from dextog_dist.config import load_config, to_dict
 
@@ -137,6 +153,17 @@ def build_parser() -> argparse.ArgumentParser:
     oi = osub.add_parser("import", help="validate an external object folder and add it to the cache")
     oi.add_argument("folder", type=Path)
     oi.set_defaults(func=_objects_import)
+
+    from dextog_dist.tasks import TASKS
+
+    flt = sub.add_parser("filter", help="rule-filter a dataset's task-agnostic grasps for a task")
+    flt.add_argument("dataset", type=Path)
+    flt.add_argument("--task", required=True, choices=[t for t in TASKS if TASKS[t].task_oriented])
+    flt.add_argument("--out", type=Path, default=None, help="output dataset (default: DATASET_TASK)")
+    flt.add_argument("--overwrite", action="store_true")
+    flt.add_argument("--config", type=Path, default=None)
+    flt.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. rules.pen_mm=3")
+    flt.set_defaults(func=_filter)
 
     config = sub.add_parser("config", help="the resolved configuration")
     csub = config.add_subparsers(dest="config_command", required=True)

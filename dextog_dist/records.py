@@ -1,9 +1,9 @@
 """The grasp record every stage passes, and its key names (defined once, here).
 
-A ``GraspRecord`` batch of N grasps carries, per grasp: the pose (in the object's base frame at
-the object's joint state), which object, task and text it belongs to, the object's normalised
-joint state, metrics, the verification result and its provenance (the stage that produced it
-and the model version). Metrics and verification are open TensorDicts: stages add the fields
+A ``GraspRecord`` batch of N grasps carries, per grasp: the pose (the hand root link in the
+object's base frame), which object, task and text it belongs to, the object's joint state
+(``object_qpos``, raw joint values: radians or metres), metrics, the verification result and
+its provenance (the stage that produced it and the model version). Metrics and verification are open TensorDicts: stages add the fields
 they measure under the names below; a value not measured yet is NaN.
 """
 
@@ -28,7 +28,7 @@ class Keys:
     OBJECT_ID = "object_id"
     TASK_ID = "task_id"
     TEXT = "text"
-    OBJECT_THETA = "object_theta"
+    OBJECT_QPOS = "object_qpos"
     SOURCE = "source"
     MODEL_VERSION = "model_version"
     METRICS = "metrics"
@@ -46,10 +46,9 @@ class Provenance:
 
     ANALYTIC = "analytic"  # task-agnostic planner
     RULE = "rule"  # passed a task's rule filter
-    AMPLIFIED = "amplified"  # bootstrapped by DexDiffu from rule-filtered grasps
-    GENERATED = "generated"  # DexDiffu sampling outside the loop
+    AMPLIFIED = "amplified"  # bootstrapped (or generated) by DexDiffu
     VERIFIED = "verified"  # succeeded under the simulation verifier
-    ALL = (ANALYTIC, RULE, AMPLIFIED, GENERATED, VERIFIED)
+    ALL = (ANALYTIC, RULE, AMPLIFIED, VERIFIED)  # the dataset format's sources
 
 
 TASK_AGNOSTIC = "lift_and_hold"
@@ -58,7 +57,7 @@ TASK_AGNOSTIC = "lift_and_hold"
 @tensorclass
 class GraspRecord:
     pose: GraspPose
-    object_theta: torch.Tensor  # N, normalised object joint state in [0, 1]
+    object_qpos: torch.Tensor  # N,K object joint values (K = 1 for every DexTOG object)
     model_version: torch.Tensor  # N int64, -1 when no model produced the grasp
     metrics: TensorDict  # N: q1, penetration_cm, ... (NaN = not measured)
     verification: TensorDict  # N: success, trials, reward terms
@@ -70,7 +69,7 @@ class GraspRecord:
 
     @classmethod
     def create(cls, pose: GraspPose, *, hand: str, object_id: str | Sequence[str], task_id: str | Sequence[str],
-               text: str | Sequence[str], source: str | Sequence[str], object_theta: float | torch.Tensor = 0.0,
+               text: str | Sequence[str], source: str | Sequence[str], object_qpos: float | torch.Tensor = 0.0,
                model_version: int | torch.Tensor = -1) -> GraspRecord:
         """Records for N poses; scalar fields are broadcast to every grasp."""
         if pose.batch_dims != 1:
@@ -90,9 +89,10 @@ class GraspRecord:
         if bad:
             raise ValueError(f"unknown provenance {bad}; known: {Provenance.ALL}")
         dev = pose.trans.device
-        theta = torch.as_tensor(object_theta, dtype=pose.trans.dtype, device=dev).expand(n).clone()
+        oq = torch.as_tensor(object_qpos, dtype=pose.trans.dtype, device=dev)
+        oq = oq.reshape(n, -1).clone() if oq.dim() and oq.shape[0] == n else oq.reshape(1, -1).expand(n, -1).clone()
         version = torch.as_tensor(model_version, dtype=torch.int64, device=dev).expand(n).clone()
-        return cls(pose=pose, object_theta=theta, model_version=version,
+        return cls(pose=pose, object_qpos=oq, model_version=version,
                    metrics=TensorDict({}, batch_size=[n], device=dev),
                    verification=TensorDict({}, batch_size=[n], device=dev),
                    hand=[hand] * n, object_id=per_grasp(object_id, "object_id"),

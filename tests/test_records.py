@@ -21,12 +21,14 @@ def _records(n=4, **kw) -> GraspRecord:
 
 
 def test_create_broadcasts_scalars():
-    r = _records(model_version=3, object_theta=0.25)
+    r = _records(model_version=3, object_qpos=0.25)
     assert r.batch_size == (4,)
     assert list(r.task_id) == ["stapler_click"] * 4
     assert list(r.object_id) == ["stapler_0", "stapler_1", "stapler_0", "stapler_1"]
     assert r.model_version.tolist() == [3] * 4
-    assert r.object_theta.tolist() == [0.25] * 4
+    assert r.object_qpos.tolist() == [[0.25]] * 4
+    per_grasp = _records(object_qpos=torch.arange(4.0))
+    assert per_grasp.object_qpos[:, 0].tolist() == [0, 1, 2, 3]
 
 
 def test_index_mask_and_cat_keep_fields_aligned():

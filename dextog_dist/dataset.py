@@ -1,0 +1,270 @@
+"""The dataset format, version 1: a self-contained folder any tool can check without this code.
+
+    manifest.json          {"format": "dextog-dataset", "version": 1,
+                            "hand": {"name", "urdf": "hand/hand.urdf", "root_link", "joints": [...]},
+                            "objects": [{"id", "family", "urdf": "objects/<id>/object.urdf",
+                                         "parts": "objects/<id>/parts.json", "split": "seen"|"unseen"}],
+                            "tasks": [...]}
+    hand/                  hand.urdf, hand_novisual.urdf, meshes/ (paths relative to the URDF)
+    objects/<id>/          the object folder (URDF, meshes, parts.json)
+    grasps/<id>.npz        N rows: trans [N,3] m and rot [N,3,3], the hand root link pose in the
+                           object base frame; qpos [N,J] rad (manifest joint order); object_qpos
+                           [N,K]; task, text, kind ("task_agnostic" | "task_oriented"), source
+                           ("analytic" | "rule" | "amplified" | "verified"); q1, pen_cm (NaN:
+                           not measured); success (-1 unknown, 0, 1)
+
+Every file is written atomically and the manifest last; a dataset folder is published by a
+rename, so readers never see half a dataset. ``read_dataset`` validates names, shapes, values and
+the version, and names the file and field of any problem.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dextog_dist import __version__
+from dextog_dist.errors import AssetError
+from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d
+from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text
+from dextog_dist.records import TASK_AGNOSTIC, GraspRecord, Provenance
+
+FORMAT = "dextog-dataset"
+VERSION = 1
+KINDS = ("task_agnostic", "task_oriented")
+SOURCES = (Provenance.ANALYTIC, Provenance.RULE, Provenance.AMPLIFIED, Provenance.VERIFIED)
+SPLITS = ("seen", "unseen")
+FLOAT_KEYS = {"trans": 2, "rot": 3, "qpos": 2, "object_qpos": 2, "q1": 1, "pen_cm": 1}
+STR_KEYS = ("task", "text", "kind", "source")
+ALL_KEYS = (*FLOAT_KEYS, *STR_KEYS, "success")
+
+
+class DatasetError(AssetError):
+    """A dataset folder or file is missing, truncated, mislabelled or of an unknown version."""
+
+
+# ---------------------------------------------------------------------------------- conversion
+def records_to_arrays(rec: GraspRecord) -> dict[str, np.ndarray]:
+    """A GraspRecord batch (one object) -> the npz columns."""
+    n = rec.batch_size[0]
+    nan = np.full(n, np.nan, dtype=np.float32)
+
+    def metric(name):
+        return rec.metrics[name].detach().cpu().numpy().astype(np.float32) if name in rec.metrics.keys() else nan
+
+    if "success" in rec.verification.keys():
+        success = (rec.verification["success"].detach().cpu().numpy() >= 0.5).astype(np.int8)
+    else:
+        success = np.full(n, -1, dtype=np.int8)
+    tasks = list(rec.task_id)
+    return {
+        "trans": rec.pose.trans.detach().cpu().numpy().astype(np.float32),
+        "rot": rec.pose.rotation().detach().cpu().numpy().astype(np.float32),
+        "qpos": rec.pose.qpos.detach().cpu().numpy().astype(np.float32),
+        "object_qpos": rec.object_qpos.detach().cpu().numpy().astype(np.float32).reshape(n, -1),
+        "task": np.array(tasks, dtype=str), "text": np.array(list(rec.text), dtype=str),
+        "kind": np.array(["task_agnostic" if t == TASK_AGNOSTIC else "task_oriented" for t in tasks], dtype=str),
+        "source": np.array(list(rec.source), dtype=str),
+        "q1": metric("q1"), "pen_cm": metric("penetration_cm"), "success": success,
+    }
+
+
+def arrays_to_records(cols: dict[str, np.ndarray], hand: str, object_id: str) -> GraspRecord:
+    rot = torch.from_numpy(cols["rot"].astype(np.float32))
+    pose = GraspPose(trans=torch.from_numpy(cols["trans"].astype(np.float32)), rot6d=matrix_to_rot6d(rot),
+                     qpos=torch.from_numpy(cols["qpos"].astype(np.float32)), batch_size=[len(rot)])
+    rec = GraspRecord.create(pose, hand=hand, object_id=object_id, task_id=list(cols["task"]),
+                             text=list(cols["text"]), source=list(cols["source"]),
+                             object_qpos=torch.from_numpy(cols["object_qpos"].astype(np.float32)))
+    for key, name in (("q1", "q1"), ("pen_cm", "penetration_cm")):
+        if not np.isnan(cols[key]).all():
+            rec = rec.with_metric(name, torch.from_numpy(cols[key].astype(np.float32)))
+    if (cols["success"] >= 0).any():
+        rec.verification.set("success", torch.from_numpy(np.where(cols["success"] >= 0, cols["success"], np.nan)
+                                                         .astype(np.float32)))
+    return rec
+
+
+# ---------------------------------------------------------------------------------- writing
+def _copy_urdf_with_meshes(src: Path, dst_dir: Path, name: str) -> None:
+    """Copy a URDF and every mesh it names into dst_dir, with relative paths."""
+    root = ET.parse(src).getroot()
+    (dst_dir / "meshes").mkdir(parents=True, exist_ok=True)
+    seen: dict[Path, str] = {}
+    for m in root.iter("mesh"):
+        fn = Path(m.get("filename").removeprefix("file://"))
+        p = (fn if fn.is_absolute() else src.parent / fn).resolve()
+        if p not in seen:
+            stem = f"{len(seen):03d}_{p.name}"
+            shutil.copyfile(p, dst_dir / "meshes" / stem)
+            seen[p] = stem
+        m.set("filename", f"meshes/{seen[p]}")
+    atomic_write_text(dst_dir / name, '<?xml version="1.0"?>\n' + ET.tostring(root, encoding="unicode") + "\n")
+
+
+def _npz_bytes(cols: dict[str, np.ndarray]) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **cols)
+    return buf.getvalue()
+
+
+def write_dataset(root: str | Path, hand, objects: list[tuple[object, str]], grasps: dict[str, dict[str, np.ndarray]],
+                  tasks: list[str], overwrite: bool = False) -> Path:
+    """Write a complete dataset folder. ``objects``: (ObjectModel, split); ``grasps``: id -> columns.
+
+    The folder is assembled beside ``root`` and renamed into place, so a crash leaves either the
+    previous dataset or the new one, never a mixture.
+    """
+    root = Path(root)
+    if root.exists() and not overwrite:
+        raise DatasetError(f"{root} exists; pass overwrite=True to replace it")
+    ids = [o.id for o, _ in objects]
+    if len(set(ids)) != len(ids):
+        raise DatasetError("duplicate object ids in a dataset")
+    unknown = sorted(set(grasps) - set(ids))
+    if unknown:
+        raise DatasetError(f"grasps for objects not in the dataset: {unknown}")
+    staging = root.with_name(root.name + ".new")
+    if staging.exists():
+        shutil.rmtree(staging)
+    with atomic_directory(staging) as tmp:
+        _copy_urdf_with_meshes(hand.asset.urdf, tmp / "hand", "hand.urdf")
+        _copy_urdf_with_meshes(hand.asset.urdf_novisual, tmp / "hand", "hand_novisual.urdf")
+        entries = []
+        for obj, split in objects:
+            if split not in SPLITS:
+                raise DatasetError(f"object {obj.id}: split must be one of {SPLITS}, got {split!r}")
+            shutil.copytree(obj.folder, tmp / "objects" / obj.id)
+            entries.append({"id": obj.id, "family": obj.family, "urdf": f"objects/{obj.id}/object.urdf",
+                            "parts": f"objects/{obj.id}/parts.json", "split": split})
+        (tmp / "grasps").mkdir()
+        manifest = {"format": FORMAT, "version": VERSION, "created_by": f"dextog_dist {__version__}",
+                    "hand": {"name": hand.spec.name, "urdf": "hand/hand.urdf", "root_link": hand.spec.root_link,
+                             "joints": list(hand.joint_names)},
+                    "objects": entries, "tasks": list(tasks)}
+        for oid, cols in grasps.items():
+            _validate_columns(cols, manifest, f"grasps for {oid}")
+            atomic_write_bytes(tmp / "grasps" / f"{oid}.npz", _npz_bytes(cols))
+        atomic_write_text(tmp / "manifest.json", json.dumps(manifest, indent=1) + "\n")  # last
+    if root.exists():
+        old = root.with_name(root.name + ".old")
+        root.rename(old)
+        staging.rename(root)
+        shutil.rmtree(old)
+    else:
+        staging.rename(root)
+    return root
+
+
+# ---------------------------------------------------------------------------------- reading
+def _validate_columns(cols: dict, manifest: dict, where: str) -> int:
+    missing = [k for k in ALL_KEYS if k not in cols]
+    if missing:
+        raise DatasetError(f"{where}: missing fields {missing}")
+    n = len(cols["trans"])
+    J = len(manifest["hand"]["joints"])
+    want = {"trans": (n, 3), "rot": (n, 3, 3), "qpos": (n, J)}
+    for k, ndim in FLOAT_KEYS.items():
+        a = np.asarray(cols[k])
+        if a.ndim != ndim or len(a) != n or not np.issubdtype(a.dtype, np.floating):
+            raise DatasetError(f"{where}: {k} must be a float array of {ndim} dims and {n} rows, "
+                               f"got {a.dtype} {a.shape}")
+        if k in want and a.shape != want[k]:
+            raise DatasetError(f"{where}: {k} has shape {a.shape}, expected {want[k]}")
+        if k in ("trans", "rot", "qpos", "object_qpos") and not np.isfinite(a).all():
+            raise DatasetError(f"{where}: {k} has non-finite values")
+    rot = np.asarray(cols["rot"], dtype=np.float64)
+    if n and np.abs(rot @ rot.transpose(0, 2, 1) - np.eye(3)).max() > 1e-4:
+        raise DatasetError(f"{where}: rot is not a rotation matrix in every row")
+    for k in STR_KEYS:
+        a = np.asarray(cols[k])
+        if a.shape != (n,) or a.dtype.kind != "U":
+            raise DatasetError(f"{where}: {k} must be {n} strings, got {a.dtype} {a.shape}")
+    for k, allowed in (("kind", KINDS), ("source", SOURCES), ("task", tuple(manifest["tasks"]))):
+        bad = sorted(set(np.asarray(cols[k]).tolist()) - set(allowed))
+        if bad:
+            raise DatasetError(f"{where}: {k} has values {bad} outside {list(allowed)}")
+    s = np.asarray(cols["success"])
+    if s.shape != (n,) or not np.issubdtype(s.dtype, np.integer) or not np.isin(s, (-1, 0, 1)).all():
+        raise DatasetError(f"{where}: success must be {n} integers in -1, 0, 1")
+    return n
+
+
+@dataclass
+class Dataset:
+    root: Path
+    manifest: dict
+
+    @property
+    def hand(self) -> dict:
+        return self.manifest["hand"]
+
+    @property
+    def objects(self) -> list[dict]:
+        return self.manifest["objects"]
+
+    def object_folder(self, object_id: str) -> Path:
+        return self.root / "objects" / object_id
+
+    def grasps(self, object_id: str) -> dict[str, np.ndarray]:
+        if object_id not in {o["id"] for o in self.objects}:
+            raise DatasetError(f"{self.root}: no object {object_id!r} in the manifest")
+        path = self.root / "grasps" / f"{object_id}.npz"
+        if not path.is_file():
+            return {}
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                cols = {k: z[k] for k in z.files}
+        except Exception as e:  # zipfile / format errors of a truncated file
+            raise DatasetError(f"{path}: unreadable ({type(e).__name__}: {e})") from e
+        _validate_columns(cols, self.manifest, str(path))
+        return cols
+
+    def records(self, object_id: str) -> GraspRecord | None:
+        cols = self.grasps(object_id)
+        return arrays_to_records(cols, self.hand["name"], object_id) if cols and len(cols["trans"]) else None
+
+
+def read_dataset(root: str | Path, check_grasps: bool = True) -> Dataset:
+    root = Path(root)
+    path = root / "manifest.json"
+    if not path.is_file():
+        raise DatasetError(f"{root}: no manifest.json (not a dataset folder)")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as e:
+        raise DatasetError(f"{path}: not valid JSON: {e}") from e
+    if manifest.get("format") != FORMAT:
+        raise DatasetError(f"{path}: format {manifest.get('format')!r}, expected {FORMAT!r}")
+    if manifest.get("version") != VERSION:
+        raise DatasetError(f"{path}: version {manifest.get('version')!r}; this reader reads version {VERSION}")
+    for key in ("hand", "objects", "tasks"):
+        if key not in manifest:
+            raise DatasetError(f"{path}: missing {key!r}")
+    hand = manifest["hand"]
+    if not isinstance(hand.get("joints"), list) or not all(isinstance(j, str) for j in hand["joints"]):
+        raise DatasetError(f"{path}: hand.joints must be a list of joint names")
+    if not (root / hand.get("urdf", "")).is_file():
+        raise DatasetError(f"{path}: hand URDF {hand.get('urdf')!r} is missing")
+    for o in manifest["objects"]:
+        for key in ("id", "family", "urdf", "parts", "split"):
+            if key not in o:
+                raise DatasetError(f"{path}: an object entry lacks {key!r}: {o}")
+        if o["split"] not in SPLITS:
+            raise DatasetError(f"{path}: object {o['id']}: split {o['split']!r} not in {SPLITS}")
+        for key in ("urdf", "parts"):
+            if not (root / o[key]).is_file():
+                raise DatasetError(f"{path}: object {o['id']}: {o[key]} is missing")
+    ds = Dataset(root, manifest)
+    if check_grasps:
+        for o in manifest["objects"]:
+            ds.grasps(o["id"])
+    return ds

@@ -1,0 +1,108 @@
+"""The paper's rule-based task filters, as batched torch functions.
+
+Distances are fingertip-point to labelled-surface distances. A labelled surface is a set of
+samples with normals; it is read as overlapping discs (surfels) of a radius equal to the
+samples' typical spacing, so the distance from a point hovering above a flat label is its true
+height, not the distance to the nearest sample (which would add up to half a spacing).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from dextog_dist.config import RuleConfig
+from dextog_dist.tasks import get_task
+
+
+@dataclass
+class Surface:
+    """A labelled surface at the grasps' object states: samples B,M,3, normals B,M,3."""
+
+    points: torch.Tensor
+    normals: torch.Tensor
+    radius: float  # surfel radius (m)
+
+    @property
+    def mean_normal(self) -> torch.Tensor:
+        return torch.nn.functional.normalize(self.normals.mean(1), dim=-1)
+
+
+def surfel_radius(points: torch.Tensor) -> float:
+    """Median nearest-neighbour spacing of one sample set (M,3)."""
+    d = torch.cdist(points, points)
+    d.fill_diagonal_(float("inf"))
+    return float(d.min(1).values.median())
+
+
+def surface_distance(p: torch.Tensor, surf: Surface) -> torch.Tensor:
+    """p: B,F,3 -> B,F distance to the union of the surface's discs."""
+    v = p[:, :, None] - surf.points[:, None]  # B,F,M,3
+    h = (v * surf.normals[:, None]).sum(-1)
+    lateral = (v - h[..., None] * surf.normals[:, None]).norm(dim=-1)
+    return torch.sqrt(h ** 2 + torch.relu(lateral - surf.radius) ** 2).min(-1).values
+
+
+def _on(tip, pad, surf: Surface, thr: float) -> torch.Tensor:
+    """tip, pad: B,3 -> B: within thr of the surface with the pad facing it (normals opposed)."""
+    return (surface_distance(tip[:, None], surf)[:, 0] <= thr) & ((pad * surf.mean_normal).sum(-1) < 0)
+
+
+def stapler_rule(tips, pads, roles, top: Surface, bottom: Surface, thr: float) -> torch.Tensor:
+    """Thumb on the top and index or middle on the bottom, pads opposing; or reversed."""
+    th = roles.index("thumb")
+    others = [roles.index(r) for r in ("index", "middle") if r in roles]
+    forward = _on(tips[:, th], pads[:, th], top, thr) & torch.stack(
+        [_on(tips[:, i], pads[:, i], bottom, thr) for i in others]).any(0)
+    reverse = _on(tips[:, th], pads[:, th], bottom, thr) & torch.stack(
+        [_on(tips[:, i], pads[:, i], top, thr) for i in others]).any(0)
+    return forward | reverse
+
+
+def press_rule(tips, roles, button: Surface, thr: float) -> torch.Tensor:
+    """Thumb or index within thr of the button's top surface (spray pressing, pen pressing)."""
+    idx = [roles.index(r) for r in ("thumb", "index")]
+    return surface_distance(tips[:, idx], button).min(-1).values <= thr
+
+
+def trigger_rule(tips, pads, roles, trigger: Surface, thr: float) -> torch.Tensor:
+    """Index tip within thr of the trigger's outer surface, its pad facing the trigger."""
+    i = roles.index("index")
+    return _on(tips[:, i], pads[:, i], trigger, thr)
+
+
+def cap_rule(tips, centre: torch.Tensor, thr: float) -> torch.Tensor:
+    """Every fingertip within thr of the cap centre. centre: B,3."""
+    return ((tips - centre[:, None]).norm(dim=-1) <= thr).all(-1)
+
+
+def rule_pass(task_id: str, hand, obj, pose, object_q=0.0, cfg: RuleConfig | None = None) -> torch.Tensor:
+    """B bool: which grasps (poses in the object base frame, object at joint state q) pass."""
+    cfg = cfg or RuleConfig()
+    task = get_task(task_id)
+    if not task.task_oriented:
+        raise ValueError(f"task {task_id!r} has no rule filter (it is task-agnostic)")
+    if obj.family != task.family:
+        raise ValueError(f"task {task_id!r} applies to {task.family} objects, not {obj.family} ({obj.id})")
+    B = pose.batch_size[0]
+    q = obj._q(object_q, B)
+    tips, pads = hand.fingertips(hand.link_poses(pose))
+    roles = hand.finger_roles
+
+    def surface(name: str) -> Surface:
+        pts, nrm = obj.label_points(name, q)
+        return Surface(pts, nrm, surfel_radius(obj.labels[name][1]))
+
+    mm = 1e-3
+    if task_id == "stapler_click":
+        return stapler_rule(tips, pads, roles, surface("top_surface"), surface("bottom_surface"), cfg.stapler_mm * mm)
+    if task_id == "spray_press":
+        return press_rule(tips, roles, surface("button_top_surface"), cfg.spray_press_mm * mm)
+    if task_id == "spray_trigger":
+        return trigger_rule(tips, pads, roles, surface("trigger_outer_surface"), cfg.trigger_mm * mm)
+    if task_id == "cap_twist":
+        return cap_rule(tips, obj.label_point("cap_centre", q), cfg.cap_cm * 1e-2)
+    if task_id == "pen_press":
+        return press_rule(tips, roles, surface("button_top_surface"), cfg.pen_mm * mm)
+    raise ValueError(f"no rule written for task {task_id!r}")

@@ -1,0 +1,1 @@
+"""Task descriptions (templates over action/part/affordance) and the frozen text encoder."""
