@@ -51,3 +51,18 @@ def random_pose(hand, n: int, seed: int = 0, wrist: bool = True):
         pose.rot6d = torch.randn(n, 6, generator=g, dtype=lo.dtype).to(hand.device)
         pose.trans = (0.1 * torch.randn(n, 3, generator=g, dtype=lo.dtype)).to(hand.device)
     return pose
+
+
+@pytest.fixture(scope="session")
+def objects():
+    """ObjectModel per (family, seed), built once per session (SDF grids on first query)."""
+    from dextog_dist.objects.model import ObjectModel
+
+    cache = {}
+
+    def get(family: str, seed: int = 0):
+        if (family, seed) not in cache:
+            cache[family, seed] = ObjectModel.generated(family, seed)
+        return cache[family, seed]
+
+    return get

@@ -1,0 +1,121 @@
+"""The paper's rule filters on constructed hand poses and fingertip configurations."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dextog_dist.config import RuleConfig
+from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.grasp.rules import Surface, cap_rule, rule_pass, stapler_rule, surface_distance, surfel_radius, trigger_rule
+
+
+def _surface(obj, name, q=0.0) -> Surface:
+    pts, nrm = obj.label_points(name, q)
+    return Surface(pts, nrm, surfel_radius(obj.labels[name][1]))
+
+
+def _thumb_at(hand, target: torch.Tensor) -> GraspPose:
+    """The open hand translated so that its thumb tip sits exactly at target (B,3)."""
+    B = target.shape[0]
+    pose = hand.named_pose("open", B)
+    tips, _ = hand.fingertips(hand.link_poses(pose))
+    pose.trans = target - tips[:, hand.finger_roles.index("thumb")]
+    return pose
+
+
+def test_pen_rule_thumb_on_the_button_passes_3mm_away_fails(shadow):
+    from dextog_dist.objects.model import ObjectModel
+
+    pen = ObjectModel.generated("pen", 0)
+    button, normal = pen.label_points("button_top_surface")
+    centre = button[0].mean(0)
+    targets = torch.stack([centre, centre + 0.003 * pen.labels["button_top_surface"][3], centre + torch.tensor([0.002, 0, 0])])
+    ok = rule_pass("pen_press", shadow, pen, _thumb_at(shadow, targets))
+    assert ok.tolist() == [True, False, True]  # on it; 3 mm off (> 2.5 mm); 2 mm off (within)
+    # Thresholds come from config.
+    assert rule_pass("pen_press", shadow, pen, _thumb_at(shadow, targets[1:2]), cfg=RuleConfig(pen_mm=3.5)).item()
+
+
+def test_spray_press_rule_follows_the_pressed_button(shadow):
+    from dextog_dist.objects.model import ObjectModel
+
+    spray = ObjectModel.generated("spray_press", 0)
+    top, _ = spray.label_points("button_top_surface", spray.joint.upper)
+    pose = _thumb_at(shadow, top[0].mean(0)[None])
+    assert rule_pass("spray_press", shadow, spray, pose, object_q=spray.joint.upper).item()
+    assert not rule_pass("spray_press", shadow, spray, pose, object_q=0.0).item()  # the button came back up
+
+
+def test_surface_distance_is_the_height_over_a_flat_label():
+    xs = torch.linspace(-0.02, 0.02, 9)
+    grid = torch.stack(torch.meshgrid(xs, xs, indexing="ij"), -1).reshape(-1, 2)
+    pts = torch.cat((grid, torch.zeros(len(grid), 1)), -1)
+    surf = Surface(pts[None], torch.tensor([0.0, 0, 1]).expand(1, len(pts), 3), surfel_radius(pts))
+    probe = torch.tensor([[[0.0025, 0.0025, 0.004], [0.0, 0.0, -0.001], [0.05, 0.0, 0.0]]])
+    d = surface_distance(probe, surf)[0]
+    torch.testing.assert_close(d[:2], torch.tensor([0.004, 0.001]), atol=1e-6, rtol=0)  # not 4.3 / 3.7 mm
+    assert abs(float(d[2]) - (0.05 - 0.02 - surf.radius)) < 1e-6
+
+
+def _stapler_tips(top: Surface, bottom: Surface, thumb_on: str, finger: str = "index", facing: bool = True):
+    """Fingertips (thumb, index, middle, ring, little) on the given surfaces, pads facing them."""
+    on = {"top": top, "bottom": bottom}
+    a, b = on[thumb_on], on["bottom" if thumb_on == "top" else "top"]
+    sign = -1.0 if facing else 1.0
+    tips = torch.full((1, 5, 3), 1.0)  # the rest far away
+    pads = torch.tensor([0.0, 0, 1]).expand(1, 5, 3).clone()
+    tips[0, 0], pads[0, 0] = a.points[0, 0] + 0.002 * a.normals[0, 0], sign * a.mean_normal[0]
+    k = {"index": 1, "middle": 2}[finger]
+    tips[0, k], pads[0, k] = b.points[0, 5] + 0.002 * b.normals[0, 5], sign * b.mean_normal[0]
+    return tips, pads
+
+
+def test_stapler_rule_forward_reversed_and_wrong_way(objects):
+    st = objects("stapler", 2)
+    top, bottom = _surface(st, "top_surface"), _surface(st, "bottom_surface")
+    roles = ("thumb", "index", "middle", "ring", "little")
+    for thumb_on in ("top", "bottom"):  # the reversed case passes too
+        for finger in ("index", "middle"):
+            tips, pads = _stapler_tips(top, bottom, thumb_on, finger)
+            assert stapler_rule(tips, pads, roles, top, bottom, 0.005).item(), (thumb_on, finger)
+    tips, pads = _stapler_tips(top, bottom, "top", facing=False)
+    assert not stapler_rule(tips, pads, roles, top, bottom, 0.005).item()
+    tips, pads = _stapler_tips(top, bottom, "top")
+    tips[0, 1] += 0.01 * bottom.normals[0, 5]  # index 12 mm below the base
+    assert not stapler_rule(tips, pads, roles, top, bottom, 0.005).item()
+
+
+def test_trigger_rule_needs_the_pad_to_face_the_trigger(objects):
+    sp = objects("spray_trigger", 0)
+    trig = _surface(sp, "trigger_outer_surface")
+    roles = ("thumb", "index", "middle", "ring", "little")
+    tips = torch.full((2, 5, 3), 1.0)
+    tips[:, 1] = trig.points[0, 3] + 0.003 * trig.normals[0, 3]
+    pads = torch.zeros(2, 5, 3)
+    pads[0, 1], pads[1, 1] = -trig.mean_normal[0], trig.mean_normal[0]  # facing it / facing away
+    both = Surface(trig.points.expand(2, -1, -1), trig.normals.expand(2, -1, -1), trig.radius)
+    assert trigger_rule(tips, pads, roles, both, 0.005).tolist() == [True, False]
+
+
+def test_cap_rule_every_fingertip_near_the_centre():
+    centre = torch.tensor([[0.0, 0.0, 0.2]])
+    ring = torch.tensor([[0.02 * torch.cos(torch.tensor(a)), 0.02 * torch.sin(torch.tensor(a)), 0.2] for a in
+                         (0.0, 1.2, 2.4, 3.6, 4.8)])[None]
+    assert cap_rule(ring, centre, 0.025).item()
+    far = ring.clone()
+    far[0, 4, 2] += 0.02  # the little finger 2.8 cm away
+    assert not cap_rule(far, centre, 0.025).item()
+
+
+def test_rule_refuses_the_wrong_family_and_agnostic_task(shadow):
+    from dextog_dist.objects.model import ObjectModel
+
+    pen = ObjectModel.generated("pen", 0)
+    pose = shadow.named_pose("open")
+    with pytest.raises(ValueError, match="stapler objects"):
+        rule_pass("stapler_click", shadow, pen, pose)
+    with pytest.raises(ValueError, match="task-agnostic"):
+        rule_pass("lift_and_hold", shadow, pen, pose)
+    with pytest.raises(KeyError, match="unknown task"):
+        rule_pass("juggle", shadow, pen, pose)
