@@ -11,21 +11,13 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import statistics
 import tempfile
 import time
 
 import torch
+from _timing import timed
 
 
-def timed(fn, repeats: int) -> float:
-    fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return 1e3 * statistics.median(ts)
 
 
 def main() -> None:
@@ -38,7 +30,7 @@ def main() -> None:
     from dextog_dist.objects.model import ObjectModel
 
     print(f"machine: {platform.machine()}, torch {torch.__version__}, threads {torch.get_num_threads()}, fp32")
-    print(f"{'family':14s} {'build s':>8s} {'cells':>9s} {'sdf 1M ms':>10s} {'fwd+bwd ms':>11s} {'cloud ms':>9s} {'partial ms':>10s}")
+    print(f"{'family':14s} {'build s':>8s} {'cells':>9s} {'sdf ms':>10s} {'fwd+bwd ms':>11s} {'cloud ms':>9s} {'partial ms':>10s}")
     g = torch.Generator().manual_seed(0)
     for fam in args.families:
         t = time.perf_counter()

@@ -18,6 +18,8 @@ from typing import Any
 
 import yaml
 
+from dextog_dist.io import read_document
+
 
 class ConfigError(ValueError):
     """A configuration file or override is malformed or names an unknown field."""
@@ -156,16 +158,7 @@ def load_config(path: str | Path | None = None, overrides: list[str] | None = No
     """Defaults, then the YAML file, then ``a.b=value`` overrides (values parsed as YAML)."""
     data: dict = {}
     if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"config file not found: {p}")
-        try:
-            loaded = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{p}: not valid YAML: {e}") from e
-        if not isinstance(loaded, dict):
-            raise ConfigError(f"{p}: the top level must be a mapping")
-        data = loaded
+        data = read_document(Path(path), ConfigError)
     for item in overrides or []:
         data = _merge(data, _override_dict(item))
     return _build(cls, data)

@@ -32,7 +32,7 @@ import torch
 from dextog_dist import __version__
 from dextog_dist.errors import AssetError
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d
-from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text
+from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text, read_document
 from dextog_dist.records import TASK_AGNOSTIC, GraspRecord, Provenance
 
 FORMAT = "dextog-dataset"
@@ -238,17 +238,7 @@ def read_dataset(root: str | Path, check_grasps: bool = True) -> Dataset:
     path = root / "manifest.json"
     if not path.is_file():
         raise DatasetError(f"{root}: no manifest.json (not a dataset folder)")
-    try:
-        manifest = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise DatasetError(f"{path}: not valid JSON: {e}") from e
-    if manifest.get("format") != FORMAT:
-        raise DatasetError(f"{path}: format {manifest.get('format')!r}, expected {FORMAT!r}")
-    if manifest.get("version") != VERSION:
-        raise DatasetError(f"{path}: version {manifest.get('version')!r}; this reader reads version {VERSION}")
-    for key in ("hand", "objects", "tasks"):
-        if key not in manifest:
-            raise DatasetError(f"{path}: missing {key!r}")
+    manifest = read_document(path, DatasetError, FORMAT, VERSION, ("hand", "objects", "tasks"))
     hand = manifest["hand"]
     if not isinstance(hand.get("joints"), list) or not all(isinstance(j, str) for j in hand["joints"]):
         raise DatasetError(f"{path}: hand.joints must be a list of joint names")

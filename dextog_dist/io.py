@@ -72,3 +72,31 @@ def cache_root() -> Path:
     root = Path(env) if env else Path.home() / ".cache" / "dextog_dist"
     root.mkdir(parents=True, exist_ok=True)
     return root
+
+
+def read_document(path: str | os.PathLike, error: type[Exception], fmt: str | None = None,
+                  version: int | None = None, required: tuple[str, ...] = ()) -> dict:
+    """Read a JSON (``.json``) or YAML file that must be a mapping; optionally check its
+    ``format`` and ``version`` fields and required keys. Every problem raises ``error`` with the
+    path in the message."""
+    import json
+
+    import yaml
+
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"file not found: {path}")
+    try:
+        doc = json.loads(path.read_text()) if path.suffix == ".json" else yaml.safe_load(path.read_text())
+    except (json.JSONDecodeError, yaml.YAMLError) as e:
+        raise error(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {e}") from e
+    if not isinstance(doc, dict):
+        raise error(f"{path}: the top level must be a mapping")
+    if fmt is not None and doc.get("format") != fmt:
+        raise error(f"{path}: format {doc.get('format')!r}, expected {fmt!r}")
+    if version is not None and doc.get("version") != version:
+        raise error(f"{path}: version {doc.get('version')!r}; this reader reads version {version}")
+    missing = [k for k in required if k not in doc]
+    if missing:
+        raise error(f"{path}: missing keys {missing}")
+    return doc

@@ -13,9 +13,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from dextog_dist.hand.mjcf_to_urdf import HandAssetError
+from dextog_dist.io import read_document
 
 SPEC_DIR = Path(__file__).parent / "specs"
 # Finger roles used by the task rules; a hand may lack some (Allegro has no little finger).
@@ -196,10 +195,4 @@ def load_spec(name_or_path: str | Path) -> HandSpec:
         if not p.is_file():
             shipped = sorted(q.stem for q in SPEC_DIR.glob("*.yaml"))
             raise HandSpecError(f"unknown hand {name_or_path!r}; shipped hands: {shipped}")
-    if not p.is_file():
-        raise HandSpecError(f"hand spec file not found: {p}")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as e:
-        raise HandSpecError(f"{p}: not valid YAML: {e}") from e
-    return spec_from_dict(data)
+    return spec_from_dict(read_document(p, HandSpecError))

@@ -10,7 +10,6 @@ hash and adds the visual-free URDF when it is missing.
 from __future__ import annotations
 
 import hashlib
-import json
 import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -19,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from dextog_dist.errors import AssetError
-from dextog_dist.io import atomic_directory, atomic_write_text, cache_root
+from dextog_dist.io import atomic_directory, atomic_write_text, cache_root, read_document
 from dextog_dist.urdf import read_urdf
 
 PARTS_FORMAT = "dextog-object-parts"
@@ -43,20 +42,7 @@ class ObjectAsset:
 
 
 def load_parts(path: Path) -> dict:
-    if not path.is_file():
-        raise ObjectAssetError(f"missing parts.json: {path}")
-    try:
-        doc = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise ObjectAssetError(f"{path}: not valid JSON: {e}") from e
-    if doc.get("format") != PARTS_FORMAT:
-        raise ObjectAssetError(f"{path}: format is {doc.get('format')!r}, expected {PARTS_FORMAT!r}")
-    if doc.get("version") != PARTS_VERSION:
-        raise ObjectAssetError(f"{path}: version {doc.get('version')!r} is not supported (this reader: {PARTS_VERSION})")
-    for key in ("id", "mass_kg", "joint", "parts"):
-        if key not in doc:
-            raise ObjectAssetError(f"{path}: missing key {key!r}")
-    return doc
+    return read_document(path, ObjectAssetError, PARTS_FORMAT, PARTS_VERSION, ("id", "mass_kg", "joint", "parts"))
 
 
 def _is_convex(mesh, rel: float = 1e-3) -> bool:

@@ -15,25 +15,23 @@ from dextog_dist.objects.validate import ObjectAssetError, import_object
 from tests.objects.conftest import FAMILY_NAMES
 
 
-def _scene():
+def _load(family: str, fix_root: bool, z: float):
+    """A SAPIEN CPU scene with a ground plane and the family's object (visual-free URDF)."""
     import sapien
 
     scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
     scene.set_timestep(1 / 240)
     scene.add_ground(0, render=False)
-    return scene
+    loader = scene.create_urdf_loader()
+    loader.fix_root_link = fix_root
+    art = loader.load(str(generated_object(family, 0) / "object_novisual.urdf"))
+    art.set_root_pose(sapien.Pose([0, 0, z]))
+    return scene, art
 
 
 @pytest.mark.parametrize("family", FAMILY_NAMES)
 def test_joint_reaches_its_limit_and_returns_in_sapien(family):
-    import sapien
-
-    folder = generated_object(family, 0)
-    scene = _scene()
-    loader = scene.create_urdf_loader()
-    loader.fix_root_link = True
-    art = loader.load(str(folder / "object_novisual.urdf"))
-    art.set_root_pose(sapien.Pose([0, 0, 0.001]))
+    scene, art = _load(family, fix_root=True, z=0.001)
     (j,) = art.get_active_joints()
     lo, hi = j.limits[0]
     assert lo == 0 and hi > 0
@@ -51,14 +49,7 @@ def test_joint_reaches_its_limit_and_returns_in_sapien(family):
 
 @pytest.mark.parametrize("family", FAMILY_NAMES)
 def test_free_drop_is_stable(family):
-    import sapien
-
-    folder = generated_object(family, 0)
-    scene = _scene()
-    loader = scene.create_urdf_loader()
-    loader.fix_root_link = False
-    art = loader.load(str(folder / "object_novisual.urdf"))
-    art.set_root_pose(sapien.Pose([0, 0, 0.05]))
+    scene, art = _load(family, fix_root=False, z=0.05)
     for _ in range(720):  # 3 s
         scene.step()
     p = art.root_pose.p
