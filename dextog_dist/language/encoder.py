@@ -87,6 +87,11 @@ class TextEncoder:
         self._shards: dict[str, dict[str, np.ndarray]] = {}
         self._model = None
 
+    @classmethod
+    def from_config(cls, cfg) -> TextEncoder:
+        """From a ``config.TextConfig`` section."""
+        return cls(cfg.encoder, use_cache=cfg.cache)
+
     @property
     def model(self):
         if self._model is None:

@@ -60,7 +60,10 @@ def test_missing_encoders_name_what_to_install(monkeypatch):
         TextEncoder(use_cache=False).encode(["x"])
 
 
-def test_a_plugged_in_encoder(tmp_path):
-    enc = TextEncoder("tests.language.fake_encoder:make", use_cache=False)
+def test_a_plugged_in_encoder_chosen_by_config():
+    from dextog_dist.config import load_config
+
+    cfg = load_config(None, ["text.encoder=tests.language.fake_encoder:make", "text.cache=false"])
+    enc = TextEncoder.from_config(cfg.text)
     out = enc.encode(["a", "bb"])
     assert out.shape == (2, 8) and enc.dim == 8
