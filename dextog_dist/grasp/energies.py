@@ -1,0 +1,54 @@
+"""Grasp energies: pure, batched, differentiable functions, one return type each (B,).
+
+They are the terms of the analytic synthesiser's objective (DexGraspNet's formulation):
+force closure over selected contact points, contact distance, penetration both ways, hand
+self-penetration, joint-limit violation and ground penetration. Each takes tensors already
+computed by the hand and object models, so nothing here holds state.
+"""
+
+from __future__ import annotations
+
+import torch
+
+_EPS = 1e-12
+
+
+def force_closure(points: torch.Tensor, normals: torch.Tensor, centre: torch.Tensor | None = None,
+                  torque_length: float = 1.0) -> torch.Tensor:
+    """DexGraspNet's E_fc: the norm of the net wrench of unit forces along the contact normals.
+
+    points, normals: B,C,3 (normals pointing into the object); centre: B,3 or 3 (the object's
+    reference point for torques; default the origin); torque_length scales torques to forces.
+    Zero when the normal forces balance in force and in torque (a necessary condition of force
+    closure with small friction).
+    """
+    if centre is not None:
+        points = points - centre.reshape(-1, 1, 3) if centre.dim() > 1 else points - centre
+    force = normals.sum(1)
+    torque = torch.cross(points, normals, dim=-1).sum(1) / torque_length
+    return torch.sqrt((force ** 2).sum(-1) + (torque ** 2).sum(-1) + _EPS)
+
+
+def contact_distance(object_sdf_at_contacts: torch.Tensor) -> torch.Tensor:
+    """B,C object signed distance at the selected contact points -> B: sum of |d| (m)."""
+    return object_sdf_at_contacts.abs().sum(-1)
+
+
+def hand_in_object(object_sdf_at_hand_points: torch.Tensor) -> torch.Tensor:
+    """B,P object signed distance at hand surface points -> B: summed depth inside the object."""
+    return torch.relu(-object_sdf_at_hand_points).sum(-1)
+
+
+def object_in_hand(hand_sdf_at_object_points: torch.Tensor) -> torch.Tensor:
+    """B,P hand signed distance at object points -> B: summed depth of object points in the hand."""
+    return torch.relu(-hand_sdf_at_object_points).sum(-1)
+
+
+def joint_limit_violation(qpos: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> torch.Tensor:
+    """B,J -> B: summed distance outside [lower, upper] (rad)."""
+    return (torch.relu(qpos - upper) + torch.relu(lower - qpos)).sum(-1)
+
+
+def ground_penetration(points: torch.Tensor, ground_z: float = 0.0) -> torch.Tensor:
+    """B,P,3 hand points -> B: summed depth below the ground plane z = ground_z (the table)."""
+    return torch.relu(ground_z - points[..., 2]).sum(-1)
