@@ -110,6 +110,51 @@ def _filter(args) -> int:
     return 0
 
 
+def _object_from_arg(text: str):
+    """An object id like bottle_003 (generated) or an object folder path."""
+    from dextog_dist.objects.model import ObjectModel
+
+    if Path(text).is_dir():
+        return ObjectModel.load(text)
+    family, _, seed = text.rpartition("_")
+    if not family or not seed.isdigit():
+        raise ValueError(f"object {text!r}: expected FAMILY_SEED (e.g. bottle_003) or an object folder")
+    return ObjectModel.generated(family, int(seed))
+
+
+def _synthesize(args) -> int:
+    import time
+
+    from dextog_dist.config import load_config
+    from dextog_dist.dataset import records_to_arrays, write_dataset
+    from dextog_dist.grasp.synthesis import synthesize_object, write_history
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.language.templates import TASK_AGNOSTIC
+    from dextog_dist.objects.library import UNSEEN_SEEDS
+
+    cfg = load_config(args.config, args.set)
+    hand = HandModel.from_config(cfg.hand)
+    objects, grasps, histories = [], {}, {}
+    t0 = time.perf_counter()
+    for text in args.objects:
+        obj = _object_from_arg(text)
+        split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
+        rec, hist = synthesize_object(hand, obj, args.n, cfg.synthesis, seed=cfg.seed)
+        objects.append((obj, split))
+        histories[obj.id] = hist
+        n_ok = 0 if rec is None else rec.batch_size[0]
+        if rec is not None:
+            grasps[obj.id] = records_to_arrays(rec)
+        print(f"{obj.id}: {n_ok} of {args.n} accepted")
+    elapsed = time.perf_counter() - t0
+    out = write_dataset(args.out, hand, objects, grasps, [TASK_AGNOSTIC], overwrite=args.overwrite)
+    for oid, hist in histories.items():
+        write_history(hist, out / "logs" / f"{oid}_synthesis.csv")
+    total = sum(len(g["trans"]) for g in grasps.values())
+    print(f"{total} accepted grasps in {elapsed:.1f} s ({total / elapsed:.3f} per s); wrote {out}")
+    return 0
+
+
 def _config_show(args) -> int:
     from dextog_dist.config import load_config, to_dict
 
@@ -155,6 +200,15 @@ def build_parser() -> argparse.ArgumentParser:
     oi.set_defaults(func=_objects_import)
 
     from dextog_dist.tasks import TASKS
+
+    syn = sub.add_parser("synthesize", help="analytic task-agnostic grasps for objects -> a dataset")
+    syn.add_argument("--objects", nargs="+", required=True, help="ids (bottle_003) or object folders")
+    syn.add_argument("-n", type=int, default=128, help="grasps attempted per object")
+    syn.add_argument("--out", type=Path, required=True)
+    syn.add_argument("--overwrite", action="store_true")
+    syn.add_argument("--config", type=Path, default=None)
+    syn.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. synthesis.steps=500")
+    syn.set_defaults(func=_synthesize)
 
     flt = sub.add_parser("filter", help="rule-filter a dataset's task-agnostic grasps for a task")
     flt.add_argument("dataset", type=Path)

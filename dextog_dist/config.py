@@ -65,10 +65,53 @@ class TextConfig:
 
 
 @dataclass
+class SynthesisConfig:
+    """The analytic synthesiser (DexGraspNet's defaults where it has them)."""
+
+    batch: int = 128  # grasps optimised together per object
+    steps: int = 1500  # DexGraspNet runs 6000; fewer suffice for the small objects here
+    n_contacts: int = 4
+    # Torques in E_fc are (point - centre) x normal / this length: 1 m as DexGraspNet (torque
+    # balance weighs little next to force balance); the object radius would weigh them equally.
+    fc_torque_length: float = 1.0
+    object_points: int = 512  # object samples for the object-in-hand penetration term
+    table: bool = True  # the object stands on a table at z = 0: penalise the hand below it
+    w_dis: float = 100.0
+    w_pen: float = 100.0
+    w_spen: float = 10.0
+    w_joints: float = 1.0
+    w_ground: float = 100.0
+    step_size: float = 0.005
+    temperature: float = 18.0
+    temperature_decay: float = 0.95
+    annealing_period: int = 8  # DexGraspNet: 30 over 6000 steps; the same cooling over 1500 steps
+    rms_decay: float = 0.98
+    switch_prob: float = 0.5
+    init_distance: tuple[float, float] = (0.02, 0.06)  # palm centre to the surface, m
+    init_flex: float = 0.2  # initial joints: this fraction of each range, plus jitter
+    init_jitter: float = 0.1
+    # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
+    accept_fc: float = 0.5
+    accept_contact_mm: float = 5.0
+    accept_pen_sum_mm: float = 5.0
+    accept_spen_mm: float = 1.0
+
+    def __post_init__(self):
+        for k in ("batch", "steps", "n_contacts", "object_points", "annealing_period"):
+            if getattr(self, k) <= 0:
+                raise ConfigError(f"synthesis.{k} must be positive, got {getattr(self, k)}")
+        if not 0 < self.temperature_decay <= 1 or not 0 <= self.switch_prob <= 1:
+            raise ConfigError("synthesis.temperature_decay must be in (0, 1] and switch_prob in [0, 1]")
+        if not 0 <= self.init_distance[0] <= self.init_distance[1]:
+            raise ConfigError(f"synthesis.init_distance must be (low, high) with 0 <= low <= high")
+
+
+@dataclass
 class Config:
     hand: HandConfig = field(default_factory=HandConfig)
     rules: RuleConfig = field(default_factory=RuleConfig)
     text: TextConfig = field(default_factory=TextConfig)
+    synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
     seed: int = 0
     # Where a run writes its outputs (datasets, checkpoints, figures, reports).
     run_dir: str = "runs/local"

@@ -74,6 +74,11 @@ class ObjectModel:
         self.label_positions = {name: (self.links.index(p["link"]), t(p["position"]))
                                 for name, p in asset.parts.get("points", {}).items()}
 
+    def seed_in(self, seeds_by_family: dict[str, tuple[int, ...]]) -> bool:
+        """Whether this generated object's seed is listed for its family (False if imported)."""
+        seed = self.parts_doc.get("seed")
+        return seed is not None and seed in seeds_by_family.get(self.family, ())
+
     @classmethod
     def load(cls, folder, **kw) -> ObjectModel:
         return cls(Path(folder), **kw)

@@ -1,0 +1,221 @@
+"""Task-agnostic grasp synthesis: a batched annealed optimiser in the style of DexGraspNet.
+
+State per grasp: the pose (trans, rot6d, qpos) and the indices of ``n_contacts`` selected
+contact candidates on the hand. Each step:
+  1. a gradient step on the total energy, scaled per coordinate by a running RMS of the
+     gradient (RMSProp, DexGraspNet's MALA-like update) and by the current temperature;
+  2. each selected contact is swapped for a random candidate with probability ``switch_prob``;
+  3. Metropolis: the new state is kept with probability min(1, exp((E_old - E_new) / T)),
+     T = T0 * decay ** (step // period).
+Total energy: E_fc + w_dis E_dis + w_pen (object in hand + hand in object) + w_spen E_spen
++ w_joints E_joints (+ w_ground E_ground when the object stands on a table).
+Grasps are accepted at the end by thresholds (config ``synthesis.accept_*``).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dextog_dist.config import SynthesisConfig
+from dextog_dist.grasp import energies
+from dextog_dist.grasp.metrics import object_frame_info
+from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
+
+
+@dataclass
+class SynthesisResult:
+    pose: GraspPose  # B
+    contacts: torch.Tensor  # B,n_contacts indices into the hand's contact candidates
+    accepted: torch.Tensor  # B bool
+    terms: dict[str, torch.Tensor]  # B each, at the final state
+    history: list[dict]  # per logged step: step, temperature, energy, acceptance
+
+
+def _rotation_facing(n: torch.Tensor, palm_normal: torch.Tensor, twist: torch.Tensor) -> torch.Tensor:
+    """Rotations R (B,3,3) with R @ palm_normal = -n (the palm faces the surface), twisted about n."""
+    target = -torch.nn.functional.normalize(n, dim=-1)
+    a = palm_normal.expand_as(target)
+    v = torch.cross(a, target, dim=-1)
+    c = (a * target).sum(-1, keepdim=True)
+    K = torch.zeros(*v.shape[:-1], 3, 3, dtype=v.dtype)
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 0] = -v[..., 2], v[..., 1], v[..., 2]
+    K[..., 1, 2], K[..., 2, 0], K[..., 2, 1] = -v[..., 0], -v[..., 1], v[..., 0]
+    eye = torch.eye(3, dtype=v.dtype).expand_as(K)
+    R_align = eye + K + K @ K / (1 + c[..., None]).clamp(min=1e-6)
+    # Twist about the target axis (Rodrigues).
+    x, y, z = target.unbind(-1)
+    Kt = torch.zeros_like(K)
+    Kt[..., 0, 1], Kt[..., 0, 2], Kt[..., 1, 0] = -z, y, z
+    Kt[..., 1, 2], Kt[..., 2, 0], Kt[..., 2, 1] = -x, -y, x
+    s, co = torch.sin(twist)[..., None, None], torch.cos(twist)[..., None, None]
+    R_twist = eye + s * Kt + (1 - co) * (Kt @ Kt)
+    return R_twist @ R_align
+
+
+def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Generator) -> GraspPose:
+    """Palms facing random surface points of the object from ``init_distance`` away."""
+    surf, normals = obj.surface_points(0.0, 4096, seed=int(torch.randint(1 << 30, (1,), generator=generator)))
+    surf, normals = surf[0], normals[0]
+    ok = torch.ones(len(surf), dtype=torch.bool)
+    if cfg.table:  # no approach from under the table
+        ok &= normals[:, 2] > -0.3
+    idx = torch.nonzero(ok).squeeze(1)
+    pick = idx[torch.randint(len(idx), (n,), generator=generator)]
+    p, nrm = surf[pick], normals[pick]
+    lo, hi = cfg.init_distance
+    dist = lo + (hi - lo) * torch.rand(n, 1, generator=generator)
+    twist = 2 * np.pi * torch.rand(n, generator=generator)
+    ref = hand.reference_pose(1)
+    palm_c, palm_n = hand.palm(hand.link_poses(ref))  # in the root frame at the reference pose
+    R = _rotation_facing(nrm, palm_n[0], twist)
+    target = p + dist * nrm
+    trans = target - (R @ palm_c[0])
+    # Joints: a slightly flexed hand with jitter, clamped into the limits.
+    lo_q, hi_q = hand.joint_lower, hand.joint_upper
+    base = lo_q + cfg.init_flex * (hi_q - lo_q)
+    q = base + cfg.init_jitter * (hi_q - lo_q) * (2 * torch.rand(n, hand.num_joints, generator=generator) - 1)
+    q = torch.maximum(torch.minimum(q, hi_q), lo_q)
+    return GraspPose(trans=trans, rot6d=matrix_to_rot6d(R), qpos=q, batch_size=[n])
+
+
+class Synthesiser:
+    """Holds the per-object constants (object points, torque reference); ``run`` is the loop."""
+
+    def __init__(self, hand, obj, cfg: SynthesisConfig | None = None):
+        self.hand, self.obj = hand, obj
+        self.cfg = cfg or SynthesisConfig()
+        pts, _ = obj.surface_points(0.0, self.cfg.object_points, seed=1)
+        self.object_points = pts[0]
+        centre, radius = object_frame_info(obj)
+        self.centre = torch.tensor(centre, dtype=torch.float32)
+        self.radius = radius
+        self.n_candidates = hand.contact_local.shape[0]
+
+    def energy(self, trans, rot6d, qpos, contact_idx) -> dict[str, torch.Tensor]:
+        """All terms (B each) and the weighted total, differentiable in the pose."""
+        cfg, hand, obj = self.cfg, self.hand, self.obj
+        pose = GraspPose(trans=trans, rot6d=rot6d, qpos=qpos, batch_size=trans.shape[:1])
+        lp = hand.link_poses(pose)
+        cand, _ = hand.contact_points(lp)
+        cp = torch.gather(cand, 1, contact_idx[..., None].expand(-1, -1, 3))
+        d_c = obj.signed_distance(cp)
+        with torch.enable_grad():  # object normals at the contacts (detached: a direction, not a variable)
+            probe = cp.detach().requires_grad_(True)
+            (g,) = torch.autograd.grad(obj.signed_distance(probe).sum(), probe)
+        inward = -torch.nn.functional.normalize(g, dim=-1)
+        hand_pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp)
+        terms = {
+            "fc": energies.force_closure(cp, inward, self.centre, cfg.fc_torque_length),
+            "dis": energies.contact_distance(d_c),
+            "pen": energies.object_in_hand(hand.signed_distance(self.object_points, lp))
+            + energies.hand_in_object(obj.signed_distance(hand_pts)),
+            "spen": hand.self_penetration(lp),
+            "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
+        }
+        if cfg.table:
+            terms["ground"] = energies.ground_penetration(hand_pts)
+        total = (terms["fc"] + cfg.w_dis * terms["dis"] + cfg.w_pen * terms["pen"] + cfg.w_spen * terms["spen"]
+                 + cfg.w_joints * terms["joints"] + cfg.w_ground * terms.get("ground", 0.0))
+        terms["total"] = total
+        return terms
+
+    def run(self, n: int, seed: int = 0, progress: bool = True, log_every: int = 10) -> SynthesisResult:
+        from tqdm import tqdm
+
+        cfg = self.cfg
+        g = torch.Generator().manual_seed(seed)
+        pose = initial_poses(self.hand, self.obj, n, cfg, g)
+        x = [pose.trans.clone(), pose.rot6d.clone(), pose.qpos.clone()]
+        contacts = torch.randint(self.n_candidates, (n, cfg.n_contacts), generator=g)
+        ema = [torch.zeros_like(v) for v in x]
+        history = []
+
+        def evaluate(xs, idx):
+            xs = [v.detach().requires_grad_(True) for v in xs]
+            terms = self.energy(*xs, idx)
+            grads = torch.autograd.grad(terms["total"].sum(), xs)
+            return {k: v.detach() for k, v in terms.items()}, grads
+
+        terms, grads = evaluate(x, contacts)
+        bar = tqdm(range(cfg.steps), desc=f"synthesis {self.obj.id}", unit="step", disable=not progress, leave=False)
+        for step in bar:
+            T = cfg.temperature * cfg.temperature_decay ** (step // cfg.annealing_period)
+            scale = cfg.step_size * T / cfg.temperature
+            new_ema = [cfg.rms_decay * e + (1 - cfg.rms_decay) * gr ** 2 for e, gr in zip(ema, grads)]
+            new_x = [v - scale * gr / (e.sqrt() + 1e-6) for v, gr, e in zip(x, grads, new_ema)]
+            new_x[1] = matrix_to_rot6d(rot6d_to_matrix(new_x[1]))  # stay on the rotation manifold
+            switch = torch.rand(contacts.shape, generator=g) < cfg.switch_prob
+            new_contacts = torch.where(switch, torch.randint(self.n_candidates, contacts.shape, generator=g), contacts)
+            new_terms, new_grads = evaluate(new_x, new_contacts)
+            accept = torch.rand(n, generator=g) < torch.exp((terms["total"] - new_terms["total"]) / T).clamp(max=1)
+            a = accept[:, None]
+            x = [torch.where(a, nv, v) for nv, v in zip(new_x, x)]
+            ema = [torch.where(a, ne, e) for ne, e in zip(new_ema, ema)]
+            grads = [torch.where(a, ng, gr) for ng, gr in zip(new_grads, grads)]
+            contacts = torch.where(a, new_contacts, contacts)
+            terms = {k: torch.where(accept, new_terms[k], terms[k]) for k in terms}
+            if step % log_every == 0 or step == cfg.steps - 1:
+                row = {"step": step, "temperature": T, "acceptance": float(accept.float().mean()),
+                       **{f"mean_{k}": float(v.mean()) for k, v in terms.items()}}
+                history.append(row)
+                bar.set_postfix(E=f"{row['mean_total']:.3f}", acc=f"{row['acceptance']:.2f}")
+        pose = GraspPose(trans=x[0], rot6d=x[1], qpos=x[2], batch_size=[n])
+        return SynthesisResult(pose, contacts, self.accepted(terms), terms, history)
+
+    def accepted(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
+        cfg = self.cfg
+        ok = (terms["fc"] <= cfg.accept_fc) & (terms["dis"] / cfg.n_contacts <= cfg.accept_contact_mm * 1e-3)
+        ok &= (terms["pen"] <= cfg.accept_pen_sum_mm * 1e-3) & (terms["spen"] <= cfg.accept_spen_mm * 1e-3)
+        ok &= terms["joints"] <= 1e-3
+        if "ground" in terms:
+            ok &= terms["ground"] <= 1e-3
+        return ok
+
+
+def write_history(history: list[dict], path: Path) -> None:
+    """The per-step figures as CSV (for plotting energy and acceptance against the step)."""
+    import io
+
+    from dextog_dist.io import atomic_write_text
+
+    if not history:
+        return
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(history[0]))
+    w.writeheader()
+    w.writerows(history)
+    atomic_write_text(path, buf.getvalue())
+
+
+def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, progress: bool = True):
+    """Run the synthesiser in batches of ``cfg.batch`` until n grasps were attempted; return the
+    accepted ones as a GraspRecord (source analytic, task lift-and-hold) with q1 and
+    penetration metrics, plus the per-step history of every batch."""
+    from dextog_dist.grasp.metrics import grasp_q1, penetration_depth_cm
+    from dextog_dist.language.templates import TASK_AGNOSTIC, sample_descriptions
+    from dextog_dist.records import GraspRecord, Provenance
+
+    synth = Synthesiser(hand, obj, cfg)
+    kept, history = [], []
+    for k, start in enumerate(range(0, n, cfg.batch)):
+        size = min(cfg.batch, n - start)
+        res = synth.run(size, seed=seed + k, progress=progress)
+        history += [{"batch": k, **row} for row in res.history]
+        if res.accepted.any():
+            pose = res.pose[res.accepted]
+            kept.append(pose)
+    if not kept:
+        return None, history
+    pose = torch.cat(kept)
+    lp = hand.link_poses(pose)
+    pen = penetration_depth_cm(hand, lp, obj, 0.0)
+    q1 = grasp_q1(hand, lp, obj, 0.0, penetration_cm=pen)
+    m = pose.batch_size[0]
+    rec = GraspRecord.create(pose.detach(), hand=hand.spec.name, object_id=obj.id, task_id=TASK_AGNOSTIC,
+                             text=sample_descriptions(TASK_AGNOSTIC, m, seed=seed), source=Provenance.ANALYTIC)
+    return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history

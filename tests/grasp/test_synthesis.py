@@ -1,0 +1,57 @@
+"""The analytic synthesiser: it lowers the energy, its acceptance obeys the thresholds, and the
+command writes a dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import torch
+
+from dextog_dist.config import SynthesisConfig
+from dextog_dist.grasp.synthesis import Synthesiser, initial_poses
+
+
+def test_initial_palms_face_the_object(shadow, objects):
+    obj = objects("bottle", 0)
+    pose = initial_poses(shadow, obj, 16, SynthesisConfig(), torch.Generator().manual_seed(0))
+    centre, normal = shadow.palm(shadow.link_poses(pose))
+    d = obj.signed_distance(centre[None])[0]
+    assert ((d > 0.015) & (d < 0.07)).all()  # 2-6 cm from the surface (the grid adds a little)
+    surf = centre + d[:, None] * normal  # stepping along the palm normal reaches the object
+    assert obj.signed_distance(surf[None])[0].abs().max() < 0.012
+
+
+def test_optimiser_lowers_the_energy(shadow, objects):
+    obj = objects("spray_press", 0)
+    synth = Synthesiser(shadow, obj, SynthesisConfig(batch=8, steps=60))
+    res = synth.run(8, seed=1, progress=False, log_every=1)
+    first, last = res.history[0]["mean_total"], res.history[-1]["mean_total"]
+    assert last < 0.5 * first
+    # The final terms are those of the final state (recomputed independently).
+    again = synth.energy(res.pose.trans, res.pose.rot6d, res.pose.qpos, res.contacts)
+    torch.testing.assert_close(again["total"], res.terms["total"], rtol=1e-4, atol=1e-4)
+
+
+def test_acceptance_follows_the_thresholds(shadow, objects):
+    synth = Synthesiser(shadow, objects("pen", 0), SynthesisConfig(accept_fc=0.5, accept_contact_mm=5))
+    ok = {"fc": torch.tensor([0.4, 0.6, 0.4, 0.4]), "dis": torch.tensor([0.01, 0.01, 0.03, 0.01]),
+          "pen": torch.tensor([0.0, 0.0, 0.0, 0.006]), "spen": torch.zeros(4), "joints": torch.zeros(4),
+          "ground": torch.zeros(4)}
+    assert synth.accepted(ok).tolist() == [True, False, False, False]
+
+
+def test_synthesize_command_writes_a_dataset(tmp_path: Path):
+    from dextog_dist.cli import main
+    from dextog_dist.dataset import read_dataset
+
+    out = tmp_path / "analytic"
+    # Loose thresholds so that a few dozen steps accept something: this tests the plumbing.
+    assert main(["synthesize", "--objects", "pen_000", "-n", "6", "--out", str(out), "--set", "synthesis.steps=20",
+                 "--set", "synthesis.batch=6", "--set", "synthesis.accept_fc=100", "--set",
+                 "synthesis.accept_contact_mm=1000", "--set", "synthesis.accept_pen_sum_mm=1000", "--set",
+                 "synthesis.accept_spen_mm=1000"]) == 0
+    ds = read_dataset(out)
+    cols = ds.grasps("pen_000")
+    assert len(cols["trans"]) >= 1 and set(cols["source"]) == {"analytic"} and set(cols["kind"]) == {"task_agnostic"}
+    assert (out / "logs" / "pen_000_synthesis.csv").read_text().startswith("batch,step,temperature")
+    assert not any(map(lambda v: v != v, cols["pen_cm"]))  # measured
