@@ -81,11 +81,12 @@ def test_sdf_analytic_probes_and_gradient(objects):
     p = torch.tensor([[[0.0, 0.0, zmid], [rb + 0.01, 0.0, 0.002], [0.0, 0.0, -0.01], [0.0, 0.0, 0.5]]],
                      requires_grad=True)
     d = obj.signed_distance(p)
+    dv = d.detach()
     waist = obj.parts_doc["params_mm"]["waist_depth"] * 1e-3
-    assert d[0, 0] < -0.9 * (rb - waist) * squash  # deep inside the body: about the short radius in
-    assert abs(float(d[0, 1]) - 0.01) < 1e-3  # 1 cm outside the side wall (x is the long axis)
-    assert abs(float(d[0, 2]) - 0.01) < 1e-3  # 1 cm below the bottom
-    assert d[0, 3] > 0.1  # far above: positive, large
+    assert dv[0, 0] < -0.9 * (rb - waist) * squash  # deep inside the body: about the short radius in
+    assert abs(float(dv[0, 1]) - 0.01) < 1e-3  # 1 cm outside the side wall (x is the long axis)
+    assert abs(float(dv[0, 2]) - 0.01) < 1e-3  # 1 cm below the bottom
+    assert dv[0, 3] > 0.1  # far above: positive, large
     (g,) = torch.autograd.grad(d[0, 1], p)
     # The gradient points away from the side wall, with about unit length (trilinear near the
     # bottom edge tilts it by a few degrees).
