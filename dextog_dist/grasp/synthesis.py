@@ -149,6 +149,8 @@ class Synthesiser:
             new_ema = [cfg.rms_decay * e + (1 - cfg.rms_decay) * gr ** 2 for e, gr in zip(ema, grads)]
             new_x = [v - scale * gr / (e.sqrt() + 1e-6) for v, gr, e in zip(x, grads, new_ema)]
             new_x[1] = matrix_to_rot6d(rot6d_to_matrix(new_x[1]))  # stay on the rotation manifold
+            # Joints are projected into their limits (E_joints then only measures the rest).
+            new_x[2] = torch.maximum(torch.minimum(new_x[2], self.hand.joint_upper), self.hand.joint_lower)
             switch = torch.rand(contacts.shape, generator=g) < cfg.switch_prob
             new_contacts = torch.where(switch, torch.randint(self.n_candidates, contacts.shape, generator=g), contacts)
             new_terms, new_grads = evaluate(new_x, new_contacts)
