@@ -237,6 +237,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except (ConfigError, HandSpecError, AssetError, KeyError, ValueError) as e:
+        # Bad input gets one clear line; DEXTOG_DEBUG=1 shows the traceback (to tell a bug).
+        import os
+
+        if os.environ.get("DEXTOG_DEBUG"):
+            raise
         print(f"dextog: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
 
