@@ -40,7 +40,6 @@ def random_pose(hand, n: int, seed: int = 0, wrist: bool = True):
     """Random grasp poses: joints uniform in their limits, random wrist rotation and translation."""
     import torch
 
-    from dextog_dist.grasp.pose import GraspPose
 
     g = torch.Generator().manual_seed(seed)
     lo, hi = hand.joint_lower.cpu(), hand.joint_upper.cpu()

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-from dextog_dist.dataset import DatasetError, arrays_to_records, read_dataset, records_to_arrays, write_dataset
+from dextog_dist.dataset import DatasetError, read_dataset, records_to_arrays, write_dataset
 from dextog_dist.records import GraspRecord, Provenance
 
 

@@ -12,7 +12,6 @@ Objects have one movable joint between the base and one child link (every DexTOG
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,6 +64,7 @@ class ObjectModel:
         # skip surface buried inside another piece. Imported visuals are taken as they are.
         self._visual_is_pieces = bool(asset.parts.get("generator_version"))
         self._sdf: dict[str, LinkSDF] | None = None
+        self._clouds: dict[tuple[int, int], tuple] = {}  # (n, seed) -> link-frame samples
         self.seed = seed
         t = lambda x: torch.as_tensor(np.asarray(x), device=self.device, dtype=dtype)  # noqa: E731
         self._axis = t(self.joint.axis)
@@ -139,9 +139,8 @@ class ObjectModel:
         import trimesh
 
         key = (n, seed)
-        cache = self.__dict__.setdefault("_clouds", {})
-        if key in cache:
-            return cache[key]
+        if key in self._clouds:
+            return self._clouds[key]
         meshes = [trimesh.util.concatenate(self.visuals[l] or self.pieces[l]) for l in self.links]
         areas = np.array([m.area for m in meshes])
         counts = np.floor(areas / areas.sum() * n).astype(int)
@@ -166,7 +165,7 @@ class ObjectModel:
             pts.append(p[:c]), nrm.append(nn[:c]), link.append(np.full(c, i))
         tt = lambda x: torch.as_tensor(np.concatenate(x), device=self.device)  # noqa: E731
         out = (tt(pts).to(self.dtype), tt(nrm).to(self.dtype), tt(link))
-        cache[key] = out
+        self._clouds[key] = out
         return out
 
     def surface_points(self, q=0.0, n: int = 2048, seed: int | None = None) -> tuple[torch.Tensor, torch.Tensor]:

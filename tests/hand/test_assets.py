@@ -72,7 +72,7 @@ def test_unknown_root_body_is_named():
 
 
 def test_malformed_urdf_and_missing_mesh(tmp_path: Path):
-    from dextog_dist.hand.spec import AssetSpec, spec_from_dict
+    from dextog_dist.hand.spec import AssetSpec
     import dataclasses
 
     spec = load_spec("allegro")
