@@ -107,11 +107,40 @@ class SynthesisConfig:
 
 
 @dataclass
+class LiftConfig:
+    """The rule-stage lift test in SAPIEN (CPU backend): squeeze, lift 5 cm, hold."""
+
+    timestep: float = 1 / 240
+    settle_s: float = 0.25  # the squeeze closes the fingers with the hand still
+    lift_m: float = 0.05  # the paper's 5 cm
+    lift_s: float = 0.5
+    hold_s: float = 0.5
+    # Finger targets move the pads this far along their inward normals beyond the grasp: the
+    # grip force is the PD stiffness times this offset (DexGraspNet squeezes along normals).
+    squeeze_m: float = 0.01
+    friction: float = 1.0  # static = dynamic friction of hand and object (rubber on plastic)
+    finger_stiffness: float = 30.0  # N m / rad
+    finger_damping: float = 1.0
+    finger_force_limit: float = 20.0
+    max_slip_m: float = 0.02  # pass: the object moved with the hand to within this distance
+    spacing_m: float = 1.0  # grasps tested together stand this far apart in one scene
+    batch: int = 32  # grasps per scene load
+
+    def __post_init__(self):
+        for k in ("timestep", "lift_m", "lift_s", "finger_stiffness", "max_slip_m", "spacing_m"):
+            if not getattr(self, k) > 0:
+                raise ConfigError(f"lift.{k} must be positive, got {getattr(self, k)}")
+        if self.batch <= 0 or self.friction < 0 or self.squeeze_m < 0:
+            raise ConfigError("lift.batch must be positive and lift.friction, lift.squeeze_m non-negative")
+
+
+@dataclass
 class Config:
     hand: HandConfig = field(default_factory=HandConfig)
     rules: RuleConfig = field(default_factory=RuleConfig)
     text: TextConfig = field(default_factory=TextConfig)
     synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
+    lift: LiftConfig = field(default_factory=LiftConfig)
     seed: int = 0
     # Where a run writes its outputs (datasets, checkpoints, figures, reports).
     run_dir: str = "runs/local"

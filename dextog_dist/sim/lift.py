@@ -1,0 +1,160 @@
+"""The lift test (the paper's rule-stage check): can the grasp lift the object 5 cm?
+
+Protocol, on SAPIEN's CPU backend without a render device:
+* the object stands at rest on the ground (its base frame on z = 0, as synthesis assumes), free,
+  with its joint held at rest by a soft spring (a stapler's arm spring, a pen's button spring);
+* the floating hand (``sim.floating``) is set at the grasp pose, gravity off for the hand (an
+  arm would carry it), self-collision off; finger drive targets are the grasp joints moved so
+  that every fingertip pad goes ``squeeze_m`` further along its pad normal (damped least squares
+  on the fingertip Jacobian from our FK), so the grip force is the PD stiffness times that;
+* ``settle_s`` of closing with the wrist still, then the wrist's z target rises ``lift_m`` over
+  ``lift_s`` and holds for ``hold_s``;
+* pass when the object moved with the hand: its displacement relative to the hand root, from
+  the grasp to the end, is at most ``max_slip_m``.
+
+Many grasps run in one scene at once, ``spacing_m`` apart (they never touch), one scene per
+``batch`` grasps: SAPIEN's CPU cost is per body, so this amortises the loads and Python calls.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from dextog_dist.config import LiftConfig
+from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.sim.floating import ROOT_JOINTS, floating_urdf, root_qpos
+
+_SELF_COLLISION_BIT = 29  # group-2 bit shared by every hand link: PhysX then skips those pairs
+
+
+@dataclass
+class LiftResult:
+    success: torch.Tensor  # B bool
+    rise_m: torch.Tensor  # B: how far the object base rose
+    slip_m: torch.Tensor  # B: object displacement relative to the hand root
+
+
+def squeeze_targets(hand, pose: GraspPose, distance: float, iters: int = 3, damping: float = 1e-4) -> torch.Tensor:
+    """B,J joint targets that move each fingertip pad ``distance`` along its outward pad normal
+    (into the object), by damped least squares on the fingertip positions; clamped to limits."""
+    lp = hand.link_poses(pose)
+    tips, normals = hand.fingertips(lp)
+    goal = (tips + distance * normals).detach()
+    q = pose.qpos.detach().clone()
+    for _ in range(iters):
+        def tip_fn(qq):
+            p = GraspPose(trans=pose.trans.detach(), rot6d=pose.rot6d.detach(), qpos=qq, batch_size=pose.batch_size)
+            return hand.fingertips(hand.link_poses(p))[0].sum(0)  # F,3: grasps are independent
+
+        J = torch.autograd.functional.jacobian(tip_fn, q)  # F,3,B,J
+        J = J.permute(2, 0, 1, 3).reshape(q.shape[0], -1, q.shape[1])  # B,3F,J
+        p = GraspPose(trans=pose.trans.detach(), rot6d=pose.rot6d.detach(), qpos=q, batch_size=pose.batch_size)
+        err = (goal - hand.fingertips(hand.link_poses(p))[0]).reshape(q.shape[0], -1, 1)
+        JJt = J @ J.transpose(1, 2) + damping * torch.eye(J.shape[1])
+        q = q + (J.transpose(1, 2) @ torch.linalg.solve(JJt, err)).squeeze(-1)
+        q = torch.maximum(torch.minimum(q, hand.joint_upper), hand.joint_lower)
+    return q
+
+
+def _object_joint_drives(art) -> None:
+    for j in art.get_active_joints():
+        if j.type == "prismatic":  # stiff enough that gravity does not sag the part (~mm)
+            j.set_drive_properties(3000.0, 20.0)
+        else:
+            j.set_drive_properties(0.5, 0.02)
+        j.set_drive_target(0.0)
+
+
+def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, progress: bool = False) -> LiftResult:
+    """Run the lift test for B grasps of one object (poses in the object's base frame at rest)."""
+    cfg = cfg or LiftConfig()
+    succ, rise, slip = [], [], []
+    B = pose.batch_size[0]
+    targets = squeeze_targets(hand, pose, cfg.squeeze_m) if cfg.squeeze_m > 0 else pose.qpos.detach()
+    from tqdm import tqdm
+
+    for s in tqdm(range(0, B, cfg.batch), desc="lift test", unit="scene", disable=not progress, leave=False):
+        e = min(B, s + cfg.batch)
+        r = _lift_scene(hand, obj_folder, pose[s:e], targets[s:e], cfg)
+        succ.append(r.success), rise.append(r.rise_m), slip.append(r.slip_m)
+    return LiftResult(torch.cat(succ), torch.cat(rise), torch.cat(slip))
+
+
+def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: LiftConfig) -> LiftResult:
+    import sapien
+
+    from pathlib import Path
+
+    B = pose.batch_size[0]
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
+    scene.set_timestep(cfg.timestep)
+    scene.add_ground(0.0, render=False)
+    hand_urdf = str(floating_urdf(hand))
+    obj_urdf = str(Path(obj_folder) / "object_novisual.urdf")
+    side = int(np.ceil(np.sqrt(B)))
+    offsets = np.array([[(i % side) * cfg.spacing_m, (i // side) * cfg.spacing_m, 0.0] for i in range(B)])
+    R = pose.rotation().detach().double().numpy()
+    root6 = root_qpos(R, pose.trans.detach().double().numpy())
+    qf, qt = pose.qpos.detach().double().numpy(), targets.detach().double().numpy()
+    hands, objects, z_joints = [], [], []
+    for i in range(B):
+        ol = scene.create_urdf_loader()
+        ol.fix_root_link = False
+        ol.set_material(cfg.friction, cfg.friction, 0.0)
+        o = ol.load(obj_urdf)
+        o.set_root_pose(sapien.Pose(offsets[i]))
+        _object_joint_drives(o)
+        for link in o.get_links():
+            link.set_max_depenetration_velocity(0.2)  # a slightly penetrating grasp must not shoot it off
+        hl = scene.create_urdf_loader()
+        hl.fix_root_link = True
+        hl.set_material(cfg.friction, cfg.friction, 0.0)
+        h = hl.load(hand_urdf)
+        h.set_root_pose(sapien.Pose(offsets[i]))
+        for link in h.get_links():
+            link.set_disable_gravity(True)
+            for shape in link.get_collision_shapes():
+                g = shape.get_collision_groups()
+                g[2] |= 1 << _SELF_COLLISION_BIT
+                shape.set_collision_groups(g)
+        names = [j.name for j in h.get_active_joints()]
+        value = dict(zip(ROOT_JOINTS, root6[i]))
+        target = dict(value)
+        for k, jn in enumerate(hand.joint_names):
+            value[jn], target[jn] = qf[i, k], qt[i, k]
+        h.set_qpos(np.array([value[n] for n in names]))
+        for j in h.get_active_joints():
+            if j.name in ROOT_JOINTS:
+                j.set_drive_properties(1e5 if j.type == "prismatic" else 1e4, 1e3 if j.type == "prismatic" else 1e2,
+                                       force_limit=1e4)
+            else:
+                j.set_drive_properties(cfg.finger_stiffness, cfg.finger_damping, force_limit=cfg.finger_force_limit)
+            j.set_drive_target(target[j.name])
+        z_joints.append(h.get_active_joints()[names.index("root_z")])
+        hands.append(h), objects.append(o)
+    hand_root = [h.find_link_by_name(hand.spec.root_link) for h in hands]
+
+    def positions():
+        return (np.array([o.get_root_pose().p for o in objects]), np.array([lk.get_pose().p for lk in hand_root]))
+
+    obj0, hand0 = positions()
+    z0 = root6[:, 2]
+    n_settle = int(round(cfg.settle_s / cfg.timestep))
+    n_lift = max(1, int(round(cfg.lift_s / cfg.timestep)))
+    n_hold = int(round(cfg.hold_s / cfg.timestep))
+    for _ in range(n_settle):
+        scene.step()
+    for k in range(n_lift + n_hold):
+        frac = min(1.0, (k + 1) / n_lift)
+        for i, j in enumerate(z_joints):
+            j.set_drive_target(z0[i] + frac * cfg.lift_m)
+        scene.step()
+    obj1, hand1 = positions()
+    slip = np.linalg.norm((obj1 - hand1) - (obj0 - hand0), axis=1)
+    rise = obj1[:, 2] - obj0[:, 2]
+    ok = (slip <= cfg.max_slip_m) & np.isfinite(slip)
+    return LiftResult(torch.as_tensor(ok), torch.as_tensor(rise, dtype=torch.float32),
+                      torch.as_tensor(slip, dtype=torch.float32))

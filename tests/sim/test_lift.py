@@ -1,0 +1,89 @@
+"""The lift test on constructed grasps: a side grasp wrapped around a bottle lifts it, an open
+hand beside it does not, and the squeeze targets move the pads along their normals."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dextog_dist.config import LiftConfig
+from dextog_dist.grasp.pose import GraspPose
+
+pytest.importorskip("sapien")
+
+# Palm facing the bottle's side (palm normal -> world -x, fingers -> world +y), palm 4 cm from
+# the axis at 9 cm height; joints from closing every distal and middle phalanx onto the surface
+# from a thumb-opposed preshape (the recipe in the closing note of issue 4). It touches the
+# bottle with 15 links and wraps past the far side with the fingers, the thumb on the near side.
+_WRAP_R = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
+_WRAP_T = [0.0511, -0.124, 0.079]
+_WRAP_Q = [0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
+           0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365]
+
+
+def _pose(R, t, q):
+    return GraspPose.from_matrix(torch.tensor([R]), torch.tensor([t]), torch.tensor([q]))
+
+
+def test_wrapping_grasp_lifts_and_open_hand_beside_does_not(shadow, objects):
+    from dextog_dist.sim.lift import lift_test
+
+    bottle = objects("bottle", 0)
+    wrap = _pose(_WRAP_R, _WRAP_T, _WRAP_Q)
+    # The same wrist, moved 3 cm further away from the axis, fingers open: nothing to hold.
+    beside = _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)
+    pose = torch.cat([wrap, beside])
+    res = lift_test(shadow, bottle.folder, pose, LiftConfig())
+    assert res.success.tolist() == [True, False]
+    assert res.rise_m[0] > 0.04  # rose with the hand (5 cm lift)
+    assert res.rise_m[1].abs() < 0.005  # stayed on the ground
+    assert res.slip_m[1] > 0.04
+
+
+def test_squeeze_targets_move_pads_along_normals(shadow):
+    from dextog_dist.sim.lift import squeeze_targets
+
+    pose = _pose(_WRAP_R, _WRAP_T, [0.1] * 22)  # away from the limits: every pad can move freely
+    q = squeeze_targets(shadow, pose, 0.005)
+    tips0, normals = shadow.fingertips(shadow.link_poses(pose))
+    moved = GraspPose(trans=pose.trans, rot6d=pose.rot6d, qpos=q, batch_size=[1])
+    tips1, _ = shadow.fingertips(shadow.link_poses(moved))
+    along = ((tips1 - tips0) * normals).sum(-1)
+    assert torch.allclose(along, torch.full_like(along, 0.005), atol=1.5e-3), along
+    assert (q >= shadow.joint_lower - 1e-6).all() and (q <= shadow.joint_upper + 1e-6).all()
+
+
+def test_floating_root_qpos_round_trips():
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from dextog_dist.sim.floating import root_pose, root_qpos
+
+    R = Rotation.random(16, random_state=0).as_matrix()
+    t = np.random.default_rng(0).normal(size=(16, 3))
+    R2, t2 = root_pose(root_qpos(R, t))
+    assert np.allclose(R, R2, atol=1e-9) and np.allclose(t, t2)
+
+
+def test_floating_urdf_places_the_hand_like_fk(shadow):
+    """SAPIEN with the six root joints set from a pose puts every link where our FK does."""
+    import numpy as np
+    import sapien
+
+    from dextog_dist.sim.floating import ROOT_JOINTS, floating_urdf, root_qpos
+
+    from tests.conftest import random_pose
+
+    pose = random_pose(shadow, 1, seed=3)
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
+    loader = scene.create_urdf_loader()
+    loader.fix_root_link = True
+    art = loader.load(str(floating_urdf(shadow)))
+    assert art.dof == 6 + shadow.num_joints
+    value = dict(zip(ROOT_JOINTS, root_qpos(pose.rotation().double().numpy(), pose.trans.double().numpy())[0]))
+    value.update(zip(shadow.joint_names, pose.qpos[0].double().tolist()))
+    art.set_qpos(np.array([value[j.name] for j in art.get_active_joints()]))
+    lp = shadow.link_poses(pose)
+    for i, name in enumerate(shadow.link_names):
+        link = art.find_link_by_name(name)
+        assert np.allclose(link.get_pose().p, lp.t[0, i].double().numpy(), atol=1e-5), name
