@@ -2,9 +2,11 @@
 
     python bench/bench_synthesis.py [--families ...] [--n 64] [--steps 1500] [--seed 0]
 
-Prints, per family (object seed 0): accepted grasps, accepted per second on this machine,
-mean Q1 and mean penetration (cm) of the accepted grasps, and eta_f. Targets (2 CPU cores):
->= 1 accepted grasp per second averaged over families; mean Q1 >= 0.10; mean penetration <= 0.2 cm.
+Prints, per family (object seed 0): accepted grasps, accepted per second on this machine
+(optimisation only), mean Q1 and mean penetration (cm) of the accepted grasps, eta_f, and the
+lift-test pass rate of the accepted grasps (SAPIEN CPU, its seconds apart). Targets (2 CPU
+cores): >= 1 accepted grasp per second averaged over families; mean Q1 >= 0.10; mean
+penetration <= 0.2 cm; lift pass >= 70%.
 """
 
 from __future__ import annotations
@@ -15,9 +17,10 @@ import time
 
 import torch
 
-from dextog_dist.config import SynthesisConfig
+from dextog_dist.config import LiftConfig, SynthesisConfig
 from dextog_dist.grasp.metrics import collision_free_rate
 from dextog_dist.grasp.synthesis import synthesize_object
+from dextog_dist.sim.lift import lift_test
 from dextog_dist.hand.model import HandModel
 from dextog_dist.objects.model import ObjectModel
 
@@ -33,13 +36,14 @@ def main() -> None:
     cfg = SynthesisConfig(batch=args.n, steps=args.steps)
     print(f"machine: {platform.machine()}, torch {torch.__version__}, threads {torch.get_num_threads()}, "
           f"batch {args.n}, steps {args.steps}")
-    print(f"{'family':14s} {'accepted':>9s} {'seconds':>8s} {'per s':>7s} {'Q1':>7s} {'pen cm':>7s} {'eta_f':>6s}")
+    print(f"{'family':14s} {'accepted':>9s} {'seconds':>8s} {'per s':>7s} {'Q1':>7s} {'Q1>0':>5s} {'pen cm':>7s} "
+          f"{'eta_f':>6s} {'lift':>5s} {'lift s':>6s}")
     rates = []
     for fam in args.families:
         obj = ObjectModel.generated(fam, 0)
         obj.sdf_grids()  # built (or read from the cache) outside the timing
         t = time.perf_counter()
-        rec, _ = synthesize_object(hand, obj, args.n, cfg, seed=args.seed, progress=False)
+        rec, _, _ = synthesize_object(hand, obj, args.n, cfg, seed=args.seed, progress=False)
         dt = time.perf_counter() - t
         m = 0 if rec is None else rec.batch_size[0]
         rates.append(m / dt)
@@ -47,8 +51,12 @@ def main() -> None:
             print(f"{fam:14s} {0:9d} {dt:8.1f} {0.0:7.3f} {'-':>7s} {'-':>7s} {'-':>6s}")
             continue
         pen = rec.metrics["penetration_cm"]
-        print(f"{fam:14s} {m:9d} {dt:8.1f} {m / dt:7.3f} {float(rec.metrics['q1'].mean()):7.4f} "
-              f"{float(pen.mean()):7.3f} {collision_free_rate(pen):6.2f}")
+        t = time.perf_counter()
+        lifted = lift_test(hand, obj.folder, rec.pose, LiftConfig()).success
+        lift_dt = time.perf_counter() - t
+        q1 = rec.metrics["q1"]
+        print(f"{fam:14s} {m:9d} {dt:8.1f} {m / dt:7.3f} {float(q1.mean()):7.4f} {float((q1 > 0).float().mean()):5.2f} "
+              f"{float(pen.mean()):7.3f} {collision_free_rate(pen):6.2f} {float(lifted.float().mean()):5.2f} {lift_dt:6.1f}")
     print(f"mean accepted per second over families: {sum(rates) / len(rates):.3f}")
 
 

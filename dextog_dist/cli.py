@@ -139,13 +139,15 @@ def _synthesize(args) -> int:
     for text in args.objects:
         obj = _object_from_arg(text)
         split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
-        rec, hist = synthesize_object(hand, obj, args.n, cfg.synthesis, seed=cfg.seed)
+        rec, hist, counts = synthesize_object(hand, obj, args.n, cfg.synthesis, seed=cfg.seed,
+                                              lift=cfg.lift if cfg.synthesis.lift_filter else None)
         objects.append((obj, split))
         histories[obj.id] = hist
         n_ok = 0 if rec is None else rec.batch_size[0]
         if rec is not None:
             grasps[obj.id] = records_to_arrays(rec)
-        print(f"{obj.id}: {n_ok} of {args.n} accepted")
+        lifted = f", {counts['lifted']} of them lift the object" if counts["lifted"] >= 0 else ""
+        print(f"{obj.id}: {counts['accepted']} of {args.n} accepted{lifted}; {n_ok} kept")
     elapsed = time.perf_counter() - t0
     out = write_dataset(args.out, hand, objects, grasps, [TASK_AGNOSTIC], overwrite=args.overwrite)
     for oid, hist in histories.items():

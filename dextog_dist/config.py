@@ -95,6 +95,8 @@ class SynthesisConfig:
     accept_contact_mm: float = 5.0
     accept_pen_sum_mm: float = 5.0
     accept_spen_mm: float = 1.0
+    # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
+    lift_filter: bool = True
 
     def __post_init__(self):
         for k in ("batch", "steps", "n_contacts", "object_points", "annealing_period"):

@@ -194,10 +194,13 @@ def write_history(history: list[dict], path: Path) -> None:
     atomic_write_text(path, buf.getvalue())
 
 
-def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, progress: bool = True):
-    """Run the synthesiser in batches of ``cfg.batch`` until n grasps were attempted; return the
-    accepted ones as a GraspRecord (source analytic, task lift-and-hold) with q1 and
-    penetration metrics, plus the per-step history of every batch."""
+def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, progress: bool = True,
+                      lift=None):
+    """Run the synthesiser in batches of ``cfg.batch`` until n grasps were attempted and keep
+    the accepted ones; with ``lift`` (a LiftConfig) also run the lift test on them and keep
+    those that lift the object (the paper's rule stage). Returns a GraspRecord (source
+    analytic, task lift-and-hold, metrics q1 and penetration) or None, the per-step history of
+    every batch, and the counts {attempted, accepted, lifted}."""
     from dextog_dist.grasp.metrics import grasp_q1, penetration_depth_cm
     from dextog_dist.language.templates import TASK_AGNOSTIC, sample_descriptions
     from dextog_dist.records import GraspRecord, Provenance
@@ -209,10 +212,17 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
         res = synth.run(size, seed=seed + k, progress=progress)
         history += [{"batch": k, **row} for row in res.history]
         if res.accepted.any():
-            pose = res.pose[res.accepted]
-            kept.append(pose)
+            kept.append(res.pose[res.accepted])
+    counts = {"attempted": n, "accepted": sum(p.batch_size[0] for p in kept), "lifted": -1}
+    if kept and lift is not None:
+        from dextog_dist.sim.lift import lift_test
+
+        pose = torch.cat(kept)
+        ok = lift_test(hand, obj.folder, pose, lift, progress=progress).success
+        kept = [pose[ok]] if ok.any() else []
+        counts["lifted"] = int(ok.sum())
     if not kept:
-        return None, history
+        return None, history, counts
     pose = torch.cat(kept)
     lp = hand.link_poses(pose)
     pen = penetration_depth_cm(hand, lp, obj, 0.0)
@@ -220,4 +230,4 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
     m = pose.batch_size[0]
     rec = GraspRecord.create(pose.detach(), hand=hand.spec.name, object_id=obj.id, task_id=TASK_AGNOSTIC,
                              text=sample_descriptions(TASK_AGNOSTIC, m, seed=seed), source=Provenance.ANALYTIC)
-    return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history
+    return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history, counts

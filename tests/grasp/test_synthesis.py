@@ -49,9 +49,20 @@ def test_synthesize_command_writes_a_dataset(tmp_path: Path):
     assert main(["synthesize", "--objects", "pen_000", "-n", "6", "--out", str(out), "--set", "synthesis.steps=20",
                  "--set", "synthesis.batch=6", "--set", "synthesis.accept_fc=100", "--set",
                  "synthesis.accept_contact_mm=1000", "--set", "synthesis.accept_pen_sum_mm=1000", "--set",
-                 "synthesis.accept_spen_mm=1000"]) == 0
+                 "synthesis.accept_spen_mm=1000", "--set", "synthesis.lift_filter=false"]) == 0
     ds = read_dataset(out)
     cols = ds.grasps("pen_000")
     assert len(cols["trans"]) >= 1 and set(cols["source"]) == {"analytic"} and set(cols["kind"]) == {"task_agnostic"}
     assert (out / "logs" / "pen_000_synthesis.csv").read_text().startswith("batch,step,temperature")
     assert not any(map(lambda v: v != v, cols["pen_cm"]))  # measured
+
+
+def test_lift_filter_keeps_only_grasps_that_lift(shadow, objects):
+    from dextog_dist.config import LiftConfig, SynthesisConfig
+    from dextog_dist.grasp.synthesis import synthesize_object
+
+    cfg = SynthesisConfig(steps=20, batch=4, accept_fc=100, accept_contact_mm=1000, accept_pen_sum_mm=1000,
+                          accept_spen_mm=1000)
+    rec, _, counts = synthesize_object(shadow, objects("bottle", 0), 4, cfg, progress=False, lift=LiftConfig(batch=2))
+    assert counts["attempted"] == 4 and 0 <= counts["lifted"] <= counts["accepted"]
+    assert (0 if rec is None else rec.batch_size[0]) == counts["lifted"]
