@@ -157,6 +157,85 @@ def _synthesize(args) -> int:
     return 0
 
 
+def _train(args) -> int:
+    from dextog_dist.config import load_config
+    from dextog_dist.diffusion.data import load_training_set
+    from dextog_dist.diffusion.train import build_model, train
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.language.encoder import TextEncoder
+    from dextog_dist.tasks import get_task
+
+    cfg = load_config(args.config, args.set)
+    for t in args.tasks or []:
+        get_task(t)  # an unknown task fails here, before anything is loaded
+    hand = HandModel.from_config(cfg.hand)
+    enc = TextEncoder.from_config(cfg.text)
+    d = cfg.diffusion
+    data = load_training_set(args.datasets, hand, enc, d.object_points, d.object_clouds, tasks=args.tasks,
+                             sources=args.sources)
+    print(f"{len(data)} grasps, {len(data.object_ids)} objects, {len(data.texts)} distinct texts")
+    model = build_model(args.kind, hand, d, enc.dim)
+    r = train(model, data, d, args.out, kind=args.kind, text_encoder=cfg.text.encoder, resume=args.resume,
+              seed=cfg.seed, epochs=args.epochs)
+    print(f"trained {r['steps']} steps in {r['seconds']:.1f} s; final loss {r.get('loss', float('nan')):.4f}; "
+          f"checkpoint {args.out}, log {args.out / 'train_log.csv'}")
+    return 0
+
+
+def _generate(args) -> int:
+    import torch
+
+    from dextog_dist.config import load_config
+    from dextog_dist.dataset import records_to_arrays, write_dataset
+    from dextog_dist.diffusion.refine import refine
+    from dextog_dist.diffusion.train import load_checkpoint
+    from dextog_dist.grasp.metrics import grasp_q1
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.language.encoder import TextEncoder
+    from dextog_dist.language.templates import TASK_AGNOSTIC
+    from dextog_dist.objects.library import UNSEEN_SEEDS
+    from dextog_dist.records import GraspRecord, Provenance
+    from dextog_dist.tasks import get_task
+
+    cfg = load_config(args.config, args.set)
+    task = get_task(args.task).id if args.task else TASK_AGNOSTIC
+    hand = HandModel.from_config(cfg.hand)
+    model, meta = load_checkpoint(args.checkpoint, hand)
+    obj = _object_from_arg(args.object)
+    enc = TextEncoder(meta["text_encoder"], use_cache=cfg.text.cache)
+    text = enc.encode([args.text])[0] if args.text else None
+    d = model.cfg
+    cloud, _ = obj.surface_points(0.0, d.object_points, seed=cfg.seed)
+    g = torch.Generator().manual_seed(cfg.seed)
+    pose = model.sample(cloud[0], args.n, text, sampler=cfg.diffusion.sampler, steps=cfg.diffusion.sample_steps,
+                        guidance=cfg.diffusion.guidance, generator=g)
+    steps = 0 if args.no_refine else cfg.diffusion.refine_steps
+    pose, rep = refine(hand, obj, pose, steps=steps, lr=cfg.diffusion.refine_lr,
+                       n_object_points=cfg.diffusion.refine_object_points)
+    q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
+    print(f"{args.n} grasps; penetration {float(rep.pen_before_cm.mean()):.3f} -> {float(rep.pen_after_cm.mean()):.3f} cm, "
+          f"eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}; mean Q1 {float(q1.mean()):.4f}")
+    rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=obj.id, task_id=task, text=args.text or "",
+                             source=Provenance.AMPLIFIED)
+    rec = rec.with_metric("q1", q1).with_metric("penetration_cm", rep.pen_after_cm)
+    split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
+    out = write_dataset(args.out, hand, [(obj, split)], {obj.id: records_to_arrays(rec)}, [task],
+                        overwrite=args.overwrite)
+    _grasp_sheet(hand, obj, pose[: min(4, args.n)], q1, out / "grasps.png", args.text or "task-agnostic")
+    print(f"wrote {out} and {out / 'grasps.png'}")
+    return 0
+
+
+def _grasp_sheet(hand, obj, pose, q1, path, title):
+    from dextog_dist.hand.visual import render_png, scene_meshes
+    from dextog_dist.objects.visual import object_meshes
+
+    lp = hand.link_poses(pose)
+    panels = [(scene_meshes(hand, lp[i]) + object_meshes(obj, 0.0), [], f"{title} | Q1 {float(q1[i]):.3f}")
+              for i in range(pose.batch_size[0])]
+    render_png([], path, panels=panels)
+
+
 def _config_show(args) -> int:
     from dextog_dist.config import load_config, to_dict
 
@@ -220,6 +299,30 @@ def build_parser() -> argparse.ArgumentParser:
     flt.add_argument("--config", type=Path, default=None)
     flt.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. rules.pen_mm=3")
     flt.set_defaults(func=_filter)
+
+    tr = sub.add_parser("train", help="train DexDiffu on datasets -> a checkpoint folder")
+    tr.add_argument("datasets", nargs="+", type=Path)
+    tr.add_argument("--out", type=Path, required=True, help="checkpoint folder")
+    tr.add_argument("--kind", default="dexdiffu", choices=["dexdiffu"])
+    tr.add_argument("--tasks", nargs="+", default=None, help="only grasps of these tasks")
+    tr.add_argument("--sources", nargs="+", default=None, help="only grasps of these sources (analytic, rule, ...)")
+    tr.add_argument("--epochs", type=int, default=None, help="default: diffusion.epochs")
+    tr.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
+    tr.add_argument("--config", type=Path, default=None)
+    tr.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. diffusion.batch=128")
+    tr.set_defaults(func=_train)
+    ge = sub.add_parser("generate", help="sample and refine grasps for an object -> a dataset + picture")
+    ge.add_argument("--checkpoint", type=Path, required=True)
+    ge.add_argument("--object", required=True, help="an object id (bottle_003) or folder")
+    ge.add_argument("--text", default="", help="the task description; empty: task-agnostic")
+    ge.add_argument("--task", default=None, help="task id recorded with the grasps (default: task-agnostic)")
+    ge.add_argument("-n", type=int, default=64)
+    ge.add_argument("--out", type=Path, required=True)
+    ge.add_argument("--overwrite", action="store_true")
+    ge.add_argument("--no-refine", action="store_true", help="skip the test-time penetration descent")
+    ge.add_argument("--config", type=Path, default=None)
+    ge.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. diffusion.sample_steps=20")
+    ge.set_defaults(func=_generate)
 
     config = sub.add_parser("config", help="the resolved configuration")
     csub = config.add_subparsers(dest="config_command", required=True)

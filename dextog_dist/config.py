@@ -137,12 +137,69 @@ class LiftConfig:
 
 
 @dataclass
+class DiffusionConfig:
+    """DexDiffu: the network, the noise schedule, training and sampling (paper section III)."""
+
+    steps: int = 100  # DDPM steps (paper and its code)
+    schedule: str = "cosine"  # "cosine" (alpha_bar -> 0 at T) or "linear" (betas below)
+    beta_start: float = 1e-4
+    beta_end: float = 0.02
+    object_points: int = 1024  # N1 (paper: 2048; fewer on CPU)
+    hand_points: int = 256  # N2 points of the hand cloud fed to the hand encoder per step
+    point_feature: int = 128  # PointNet output width (paper: 128)
+    text_feature: int = 256  # the text MLP output (paper: 256)
+    time_feature: int = 128
+    hidden: int = 512  # width of the Diffu Units
+    units: int = 4  # number of Diffu Units
+    hand_encoder: bool = True  # Emb_H of the current noisy pose (off for the ablation)
+    lambda_r: float = 1.0  # weight of the hand-point reconstruction loss L_R
+    uncond_prob: float = 0.1  # text dropped during training: classifier-free guidance
+    trans_scale: float = 0.25  # m: translations divided by this for the network
+    # Training.
+    lr: float = 2e-4
+    weight_decay: float = 0.0
+    batch: int = 256
+    epochs: int = 100
+    ema_decay: float = 0.999
+    grad_clip: float = 1.0
+    object_clouds: int = 8  # object clouds per object re-sampled between epochs
+    rotate_z: bool = True  # random rotation about the vertical axis, object and grasp together
+    bf16: bool = False  # autocast the network to bfloat16 on CPU (fast with AMX)
+    # Sampling and refinement.
+    sampler: str = "ddim"  # "ddpm" (all steps) or "ddim" (deterministic, sample_steps)
+    sample_steps: int = 10
+    guidance: float = 1.0  # classifier-free guidance weight (1 = plain conditional)
+    refine_steps: int = 200  # test-time penetration descent (paper's E_pen)
+    refine_lr: float = 2e-3
+    refine_object_points: int = 256
+
+    def __post_init__(self):
+        for k in ("steps", "object_points", "hand_points", "point_feature", "text_feature", "time_feature",
+                  "hidden", "units", "batch", "epochs", "object_clouds", "sample_steps", "refine_object_points"):
+            if getattr(self, k) <= 0:
+                raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
+        if self.schedule not in ("cosine", "linear"):
+            raise ConfigError(f"diffusion.schedule must be 'cosine' or 'linear', got {self.schedule!r}")
+        if self.sampler not in ("ddpm", "ddim"):
+            raise ConfigError(f"diffusion.sampler must be 'ddpm' or 'ddim', got {self.sampler!r}")
+        if not 0 < self.beta_start < self.beta_end < 1:
+            raise ConfigError("diffusion.beta_start and beta_end must satisfy 0 < start < end < 1")
+        if not 0 <= self.uncond_prob < 1 or not 0 <= self.ema_decay < 1:
+            raise ConfigError("diffusion.uncond_prob and ema_decay must be in [0, 1)")
+        if self.sample_steps > self.steps:
+            raise ConfigError(f"diffusion.sample_steps ({self.sample_steps}) exceeds diffusion.steps ({self.steps})")
+        if self.lr <= 0 or self.trans_scale <= 0 or self.lambda_r < 0 or self.refine_steps < 0:
+            raise ConfigError("diffusion.lr and trans_scale must be positive, lambda_r and refine_steps >= 0")
+
+
+@dataclass
 class Config:
     hand: HandConfig = field(default_factory=HandConfig)
     rules: RuleConfig = field(default_factory=RuleConfig)
     text: TextConfig = field(default_factory=TextConfig)
     synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     seed: int = 0
     # Where a run writes its outputs (datasets, checkpoints, figures, reports).
     run_dir: str = "runs/local"

@@ -1,0 +1,100 @@
+"""Training data for the generative models, read from datasets in the format of version 1.
+
+Everything a batch needs is held in memory as tensors: per grasp the metric pose (trans, rot,
+qpos), the index of its object and of its text; per object ``object_clouds`` surface clouds of
+N1 points at rest (a different one is drawn for each grasp at each step: the re-sampling the
+issue asks for, without re-sampling meshes in the loop); per distinct text its frozen
+embedding. ``batch`` applies the random rotation about the vertical axis to the object cloud
+and the grasp together and returns network-space poses.
+
+Choice: clouds are taken at the rest state (object_qpos = 0). Every grasp the engine writes
+so far is at rest; a grasp at another joint state would need its own clouds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from dextog_dist.dataset import DatasetError, read_dataset
+
+
+@dataclass
+class TrainingSet:
+    grasps: TensorDict  # M: trans [3], rot [3,3], qpos [J], obj [], text []
+    clouds: torch.Tensor  # O,K,N1,3
+    text_emb: torch.Tensor  # U,E
+    object_ids: list[str]
+    texts: list[str]
+    tasks: list[str]  # M task ids
+
+    def __len__(self) -> int:
+        return self.grasps.batch_size[0]
+
+    def batch(self, model, idx: torch.Tensor, generator: torch.Generator, rotate_z: bool = True):
+        """-> (x0 B,D network space, object clouds B,N1,3, text embeddings B,E)."""
+        g = self.grasps[idx]
+        B = len(idx)
+        k = torch.randint(self.clouds.shape[1], (B,), generator=generator)
+        cloud = self.clouds[g["obj"], k]
+        rot, trans = g["rot"], g["trans"]
+        if rotate_z:
+            a = 2 * math.pi * torch.rand(B, generator=generator)
+            c, s = a.cos(), a.sin()
+            Rz = torch.zeros(B, 3, 3)
+            Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1
+            cloud = cloud @ Rz.transpose(1, 2)
+            rot, trans = Rz @ rot, (Rz @ trans[..., None])[..., 0]
+        from dextog_dist.grasp.pose import GraspPose
+
+        x0 = model.encode_pose(GraspPose.from_matrix(rot, trans, g["qpos"]))
+        return x0, cloud, self.text_emb[g["text"]]
+
+
+def load_training_set(folders: list[str | Path], hand, encoder, n_points: int, n_clouds: int,
+                      tasks: list[str] | None = None, sources: list[str] | None = None) -> TrainingSet:
+    """Grasps of the given datasets (optionally only some tasks / sources) for ``hand``."""
+    from dextog_dist.objects.model import ObjectModel
+
+    rows, clouds, object_ids, texts, task_of = [], [], [], [], []
+    text_index: dict[str, int] = {}
+    for folder in folders:
+        ds = read_dataset(folder)
+        if ds.hand["name"] != hand.spec.name or list(ds.hand["joints"]) != list(hand.joint_names):
+            raise DatasetError(f"{folder}: grasps are for hand {ds.hand['name']!r}, the model uses {hand.spec.name!r}")
+        for o in ds.objects:
+            cols = ds.grasps(o["id"])
+            if not cols or not len(cols["trans"]):
+                continue
+            keep = np.ones(len(cols["trans"]), dtype=bool)
+            if tasks is not None:
+                keep &= np.isin(cols["task"], tasks)
+            if sources is not None:
+                keep &= np.isin(cols["source"], sources)
+            if not keep.any():
+                continue
+            if o["id"] not in object_ids:
+                obj = ObjectModel.load(ds.object_folder(o["id"]))
+                object_ids.append(o["id"])
+                clouds.append(torch.stack([obj.surface_points(0.0, n_points, seed=1000 + k)[0][0] for k in range(n_clouds)]))
+            oi = object_ids.index(o["id"])
+            for i in np.nonzero(keep)[0]:
+                t = str(cols["text"][i])
+                if t not in text_index:
+                    text_index[t] = len(texts)
+                    texts.append(t)
+                rows.append((cols["trans"][i], cols["rot"][i], cols["qpos"][i], oi, text_index[t]))
+                task_of.append(str(cols["task"][i]))
+    if not rows:
+        raise DatasetError(f"no grasps in {[str(f) for f in folders]} for tasks={tasks} sources={sources}")
+    tr, rot, q, oi, ti = zip(*rows)
+    grasps = TensorDict({"trans": torch.as_tensor(np.stack(tr), dtype=torch.float32),
+                         "rot": torch.as_tensor(np.stack(rot), dtype=torch.float32),
+                         "qpos": torch.as_tensor(np.stack(q), dtype=torch.float32),
+                         "obj": torch.as_tensor(oi), "text": torch.as_tensor(ti)}, batch_size=[len(rows)])
+    return TrainingSet(grasps, torch.stack(clouds), encoder.encode(texts), object_ids, texts, task_of)

@@ -1,0 +1,186 @@
+"""Training of the generative models (DexDiffu and the CVAE baseline), checkpoints and resume.
+
+A checkpoint is a folder:
+    model.safetensors   the weights ("model.*") and their EMA ("ema.*")
+    optimizer.pt        optimiser state and the step counter (for --resume)
+    meta.json           {"format": "dextog-checkpoint", "version": 1, "kind", "hand", "text_encoder",
+                         "text_dim", "config": {diffusion section}, "epoch", "step"}
+each file written atomically and meta.json last, so a folder with a meta.json is complete.
+Figures go to ``train_log.csv`` beside it (step, epoch, losses, lr, seconds) and to TensorBoard
+when the ``tensorboard`` package is installed.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import time
+from pathlib import Path
+
+import torch
+
+from dextog_dist.config import DiffusionConfig
+from dextog_dist.errors import AssetError
+from dextog_dist.io import atomic_write_bytes, atomic_write_text, read_document
+
+CHECKPOINT_FORMAT = "dextog-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+class CheckpointError(AssetError):
+    """A checkpoint folder is missing, incomplete, or for another hand or text encoder."""
+
+
+def build_model(kind: str, hand, cfg: DiffusionConfig, text_dim: int):
+    if kind == "dexdiffu":
+        from dextog_dist.diffusion.model import DexDiffu
+
+        return DexDiffu(hand, cfg, text_dim)
+    if kind == "cvae":
+        from dextog_dist.diffusion.cvae import GraspCVAE
+
+        return GraspCVAE(hand, cfg, text_dim)
+    raise ValueError(f"unknown model kind {kind!r}: use 'dexdiffu' or 'cvae'")
+
+
+def _ema(model, decay: float):
+    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+
+    return AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
+
+
+def save_checkpoint(folder: Path, model, ema, opt, meta: dict) -> Path:
+    from safetensors.torch import save
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    tensors = {f"model.{k}": v.detach().contiguous() for k, v in model.state_dict().items()}
+    tensors.update({f"ema.{k}": v.detach().contiguous() for k, v in ema.module.state_dict().items()})
+    atomic_write_bytes(folder / "model.safetensors", save(tensors))
+    buf = io.BytesIO()
+    torch.save({"optimizer": opt.state_dict(), "step": meta["step"], "ema_n": ema.n_averaged}, buf)
+    atomic_write_bytes(folder / "optimizer.pt", buf.getvalue())
+    atomic_write_text(folder / "meta.json", json.dumps({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
+                                                        **meta}, indent=2))
+    return folder
+
+
+def read_meta(folder: str | Path) -> dict:
+    folder = Path(folder)
+    if not (folder / "meta.json").is_file():
+        raise CheckpointError(f"{folder}: not a checkpoint (no meta.json)")
+    meta = read_document(folder / "meta.json", CheckpointError, CHECKPOINT_FORMAT, CHECKPOINT_VERSION,
+                         ("kind", "hand", "text_encoder", "text_dim", "config", "step"))
+    if not (folder / "model.safetensors").is_file():
+        raise CheckpointError(f"{folder}: model.safetensors is missing")
+    return meta
+
+
+def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
+    """-> (model in eval mode, meta). Refuses a checkpoint trained for another hand."""
+    from safetensors.torch import load_file
+
+    from dextog_dist.config import _build
+
+    meta = read_meta(folder)
+    if meta["hand"] != hand.spec.name:
+        raise CheckpointError(f"{folder}: trained for hand {meta['hand']!r}, not {hand.spec.name!r}")
+    cfg = _build(DiffusionConfig, meta["config"], "diffusion")
+    model = build_model(meta["kind"], hand, cfg, int(meta["text_dim"]))
+    tensors = load_file(str(Path(folder) / "model.safetensors"))
+    prefix = "ema." if use_ema else "model."
+    state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+    missing, unexpected = model.load_state_dict(state, strict=False)
+    if missing or unexpected:
+        raise CheckpointError(f"{folder}: weights do not match the model (missing {missing[:3]}, unexpected {unexpected[:3]})")
+    return model.eval(), meta
+
+
+def train(model, data, cfg: DiffusionConfig, out: str | Path, *, kind: str, text_encoder: str, resume: bool = False,
+          seed: int = 0, progress: bool = True, epochs: int | None = None, log_every: int = 10,
+          checkpoint_seconds: float = 60.0) -> dict:
+    """Train ``model`` on a TrainingSet; checkpoint into ``out`` at the end of an epoch when
+    ``checkpoint_seconds`` passed since the last one, and after the last epoch."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    epochs = cfg.epochs if epochs is None else epochs
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    ema = _ema(model, cfg.ema_decay)
+    start_epoch, step, rows = 0, 0, []
+    log_path = out / "train_log.csv"
+    if resume and (out / "meta.json").is_file():
+        from safetensors.torch import load_file
+
+        meta = read_meta(out)
+        tensors = load_file(str(out / "model.safetensors"))
+        model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+        ema.module.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")})
+        st = torch.load(out / "optimizer.pt", weights_only=False)
+        opt.load_state_dict(st["optimizer"])
+        ema.n_averaged.fill_(int(st["ema_n"]))
+        start_epoch, step = int(meta["epoch"]), int(meta["step"])
+        if log_path.is_file():
+            rows = list(csv.DictReader(log_path.open()))
+    writer = _tensorboard(out)
+    g = torch.Generator().manual_seed(seed + 7919 * start_epoch)
+    n = len(data)
+    bs = min(cfg.batch, n)
+    per_epoch = max(1, n // bs)
+    t0 = time.perf_counter()
+    model.train()
+    bar = tqdm(range(start_epoch, epochs), desc=f"train {kind}", unit="epoch", disable=not progress)
+    last, saved = {}, time.perf_counter()
+    for epoch in bar:
+        perm = torch.randperm(n, generator=g)
+        for b in range(per_epoch):
+            idx = perm[b * bs:(b + 1) * bs]
+            x0, cloud, text = data.batch(model, idx, g, cfg.rotate_z)
+            losses = model.loss(x0, cloud, text, generator=g)
+            opt.zero_grad(set_to_none=True)
+            losses["loss"].backward()
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            ema.update_parameters(model)
+            step += 1
+            last = {k: float(v.detach()) for k, v in losses.items()}
+            if step % log_every == 0 or b == per_epoch - 1:
+                row = {"step": step, "epoch": epoch, **last, "lr": cfg.lr, "seconds": round(time.perf_counter() - t0, 3)}
+                rows.append(row)
+                if writer is not None:
+                    for k, v in last.items():
+                        writer.add_scalar(k, v, step)
+        bar.set_postfix(loss=f"{last.get('loss', float('nan')):.4f}")
+        if epoch + 1 < epochs and time.perf_counter() - saved < checkpoint_seconds:
+            continue
+        saved = time.perf_counter()
+        meta = {"kind": kind, "hand": model.hand.spec.name, "text_encoder": text_encoder, "text_dim": model.text_dim,
+                "config": dataclasses.asdict(cfg), "epoch": epoch + 1, "step": step}
+        save_checkpoint(out, model, ema, opt, meta)
+        _write_log(log_path, rows)
+    if writer is not None:
+        writer.close()
+    model.eval()
+    return {"steps": step, "seconds": time.perf_counter() - t0, **last}
+
+
+def _write_log(path: Path, rows: list[dict]) -> None:
+    if not rows:
+        return
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+
+
+def _tensorboard(out: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:  # tensorboard is optional: the CSV log always exists
+        return None
+    return SummaryWriter(str(out / "tensorboard"))

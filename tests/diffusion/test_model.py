@@ -1,0 +1,146 @@
+"""DexDiffu on small cases: shapes, an overfit of two text-conditioned grasps, determinism,
+guidance without text, refinement, checkpoints, and bad input."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from dextog_dist.config import DiffusionConfig
+from dextog_dist.diffusion.data import TrainingSet
+from dextog_dist.diffusion.model import ConditionError
+from dextog_dist.diffusion.train import CheckpointError, build_model, load_checkpoint, train
+from dextog_dist.grasp.pose import GraspPose, rot6d_to_matrix
+
+TINY = dict(object_points=128, hand_points=32, hidden=256, units=2, point_feature=64, text_feature=64,
+            time_feature=32, batch=8, rotate_z=False, uncond_prob=0.0, ema_decay=0.0)
+
+
+def _two_grasps(shadow, bottle):
+    """Two distinct grasps of one bottle (palm-side wrap and the same hand turned and flexed),
+    each with its own random unit text embedding."""
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    a = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
+    Rz = torch.tensor([[[-1.0, 0, 0], [0, -1, 0], [0, 0, 1]]])  # the same grasp from the other side
+    b = GraspPose.from_matrix(Rz @ a.rotation(), (Rz @ a.trans[..., None])[..., 0], (a.qpos * 0.5))
+    pose = torch.cat([a, b])
+    g = TensorDict({"trans": pose.trans, "rot": rot6d_to_matrix(pose.rot6d), "qpos": pose.qpos,
+                    "obj": torch.zeros(2, dtype=torch.long), "text": torch.arange(2)}, batch_size=[2])
+    g = torch.cat([g] * 4)  # a batch of 8
+    clouds = torch.stack([bottle.surface_points(0.0, 128, seed=k)[0][0] for k in range(2)])[None]
+    emb = torch.nn.functional.normalize(torch.randn(2, 16, generator=torch.Generator().manual_seed(0)), dim=-1)
+    return pose, TrainingSet(g, clouds, emb, ["bottle_000"], ["a", "b"], ["x", "x"])
+
+
+@pytest.fixture(scope="module")
+def trained(shadow, objects, tmp_path_factory):
+    bottle = objects("bottle", 0)
+    pose, data = _two_grasps(shadow, bottle)
+    cfg = DiffusionConfig(**TINY, lr=1e-3, epochs=1500)
+    torch.manual_seed(0)
+    model = build_model("dexdiffu", shadow, cfg, 16)
+    out = tmp_path_factory.mktemp("ckpt")
+    stats = train(model, data, cfg, out, kind="dexdiffu", text_encoder="test", progress=False, checkpoint_seconds=1e9)
+    return model, pose, data, out, stats, bottle
+
+
+def test_loss_terms_and_shapes(shadow, objects):
+    bottle = objects("bottle", 0)
+    pose, data = _two_grasps(shadow, bottle)
+    model = build_model("dexdiffu", shadow, DiffusionConfig(**TINY), 16)
+    x0, cloud, text = data.batch(model, torch.arange(8), torch.Generator().manual_seed(0))
+    assert x0.shape == (8, 9 + 22) and cloud.shape == (8, 128, 3) and text.shape == (8, 16)
+    losses = model.loss(x0, cloud, text)
+    assert set(losses) == {"loss", "loss_d", "loss_r"} and all(torch.isfinite(v) for v in losses.values())
+    # Zero-initialised output layer: the untrained model predicts zero noise, so L_D ~ E[eps^2] = 1.
+    assert 0.6 < float(losses["loss_d"].detach()) < 1.4
+    no_hand = build_model("dexdiffu", shadow, DiffusionConfig(**{**TINY, "hand_encoder": False}), 16)
+    assert no_hand.hand_encoder is None and torch.isfinite(no_hand.loss(x0, cloud, text)["loss"])
+
+
+def test_overfit_reproduces_each_texts_grasp(trained, shadow):
+    model, pose, data, _, stats, _ = trained
+    assert stats["loss_d"] < 0.06
+    x_true = model.encode_pose(pose)
+    for i in range(2):  # the paper's 100-step DDPM sampler
+        s = model.sample(data.clouds[0, 0], 8, data.text_emb[i], sampler="ddpm",
+                         generator=torch.Generator().manual_seed(i))
+        x = model.encode_pose(s)
+        d = torch.cdist(x, x_true)
+        assert (d.argmin(1) == i).all(), d  # each text gives its own grasp
+        assert (s.trans - pose.trans[i]).norm(dim=-1).median() < 0.04, s.trans  # within 4 cm (random poses: ~30 cm)
+        assert (s.qpos - pose.qpos[i]).abs().mean() < 0.08  # joints within ~0.08 rad on average
+
+
+def test_sampling_is_seeded_and_guidance_without_text_is_task_agnostic(trained):
+    model, _, data, _, _, _ = trained
+    cloud = data.clouds[0, 0]
+
+    def run(seed, **kw):
+        return model.sample(cloud, 4, generator=torch.Generator().manual_seed(seed), **kw)
+
+    a, b = run(3, text_emb=data.text_emb[0]), run(3, text_emb=data.text_emb[0])
+    assert torch.equal(a.trans, b.trans) and torch.equal(a.qpos, b.qpos)
+    assert not torch.equal(a.qpos, run(4, text_emb=data.text_emb[0]).qpos)
+    u1, u2 = run(5, text_emb=None, guidance=1.0), run(5, text_emb=None, guidance=4.0)
+    assert torch.equal(u1.qpos, u2.qpos)  # no text: the null condition, whatever the weight
+    g = run(5, text_emb=data.text_emb[0], guidance=3.0)
+    assert torch.isfinite(g.qpos).all() and not torch.equal(g.qpos, run(5, text_emb=data.text_emb[0]).qpos)
+    d = run(6, text_emb=data.text_emb[1], sampler="ddpm")
+    assert torch.isfinite(d.trans).all() and d.batch_size == torch.Size([4])
+
+
+def test_checkpoint_round_trips_and_refuses_another_hand(trained, shadow, hand_models):
+    model, _, data, out, _, _ = trained
+    loaded, meta = load_checkpoint(out, shadow)
+    assert meta["kind"] == "dexdiffu" and meta["step"] > 0
+    ema_model, _ = load_checkpoint(out, shadow, use_ema=True)
+    raw, _ = load_checkpoint(out, shadow, use_ema=False)
+    for k, v in model.state_dict().items():
+        assert torch.equal(raw.state_dict()[k], v), k
+    a = ema_model.sample(data.clouds[0, 0], 2, data.text_emb[0], generator=torch.Generator().manual_seed(0))
+    b = loaded.sample(data.clouds[0, 0], 2, data.text_emb[0], generator=torch.Generator().manual_seed(0))
+    assert torch.equal(a.qpos, b.qpos)
+    with pytest.raises(CheckpointError, match="trained for hand 'shadow'"):
+        load_checkpoint(out, hand_models("allegro"))
+    with pytest.raises(CheckpointError, match="not a checkpoint"):
+        load_checkpoint(out / "nothing", shadow)
+
+
+def test_resume_continues_the_step_count(trained, shadow, tmp_path):
+    import shutil
+
+    model, _, data, out, stats, _ = trained
+    shutil.copytree(out, tmp_path / "ck")
+    again = build_model("dexdiffu", shadow, model.cfg, 16)
+    r = train(again, data, model.cfg, tmp_path / "ck", kind="dexdiffu", text_encoder="test", resume=True,
+              progress=False, epochs=model.cfg.epochs + 3)
+    assert r["steps"] == stats["steps"] + 3
+
+
+def test_bad_conditions_fail_clearly(trained):
+    model, _, data, _, _, _ = trained
+    with pytest.raises(ConditionError, match="empty"):
+        model.sample(torch.zeros(0, 3), 2)
+    bad = data.clouds[0, 0].clone()
+    bad[3, 1] = float("nan")
+    with pytest.raises(ConditionError, match="NaN"):
+        model.sample(bad, 2)
+    with pytest.raises(ConditionError, match="dims"):
+        model.sample(data.clouds[0, 0], 2, torch.ones(7))
+
+
+def test_refinement_lowers_penetration(shadow, objects):
+    from dextog_dist.diffusion.refine import refine
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    # The wrapping grasp pushed 1.2 cm towards the bottle's axis: palm and fingers inside it.
+    t = [_WRAP_T[0] - 0.012, _WRAP_T[1], _WRAP_T[2]]
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([t]), torch.tensor([_WRAP_Q]))
+    out, rep = refine(shadow, bottle, pose, steps=60, lr=2e-3)
+    assert rep.pen_before_cm[0] > 0.8
+    assert rep.pen_after_cm[0] < 0.5 * rep.pen_before_cm[0]
+    assert rep.eta_f_after >= rep.eta_f_before
