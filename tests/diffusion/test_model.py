@@ -144,3 +144,30 @@ def test_refinement_lowers_penetration(shadow, objects):
     assert rep.pen_before_cm[0] > 0.8
     assert rep.pen_after_cm[0] < 0.5 * rep.pen_before_cm[0]
     assert rep.eta_f_after >= rep.eta_f_before
+
+
+def test_train_and_generate_commands(shadow, objects, tmp_path):
+    """dextog train on a dataset folder, then dextog generate writes a dataset and a picture;
+    an unknown task and a missing checkpoint fail with one clear line."""
+    from dextog_dist.cli import main
+    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.records import GraspRecord, Provenance
+
+    bottle = objects("bottle", 0)
+    pose, _ = _two_grasps(shadow, bottle)
+    rec = GraspRecord.create(pose, hand="shadow", object_id=bottle.id, task_id="lift_and_hold",
+                             text=["grasp the bottle", "hold the bottle"], source=Provenance.ANALYTIC)
+    ds = write_dataset(tmp_path / "data", shadow, [(bottle, "seen")], {bottle.id: records_to_arrays(rec)}, ["lift_and_hold"])
+    small = ["--set", "diffusion.object_points=64", "--set", "diffusion.hand_points=16", "--set", "diffusion.hidden=64",
+             "--set", "diffusion.units=1", "--set", "diffusion.batch=2"]
+    assert main(["train", str(ds), "--out", str(tmp_path / "ck"), "--epochs", "3", *small]) == 0
+    assert (tmp_path / "ck" / "meta.json").is_file() and (tmp_path / "ck" / "train_log.csv").is_file()
+    out = tmp_path / "gen"
+    assert main(["generate", "--checkpoint", str(tmp_path / "ck"), "--object", "bottle_000", "--text",
+                 "lift the bottle", "-n", "3", "--out", str(out), "--set", "diffusion.refine_steps=3",
+                 "--set", "diffusion.sample_steps=4"]) == 0
+    cols = read_dataset(out).grasps("bottle_000")
+    assert len(cols["trans"]) == 3 and (out / "grasps.png").stat().st_size > 1000
+    assert main(["train", str(ds), "--out", str(tmp_path / "x"), "--tasks", "juggle"]) == 2
+    assert main(["generate", "--checkpoint", str(tmp_path / "none"), "--object", "bottle_000", "--out",
+                 str(tmp_path / "y")]) == 2
