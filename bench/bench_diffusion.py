@@ -1,0 +1,80 @@
+"""DexDiffu speed on this machine: sampling (DDIM and 100-step DDPM), refinement, training.
+
+    python bench/bench_diffusion.py [--batch 1024] [--ddim-steps 10] [--refine-steps 200] [--bf16]
+
+An untrained model of the default size has the same cost as a trained one, so this needs no
+checkpoint. Prints grasps per second for each stage and for sample + refine together (the
+issue's target: >= 200 refined grasps per second for a batch of 1024 on 2 CPU cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import torch
+
+from dextog_dist.config import DiffusionConfig
+from dextog_dist.diffusion.model import DexDiffu
+from dextog_dist.diffusion.refine import refine
+from dextog_dist.hand.model import HandModel
+from dextog_dist.objects.model import ObjectModel
+
+
+def timed(fn):
+    t = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--ddim-steps", type=int, default=10)
+    ap.add_argument("--refine-steps", type=int, default=200)
+    ap.add_argument("--bf16", action="store_true", help="autocast the network to bfloat16")
+    ap.add_argument("--no-ddpm", action="store_true", help="skip the 100-step DDPM figure")
+    args = ap.parse_args()
+    hand = HandModel.from_name("shadow")
+    obj = ObjectModel.generated("bottle", 0)
+    obj.sdf_grids()
+    cfg = DiffusionConfig(bf16=args.bf16)
+    model = DexDiffu(hand, cfg, 384).eval()
+    cloud = obj.surface_points(0.0, cfg.object_points, seed=0)[0][0]
+    text = torch.nn.functional.normalize(torch.randn(384), dim=0)
+    B = args.batch
+    print(f"machine: {platform.machine()}, torch {torch.__version__}, threads {torch.get_num_threads()}, "
+          f"batch {B}, bf16 {args.bf16}, params {sum(p.numel() for p in model.parameters()) / 1e6:.2f} M")
+    model.sample(cloud, 8, text, steps=2)  # warm-up
+    pose, dt = timed(lambda: model.sample(cloud, B, text, sampler="ddim", steps=args.ddim_steps))
+    print(f"DDIM {args.ddim_steps} steps: {dt:.2f} s, {B / dt:.0f} grasps/s")
+    g = torch.Generator().manual_seed(0)
+    _, dtg = timed(lambda: model.sample(cloud, B, text, sampler="ddim", steps=args.ddim_steps, guidance=2.0, generator=g))
+    print(f"DDIM {args.ddim_steps} steps with guidance (2 passes): {dtg:.2f} s, {B / dtg:.0f} grasps/s")
+    if not args.no_ddpm:
+        _, dt2 = timed(lambda: model.sample(cloud, B, text, sampler="ddpm"))
+        print(f"DDPM {cfg.steps} steps: {dt2:.2f} s, {B / dt2:.0f} grasps/s")
+    (_, rep), dtr = timed(lambda: refine(hand, obj, pose, steps=args.refine_steps, n_object_points=cfg.refine_object_points))
+    print(f"refinement {args.refine_steps} steps: {dtr:.2f} s, {B / dtr:.0f} grasps/s "
+          f"(untrained samples: pen {float(rep.pen_before_cm.mean()):.2f} -> {float(rep.pen_after_cm.mean()):.2f} cm)")
+    print(f"sample (DDIM {args.ddim_steps}) + refine ({args.refine_steps}): {B / (dt + dtr):.0f} refined grasps/s")
+    model.train()
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
+    x0 = model.encode_pose(pose[: cfg.batch])
+    clouds = cloud.expand(cfg.batch, -1, -1)
+    texts = text.expand(cfg.batch, -1)
+
+    def step():
+        loss = model.loss(x0, clouds, texts)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    step()
+    _, dts = timed(lambda: [step() for _ in range(5)])
+    print(f"training step (batch {cfg.batch}): {dts / 5 * 1000:.0f} ms, {5 * cfg.batch / dts:.0f} grasps/s")
+
+
+if __name__ == "__main__":
+    main()
