@@ -28,6 +28,18 @@ def timed(fn):
     return out, time.perf_counter() - t
 
 
+def _near_object_grasps(hand, n: int):
+    from dextog_dist.grasp.pose import GraspPose
+
+    R = torch.tensor([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]).expand(n, 3, 3)
+    g = torch.Generator().manual_seed(0)
+    t = torch.tensor([0.0511, -0.124, 0.079]) + 0.01 * torch.randn(n, 3, generator=g)
+    q = torch.tensor([0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
+                      0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365])
+    q = (q + 0.15 * torch.randn(n, 22, generator=g)).clamp(hand.joint_lower, hand.joint_upper)
+    return GraspPose.from_matrix(R.contiguous(), t, q)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--batch", type=int, default=1024)
@@ -55,9 +67,14 @@ def main() -> None:
     if not args.no_ddpm:
         _, dt2 = timed(lambda: model.sample(cloud, B, text, sampler="ddpm"))
         print(f"DDPM {cfg.steps} steps: {dt2:.2f} s, {B / dt2:.0f} grasps/s")
-    (_, rep), dtr = timed(lambda: refine(hand, obj, pose, steps=args.refine_steps, n_object_points=cfg.refine_object_points))
-    print(f"refinement {args.refine_steps} steps: {dtr:.2f} s, {B / dtr:.0f} grasps/s "
-          f"(untrained samples: pen {float(rep.pen_before_cm.mean()):.2f} -> {float(rep.pen_after_cm.mean()):.2f} cm)")
+    # Refinement cost depends on how many grasps penetrate (collision-free ones are frozen), so
+    # it is timed on grasps near the object rather than on an untrained model's samples: a
+    # bottle side-wrap grasp jittered by 1 cm in translation and 0.15 rad in the joints.
+    near = _near_object_grasps(hand, B)
+    (_, rep), dtr = timed(lambda: refine(hand, obj, near, steps=args.refine_steps, n_object_points=cfg.refine_object_points))
+    print(f"refinement {args.refine_steps} steps: {dtr:.2f} s, {B / dtr:.0f} grasps/s; penetrating at start "
+          f"{1 - rep.eta_f_before:.0%} (> 0.5 cm), pen {float(rep.pen_before_cm.mean()):.2f} -> "
+          f"{float(rep.pen_after_cm.mean()):.2f} cm, eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}")
     print(f"sample (DDIM {args.ddim_steps}) + refine ({args.refine_steps}): {B / (dt + dtr):.0f} refined grasps/s")
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)

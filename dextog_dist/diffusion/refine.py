@@ -5,7 +5,7 @@ E = sum of object-point depths inside the hand (hand signed distance at object s
   + sum of hand-point depths inside the object (object signed distance at hand samples)
   + w_spen * self-penetration,
 minimised with Adam; joints are projected into their limits and the rotation back onto SO(3)
-after every step. Grasps already free of collision get zero gradient and do not move.
+after every step. A grasp whose energy reaches zero is frozen (collision-free: nothing to fix).
 """
 
 from __future__ import annotations
@@ -47,13 +47,24 @@ def refine(hand, obj, pose: GraspPose, steps: int = 200, lr: float = 2e-3, n_obj
         x = [pose.trans.detach().clone().requires_grad_(True), pose.rot6d.detach().clone().requires_grad_(True),
              pose.qpos.detach().clone().requires_grad_(True)]
         opt = torch.optim.Adam(x, lr=lr)
+        # Active set: a grasp whose energy is zero is collision-free and is frozen where it is
+        # (Adam's momentum would otherwise keep moving it); the rest are evaluated each step.
+        # With half the samples already free this halves the cost, and it shrinks as grasps clear.
+        active = torch.ones(pose.batch_size[0], dtype=torch.bool)
         for _ in range(steps):
-            p = GraspPose(trans=x[0], rot6d=x[1], qpos=x[2], batch_size=pose.batch_size)
+            idx = torch.nonzero(active).squeeze(1)
+            if idx.numel() == 0:
+                break
+            p = GraspPose(trans=x[0][idx], rot6d=x[1][idx], qpos=x[2][idx], batch_size=[idx.numel()])
             e = penetration_energy(hand, obj, p, obj_pts, object_q)
-            opt.zero_grad(set_to_none=True)
+            opt.zero_grad(set_to_none=False)
             e.sum().backward()
+            before_step = [v.detach().clone() for v in x]
             opt.step()
             with torch.no_grad():
+                active[idx[e.detach() <= 0]] = False
+                for v, old in zip(x, before_step):
+                    v[~active] = old[~active]
                 x[1].copy_(matrix_to_rot6d(rot6d_to_matrix(x[1])))
                 x[2].copy_(torch.maximum(torch.minimum(x[2], hand.joint_upper), hand.joint_lower))
         pose = GraspPose(trans=x[0].detach(), rot6d=x[1].detach(), qpos=x[2].detach(), batch_size=pose.batch_size)
