@@ -303,7 +303,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train DexDiffu on datasets -> a checkpoint folder")
     tr.add_argument("datasets", nargs="+", type=Path)
     tr.add_argument("--out", type=Path, required=True, help="checkpoint folder")
-    tr.add_argument("--kind", default="dexdiffu", choices=["dexdiffu"])
+    tr.add_argument("--kind", default="dexdiffu", choices=["dexdiffu", "cvae"], help="cvae: the GraspTTA-TOG baseline")
     tr.add_argument("--tasks", nargs="+", default=None, help="only grasps of these tasks")
     tr.add_argument("--sources", nargs="+", default=None, help="only grasps of these sources (analytic, rule, ...)")
     tr.add_argument("--epochs", type=int, default=None, help="default: diffusion.epochs")

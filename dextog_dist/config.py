@@ -172,10 +172,14 @@ class DiffusionConfig:
     refine_steps: int = 200  # test-time penetration descent (paper's E_pen)
     refine_lr: float = 2e-3
     refine_object_points: int = 256
+    # The CVAE baseline (GraspTTA-TOG) trained through the same commands (--kind cvae).
+    cvae_latent: int = 64
+    cvae_kl_weight: float = 1e-2
 
     def __post_init__(self):
         for k in ("steps", "object_points", "hand_points", "point_feature", "text_feature", "time_feature",
-                  "hidden", "units", "batch", "epochs", "object_clouds", "sample_steps", "refine_object_points"):
+                  "hidden", "units", "batch", "epochs", "object_clouds", "sample_steps", "refine_object_points",
+                  "cvae_latent"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
         if self.schedule not in ("cosine", "linear"):

@@ -41,21 +41,19 @@ def check_cloud(points: torch.Tensor, what: str = "object point cloud") -> torch
     return points
 
 
-class DexDiffu(nn.Module):
+class GraspGenerator(nn.Module):
+    """What DexDiffu and the CVAE baseline share: the pose normaliser, the object encoder, the
+    text MLP with its learned null embedding, and FK of network-space poses to hand clouds."""
+
     def __init__(self, hand, cfg: DiffusionConfig, text_dim: int):
         super().__init__()
         self.hand, self.cfg, self.text_dim = hand, cfg, text_dim
         self.normalizer = hand.normalizer(cfg.trans_scale)
         self.D = pose_dim(hand.num_joints)
-        pf = cfg.point_feature
-        self.object_encoder = PointNet(4, pf)
-        self.hand_encoder = PointNet(4, pf) if cfg.hand_encoder else None
+        self.object_encoder = PointNet(4, cfg.point_feature)
         self.text_mlp = TextMLP(text_dim, cfg.text_feature)
         self.null_text = nn.Parameter(torch.zeros(text_dim))
-        cond = pf + (pf if cfg.hand_encoder else 0) + cfg.text_feature
-        self.denoiser = Denoiser(self.D, cond, cfg.hidden, cfg.units, cfg.time_feature)
-        self.schedule = S.make_schedule(cfg.steps, cfg.schedule, cfg.beta_start, cfg.beta_end)
-        # A fixed, spread subset of the hand's surface cloud for the hand encoder (N2 points).
+        # A fixed, spread subset of the hand's surface cloud (N2 points) for encoders and L_R.
         g = torch.Generator().manual_seed(0)
         n_all = hand.surface_local.shape[0]
         idx = torch.randperm(n_all, generator=g)[: min(cfg.hand_points, n_all)].sort().values
@@ -69,13 +67,20 @@ class DexDiffu(nn.Module):
     def encode_pose(self, pose: GraspPose) -> torch.Tensor:
         return pack(self.normalizer.normalize(pose))
 
+    def finish(self, x: torch.Tensor) -> GraspPose:
+        """Network-space samples -> metric poses with orthonormal rotations, joints in limits."""
+        pose = self.poses(x)
+        return GraspPose(trans=pose.trans, rot6d=matrix_to_rot6d(rot6d_to_matrix(pose.rot6d)),
+                         qpos=torch.maximum(torch.minimum(pose.qpos, self.hand.joint_upper), self.hand.joint_lower),
+                         batch_size=x.shape[:1])
+
     def hand_cloud(self, x: torch.Tensor, idx: torch.Tensor | None = None) -> torch.Tensor:
         """B,D network-space poses -> B,N2,3 hand surface points (metres, object frame)."""
         idx = self.hand_idx if idx is None else idx
         lp = self.hand.link_poses(self.poses(x))
         return self.hand.points_on_links(self.hand.surface_local[idx], self.hand.surface_link[idx], lp)
 
-    # --------------------------------------------------------------------------- network
+    # --------------------------------------------------------------------------- conditions
     def object_feature(self, object_points: torch.Tensor) -> torch.Tensor:
         return self.object_encoder(with_flag(object_points / self.cfg.trans_scale, 0.0))
 
@@ -91,6 +96,30 @@ class DexDiffu(nn.Module):
             if drop is not None:
                 e = torch.where(drop[:, None], self.null_text.expand_as(e), e)
         return self.text_mlp(e)
+
+    def _conditions(self, object_points: torch.Tensor, n: int, text_emb: torch.Tensor | None):
+        check_cloud(object_points)
+        if object_points.dim() == 2:
+            object_points = object_points[None]
+        dev = next(self.parameters()).device
+        obj_feat = self.object_feature(object_points.to(dev)).expand(n, -1)
+        return dev, obj_feat, self.text_feature(None if text_emb is None else text_emb.to(dev), n)
+
+    def recon_loss(self, x0_hat: torch.Tensor, x0: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+        """Mean squared hand-cloud distance (units of trans_scale) between two pose batches."""
+        d = (self.hand_cloud(x0_hat) - self.hand_cloud(x0)) / self.cfg.trans_scale
+        per = (d ** 2).sum(-1).mean(-1)
+        return (per if weight is None else weight * per).mean()
+
+
+class DexDiffu(GraspGenerator):
+    def __init__(self, hand, cfg: DiffusionConfig, text_dim: int):
+        super().__init__(hand, cfg, text_dim)
+        pf = cfg.point_feature
+        self.hand_encoder = PointNet(4, pf) if cfg.hand_encoder else None
+        cond = pf + (pf if cfg.hand_encoder else 0) + cfg.text_feature
+        self.denoiser = Denoiser(self.D, cond, cfg.hidden, cfg.units, cfg.time_feature)
+        self.schedule = S.make_schedule(cfg.steps, cfg.schedule, cfg.beta_start, cfg.beta_end)
 
     def eps(self, xt: torch.Tensor, t: torch.Tensor, obj_feat: torch.Tensor, text_feat: torch.Tensor) -> torch.Tensor:
         feats = [obj_feat]
@@ -117,9 +146,7 @@ class DexDiffu(nn.Module):
         out = {"loss_d": l_d}
         if self.cfg.lambda_r > 0:
             x0_hat = S.predict_x0(self.schedule, xt, t, eps)
-            ab = self.schedule.alpha_bar.to(dev)[t]
-            d = (self.hand_cloud(x0_hat) - self.hand_cloud(x0)) / self.cfg.trans_scale
-            l_r = (ab * (d ** 2).sum(-1).mean(-1)).mean()
+            l_r = self.recon_loss(x0_hat, x0, weight=self.schedule.alpha_bar.to(dev)[t])
             out["loss_r"] = l_r
             out["loss"] = l_d + self.cfg.lambda_r * l_r
         else:
@@ -138,12 +165,7 @@ class DexDiffu(nn.Module):
         cfg = self.cfg
         sampler = sampler or cfg.sampler
         guidance = cfg.guidance if guidance is None else guidance
-        check_cloud(object_points)
-        if object_points.dim() == 2:
-            object_points = object_points[None]
-        dev = next(self.parameters()).device
-        obj_feat = self.object_feature(object_points.to(dev)).expand(n, -1)
-        cond = self.text_feature(None if text_emb is None else text_emb.to(dev), n)
+        dev, obj_feat, cond = self._conditions(object_points, n, text_emb)
         guided = text_emb is not None and guidance != 1.0
         null = self.text_feature(None, n) if guided else None
         x = torch.randn(n, self.D, generator=generator).to(dev)
@@ -167,7 +189,4 @@ class DexDiffu(nn.Module):
                 x = S.ddim_step(sched, x, t, t_prev, eps_at(x, t), clip_x0)
         else:
             raise ValueError(f"unknown sampler {sampler!r}: use 'ddpm' or 'ddim'")
-        pose = self.poses(x)
-        return GraspPose(trans=pose.trans, rot6d=matrix_to_rot6d(rot6d_to_matrix(pose.rot6d)),
-                         qpos=torch.maximum(torch.minimum(pose.qpos, self.hand.joint_upper), self.hand.joint_lower),
-                         batch_size=[n])
+        return self.finish(x)
