@@ -182,6 +182,20 @@ def _train(args) -> int:
     return 0
 
 
+def _amplify(args) -> int:
+    from dextog_dist.config import load_config
+    from dextog_dist.diffusion.amplify import amplify
+
+    cfg = load_config(args.config, args.set)
+    log = amplify(args.dataset, args.task, args.out, cfg, iterations=args.iterations, samples=args.samples,
+                  epochs=args.epochs)
+    for row in log:
+        print(f"iteration {row['iteration']}: sampled {row['sampled']}, new valid {row['new_valid']}, "
+              f"valid {row['valid']}, joint variance {row['mean_variance']:.2e}, mean range {row['mean_range']:.3f}")
+    print(f"wrote {args.out / 'amplify_log.csv'} and {args.out / 'dataset'}")
+    return 0
+
+
 def _generate(args) -> int:
     import torch
 
@@ -311,6 +325,16 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--config", type=Path, default=None)
     tr.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. diffusion.batch=128")
     tr.set_defaults(func=_train)
+    am = sub.add_parser("amplify", help="bootstrapped amplification of a task's rule-filtered grasps")
+    am.add_argument("dataset", type=Path, help="a rule-filtered dataset (dextog filter)")
+    am.add_argument("--task", required=True, choices=[t for t in TASKS if TASKS[t].task_oriented])
+    am.add_argument("--out", type=Path, required=True)
+    am.add_argument("--iterations", type=int, default=3)
+    am.add_argument("--samples", type=int, default=10240, help="poses sampled per iteration (all objects)")
+    am.add_argument("--epochs", type=int, default=50, help="training epochs per iteration")
+    am.add_argument("--config", type=Path, default=None)
+    am.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
+    am.set_defaults(func=_amplify)
     ge = sub.add_parser("generate", help="sample and refine grasps for an object -> a dataset + picture")
     ge.add_argument("--checkpoint", type=Path, required=True)
     ge.add_argument("--object", required=True, help="an object id (bottle_003) or folder")

@@ -1,0 +1,132 @@
+"""Bootstrapped amplification (paper section IV.C.2): from the few rule-filtered grasps of a task,
+train DexDiffu, sample many poses per object, refine them, keep those that pass the task's rule
+(and are collision-free), add them to the training set, and repeat.
+
+Logged per iteration (CSV, and returned): sampled, newly valid, total valid, and the diversity of
+all valid grasps (mean variance and mean range of the joints normalised by their limits: the
+paper's figures, 3 -> 519 valid, variance 5.6e-3 -> 6.8e-3 -> 6.4e-3, range 0.12 -> 0.42).
+Training continues from the previous iteration's weights (the set only grows).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import time
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+
+from dextog_dist.config import Config
+from dextog_dist.io import atomic_write_text
+
+
+def extend(data, pose, obj_index: int, texts: list[str], encoder) -> None:
+    """Append metric poses (one object, one text each) to a TrainingSet in place."""
+    from dextog_dist.grasp.pose import rot6d_to_matrix
+
+    new_texts = [t for t in dict.fromkeys(texts) if t not in data.texts]
+    if new_texts:
+        data.text_emb = torch.cat((data.text_emb, encoder.encode(new_texts)))
+        data.texts += new_texts
+    index = {t: i for i, t in enumerate(data.texts)}
+    n = pose.batch_size[0]
+    rows = TensorDict({"trans": pose.trans.detach(), "rot": rot6d_to_matrix(pose.rot6d.detach()),
+                       "qpos": pose.qpos.detach(), "obj": torch.full((n,), obj_index, dtype=torch.long),
+                       "text": torch.tensor([index[t] for t in texts], dtype=torch.long)}, batch_size=[n])
+    data.grasps = torch.cat((data.grasps, rows))
+    data.tasks += [data.tasks[0]] * n
+
+
+def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config, iterations: int = 3,
+            samples: int = 10240, epochs: int = 50, texts_per_object: int = 4, progress: bool = True) -> list[dict]:
+    """Run the bootstrapping loop; write ``out``/amplify_log.csv, the checkpoint in
+    ``out``/checkpoint and the valid grasps found (source amplified) as ``out``/dataset."""
+    from tqdm import tqdm
+
+    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.diffusion.data import load_training_set
+    from dextog_dist.diffusion.refine import refine
+    from dextog_dist.diffusion.train import build_model, train
+    from dextog_dist.grasp.metrics import diversity, penetration_depth_cm
+    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.language.encoder import TextEncoder
+    from dextog_dist.language.templates import sample_descriptions
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.records import GraspRecord, Provenance
+    from dextog_dist.tasks import get_task
+
+    task = get_task(task_id)
+    if not task.task_oriented:
+        raise ValueError(f"task {task_id!r} has no rule: amplification needs a task-oriented task")
+    if iterations <= 0 or samples <= 0 or epochs <= 0:
+        raise ValueError("iterations, samples and epochs must be positive")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    d = cfg.diffusion
+    hand = HandModel.from_config(cfg.hand)
+    enc = TextEncoder.from_config(cfg.text)
+    data = load_training_set([rule_dataset], hand, enc, d.object_points, d.object_clouds, tasks=[task_id])
+    ds = read_dataset(rule_dataset)
+    split = {o["id"]: o["split"] for o in ds.objects}
+    objs = {oid: ObjectModel.load(ds.object_folder(oid)) for oid in data.object_ids}
+    model = build_model("dexdiffu", hand, d, enc.dim)
+    g = torch.Generator().manual_seed(cfg.seed)
+    lo, hi = hand.joint_lower, hand.joint_upper
+    log = [{"iteration": 0, "sampled": 0, "new_valid": len(data), "valid": len(data),
+            **{k: v for k, v in diversity(data.grasps["qpos"], lo, hi).items() if k != "count"}, "seconds": 0.0}]
+    found: dict[str, list] = {oid: [] for oid in data.object_ids}
+    t0 = time.perf_counter()
+    per_object = max(1, samples // len(data.object_ids))
+    for it in tqdm(range(1, iterations + 1), desc=f"amplify {task_id}", unit="iter", disable=not progress):
+        train(model, data, d, out / "checkpoint", kind="dexdiffu", text_encoder=cfg.text.encoder, resume=it > 1,
+              seed=cfg.seed + it, progress=False, epochs=it * epochs)
+        sampled, new = 0, 0
+        for oi, oid in enumerate(data.object_ids):
+            obj = objs[oid]
+            cloud = obj.surface_points(0.0, d.object_points, seed=cfg.seed + it)[0][0]
+            texts = sample_descriptions(task_id, texts_per_object, seed=cfg.seed + 97 * it + oi)
+            for k, text in enumerate(texts):
+                n = per_object // len(texts) + (1 if k < per_object % len(texts) else 0)
+                if n == 0:
+                    continue
+                pose = model.sample(cloud, n, enc.encode([text])[0], generator=g)
+                pose, _ = refine(hand, obj, pose, steps=d.refine_steps, lr=d.refine_lr,
+                                 n_object_points=d.refine_object_points, measure=False)
+                with torch.no_grad():
+                    ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)
+                    ok &= penetration_depth_cm(hand, hand.link_poses(pose), obj, 0.0) < 0.5
+                sampled += n
+                if ok.any():
+                    good = pose[ok]
+                    extend(data, good, oi, [text] * good.batch_size[0], enc)
+                    found[oid].append((good, text))
+                    new += good.batch_size[0]
+        row = {"iteration": it, "sampled": sampled, "new_valid": new, "valid": len(data),
+               **{k: v for k, v in diversity(data.grasps["qpos"], lo, hi).items() if k != "count"},
+               "seconds": round(time.perf_counter() - t0, 2)}
+        log.append(row)
+        _write_csv(out / "amplify_log.csv", log)
+    grasps = {}
+    for oid, parts in found.items():
+        if not parts:
+            continue
+        pose = torch.cat([p for p, _ in parts])
+        texts = [t for p, t in parts for _ in range(p.batch_size[0])]
+        rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=oid, task_id=task_id, text=texts,
+                                 source=Provenance.AMPLIFIED)
+        pen = penetration_depth_cm(hand, hand.link_poses(pose), objs[oid], 0.0)
+        grasps[oid] = records_to_arrays(rec.with_metric("penetration_cm", pen))
+    write_dataset(out / "dataset", hand, [(objs[o], split[o]) for o in data.object_ids], grasps, [task_id],
+                  overwrite=True)
+    return log
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())

@@ -1,0 +1,43 @@
+"""Bootstrapped amplification end to end at toy scale: the log, the growing set, the dataset."""
+
+from __future__ import annotations
+
+import csv
+
+import pytest
+import torch
+
+
+def test_amplify_logs_every_iteration_and_writes_a_dataset(shadow, tmp_path):
+    from dextog_dist.cli import main
+    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.records import GraspRecord, Provenance
+    from tests.grasp.test_rules import _thumb_at
+
+    spray = ObjectModel.generated("spray_press", 0)
+    top, _ = spray.label_points("button_top_surface", 0.0)
+    targets = top[0].mean(0)[None] + torch.tensor([[0.0, 0.0, 0.0], [0.002, 0.0, 0.0], [0.0, 0.002, 0.0]])
+    pose = _thumb_at(shadow, targets)
+    assert rule_pass("spray_press", shadow, spray, pose).all()
+    rec = GraspRecord.create(pose, hand="shadow", object_id=spray.id, task_id="spray_press",
+                             text="press the spray button", source=Provenance.RULE)
+    ds = write_dataset(tmp_path / "rule", shadow, [(spray, "seen")], {spray.id: records_to_arrays(rec)}, ["spray_press"])
+    small = [f"diffusion.{k}" for k in ("object_points=64", "hand_points=16", "hidden=64", "units=1", "batch=3",
+                                        "refine_steps=2", "sample_steps=3", "object_clouds=2")]
+    args = ["amplify", str(ds), "--task", "spray_press", "--out", str(tmp_path / "amp"), "--iterations", "2",
+            "--samples", "6", "--epochs", "2"]
+    assert main(args + [a for k in small for a in ("--set", k)]) == 0
+    rows = list(csv.DictReader((tmp_path / "amp" / "amplify_log.csv").open()))
+    assert [int(r["iteration"]) for r in rows] == [0, 1, 2]
+    assert int(rows[0]["valid"]) == 3 and all(int(r["sampled"]) == 6 for r in rows[1:])
+    valid = [int(r["valid"]) for r in rows]
+    assert valid == sorted(valid) and valid[-1] == 3 + sum(int(r["new_valid"]) for r in rows[1:])
+    assert all(float(r["mean_variance"]) >= 0 and 0 <= float(r["mean_range"]) <= 1 for r in rows)
+    out = read_dataset(tmp_path / "amp" / "dataset")
+    cols = out.grasps(spray.id)
+    assert (len(cols["trans"]) if cols else 0) == valid[-1] - 3
+    with pytest.raises(SystemExit) as e:  # argparse refuses a task without a rule
+        main(["amplify", str(ds), "--task", "lift_and_hold", "--out", str(tmp_path / "x")])
+    assert e.value.code == 2
