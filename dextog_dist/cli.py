@@ -196,6 +196,42 @@ def _amplify(args) -> int:
     return 0
 
 
+def _evaluate(args) -> int:
+    import json
+
+    from dextog_dist.config import load_config
+    from dextog_dist.dataset import read_dataset
+    from dextog_dist.diffusion.evaluate import evaluate_model
+    from dextog_dist.diffusion.train import load_checkpoint
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.io import atomic_write_text
+    from dextog_dist.objects.library import UNSEEN_SEEDS
+
+    cfg = load_config(args.config, args.set)
+    hand = HandModel.from_config(cfg.hand)
+    model, _ = load_checkpoint(args.checkpoint, hand)
+    objects = []
+    for text in args.objects:
+        obj = _object_from_arg(text)
+        split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
+        if args.split in (split, "all"):
+            objects.append((obj, split))
+    if not objects:
+        raise ValueError(f"none of the objects is in the {args.split!r} split")
+    analytic = read_dataset(args.analytic) if args.analytic else None
+    rep = evaluate_model(model, objects, cfg, n=args.n, seed=cfg.seed, analytic=analytic)
+    atomic_write_text(args.out, json.dumps(rep, indent=1) + "\n")
+    for split, s in rep["summary"].items():
+        print(f"{split}: {s['objects']} objects, {s['grasps']} grasps: Q1 {s['q1']:.4f}, penetration "
+              f"{s['pen_cm_before']:.3f} -> {s['pen_cm']:.3f} cm, eta_f {s['eta_f_before']:.2f} -> {s['eta_f']:.2f}")
+    for e in rep["language"]:
+        ref = f", analytic {e['rule_pass_analytic']:.3f} (x{e['ratio_train']:.1f})" if "rule_pass_analytic" in e else ""
+        print(f"{e['object']} {e['task']}: rule pass train phrasing {e['rule_pass_train']:.3f}, held-out "
+              f"{e['rule_pass_heldout']:.3f}{ref}")
+    print(f"wrote {args.out}")
+    return 0
+
+
 def _generate(args) -> int:
     import torch
 
@@ -335,6 +371,16 @@ def build_parser() -> argparse.ArgumentParser:
     am.add_argument("--config", type=Path, default=None)
     am.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
     am.set_defaults(func=_amplify)
+    ev = sub.add_parser("evaluate", help="a trained generator's quality and language figures -> JSON")
+    ev.add_argument("--checkpoint", type=Path, required=True)
+    ev.add_argument("--objects", nargs="+", required=True, help="object ids (bottle_008) or folders")
+    ev.add_argument("--split", default="all", choices=["seen", "unseen", "all"])
+    ev.add_argument("-n", type=int, default=64, help="samples per object and condition")
+    ev.add_argument("--analytic", type=Path, default=None, help="the analytic dataset: the rule-pass reference")
+    ev.add_argument("--out", type=Path, required=True, help="report JSON")
+    ev.add_argument("--config", type=Path, default=None)
+    ev.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
+    ev.set_defaults(func=_evaluate)
     ge = sub.add_parser("generate", help="sample and refine grasps for an object -> a dataset + picture")
     ge.add_argument("--checkpoint", type=Path, required=True)
     ge.add_argument("--object", required=True, help="an object id (bottle_003) or folder")

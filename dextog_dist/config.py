@@ -90,6 +90,11 @@ class SynthesisConfig:
     init_distance: tuple[float, float] = (0.02, 0.06)  # palm centre to the surface, m
     init_flex: float = 0.2  # initial joints: this fraction of each range, plus jitter
     init_jitter: float = 0.1
+    # The palm slides back along the fingers by this much (m) from the sampled surface point.
+    init_knuckle_shift: tuple[float, float] = (0.0, 0.0)
+    # Joints named init_preshape_prefix* start at the named pose init_preshape ("" = none).
+    init_preshape: str = ""
+    init_preshape_prefix: str = "TH"
     # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
     accept_fc: float = 0.5
     accept_contact_mm: float = 5.0

@@ -73,11 +73,20 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
     ref = hand.reference_pose(1)
     palm_c, palm_n = hand.palm(hand.link_poses(ref))  # in the root frame at the reference pose
     R = _rotation_facing(nrm, palm_n[0], twist)
-    target = p + dist * nrm
+    # Slide the palm back along the fingers' direction so the knuckles, not the palm centre,
+    # sit over the sampled point: the fingers then close around the object from there.
+    lo_s, hi_s = cfg.init_knuckle_shift
+    shift = lo_s + (hi_s - lo_s) * torch.rand(n, 1, generator=generator)
+    fingers = R @ hand.finger_direction_local
+    target = p + dist * nrm - shift * fingers
     trans = target - (R @ palm_c[0])
     # Joints: a slightly flexed hand with jitter, clamped into the limits.
     lo_q, hi_q = hand.joint_lower, hand.joint_upper
     base = lo_q + cfg.init_flex * (hi_q - lo_q)
+    if cfg.init_preshape:  # e.g. the thumb opposed as in the named pose, fingers as above
+        pre = hand.named_pose(cfg.init_preshape).qpos[0]
+        thumb = torch.tensor([j.startswith(cfg.init_preshape_prefix) for j in hand.joint_names])
+        base = torch.where(thumb, pre, base)
     q = base + cfg.init_jitter * (hi_q - lo_q) * (2 * torch.rand(n, hand.num_joints, generator=generator) - 1)
     q = torch.maximum(torch.minimum(q, hi_q), lo_q)
     return GraspPose(trans=trans, rot6d=matrix_to_rot6d(R), qpos=q, batch_size=[n])

@@ -116,6 +116,14 @@ class HandModel:
         self.palm_normal_local = pn / pn.norm()
 
         ref = self.link_poses(self.reference_pose(1))
+        # Root-frame unit direction from the palm centre towards the finger tips at the reference
+        # pose, in the palm plane (Shadow: about +z): where a grasp's fingers point.
+        tips, _ = self.fingertips(ref)
+        pc, pnr = self.palm(ref)
+        others = [i for i, r in enumerate(roles) if r != "thumb"] or list(range(len(roles)))
+        fd = tips[0, others].mean(0) - pc[0]
+        fd = fd - (fd @ pnr[0]) * pnr[0]
+        self.finger_direction_local = fd / fd.norm()
 
         def exposed_on(k: int):
             def exposed(p_local: np.ndarray) -> np.ndarray:

@@ -168,6 +168,20 @@ def test_train_and_generate_commands(shadow, objects, tmp_path):
                  "--set", "diffusion.sample_steps=4"]) == 0
     cols = read_dataset(out).grasps("bottle_000")
     assert len(cols["trans"]) == 3 and (out / "grasps.png").stat().st_size > 1000
+    # dextog evaluate: the task-agnostic figures and the cap-twist language figures, with the
+    # dataset as the analytic reference.
+    import json
+
+    assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_000", "-n", "2",
+                 "--analytic", str(ds), "--out", str(tmp_path / "eval.json"), "--set", "diffusion.refine_steps=2",
+                 "--set", "diffusion.sample_steps=3"]) == 0
+    rep = json.loads((tmp_path / "eval.json").read_text())
+    assert rep["summary"]["seen"]["grasps"] == 2 and 0 <= rep["summary"]["seen"]["eta_f"] <= 1
+    (lang,) = rep["language"]
+    assert lang["task"] == "cap_twist" and lang["n_analytic"] == 2
+    assert all(0 <= lang[k] <= 1 for k in ("rule_pass_train", "rule_pass_heldout", "rule_pass_analytic"))
+    assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_000", "--split", "unseen",
+                 "--out", str(tmp_path / "e2.json")]) == 2  # bottle_000 is a seen object
     assert main(["train", str(ds), "--out", str(tmp_path / "x"), "--tasks", "juggle"]) == 2
     assert main(["generate", "--checkpoint", str(tmp_path / "none"), "--object", "bottle_000", "--out",
                  str(tmp_path / "y")]) == 2

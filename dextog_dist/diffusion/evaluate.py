@@ -1,0 +1,78 @@
+"""Evaluation of a trained generator (DexDiffu or the CVAE) against the issue's targets.
+
+* Task-agnostic quality, per object and per split: n samples without text, refined (E_pen),
+  then mean Q1, mean penetration (cm) and eta_f, before and after refinement.
+* Language: for each task-oriented task with objects in the set, n samples per object
+  conditioned on training phrasings and n on held-out phrasings, refined; the share passing the
+  task's rule. Given the analytic dataset, its task-agnostic grasps' rule pass rate on the same
+  objects is the reference (the issue's "20 times as often").
+Every figure carries its sample count; seeds are fixed by ``seed``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from dextog_dist.config import Config
+
+
+def _mean(xs: list[float]) -> float:
+    return float(sum(xs) / len(xs)) if xs else float("nan")
+
+
+def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int = 64, seed: int = 0,
+                   analytic=None, progress: bool = True) -> dict:
+    """``objects``: (ObjectModel, split) pairs; ``analytic``: a Dataset (or None)."""
+    from tqdm import tqdm
+
+    from dextog_dist.diffusion.refine import refine
+    from dextog_dist.grasp.metrics import grasp_q1
+    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.language.encoder import TextEncoder
+    from dextog_dist.language.templates import sample_descriptions
+    from dextog_dist.tasks import TASKS
+
+    hand, d = model.hand, cfg.diffusion
+    enc = TextEncoder(cfg.text.encoder, use_cache=cfg.text.cache)
+    g = torch.Generator().manual_seed(seed)
+    rows, lang = [], []
+
+    def draw(obj, text):
+        cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
+        pose = model.sample(cloud, n, None if text is None else enc.encode([text])[0], sampler=d.sampler,
+                            steps=d.sample_steps, guidance=d.guidance, generator=g)
+        return refine(hand, obj, pose, steps=d.refine_steps, lr=d.refine_lr, n_object_points=d.refine_object_points)
+
+    for obj, split in tqdm(objects, desc="evaluate", unit="object", disable=not progress):
+        pose, rep = draw(obj, None)
+        q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
+        rows.append({"object": obj.id, "family": obj.family, "split": split, "n": n, "q1": float(q1.mean()),
+                     "pen_cm_before": float(rep.pen_before_cm.mean()), "pen_cm": float(rep.pen_after_cm.mean()),
+                     "eta_f_before": rep.eta_f_before, "eta_f": rep.eta_f_after})
+        for task in (t for t in TASKS.values() if t.task_oriented and t.family == obj.family):
+            entry = {"object": obj.id, "split": split, "task": task.id, "n": n}
+            for phr in ("train", "heldout"):
+                text = sample_descriptions(task.id, 1, seed=seed + len(lang), split=phr)[0]
+                p, _ = draw(obj, text)
+                with torch.no_grad():
+                    entry[f"rule_pass_{phr}"] = float(rule_pass(task.id, hand, obj, p, 0.0, cfg.rules).float().mean())
+                entry[f"text_{phr}"] = text
+            if analytic is not None and obj.id in {o["id"] for o in analytic.objects}:
+                rec = analytic.records(obj.id)
+                if rec is not None:
+                    with torch.no_grad():
+                        ok = rule_pass(task.id, hand, obj, rec.pose, rec.object_qpos[:, 0], cfg.rules)
+                    entry["rule_pass_analytic"], entry["n_analytic"] = float(ok.float().mean()), int(len(ok))
+            lang.append(entry)
+    summary = {}
+    for split in ("seen", "unseen"):
+        sel = [r for r in rows if r["split"] == split]
+        if sel:
+            summary[split] = {k: _mean([r[k] for r in sel]) for k in ("q1", "pen_cm_before", "pen_cm", "eta_f_before", "eta_f")}
+            summary[split]["objects"] = len(sel)
+            summary[split]["grasps"] = n * len(sel)
+    for entry in lang:
+        a = entry.get("rule_pass_analytic")
+        entry["ratio_train"] = entry["rule_pass_train"] / a if a else float("nan")
+    return {"n_per_object": n, "seed": seed, "objects": rows, "language": lang, "summary": summary,
+            "sampler": d.sampler, "sample_steps": d.sample_steps, "refine_steps": d.refine_steps}
