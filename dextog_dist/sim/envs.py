@@ -1,0 +1,190 @@
+"""ManiSkill tasks for DexTOG: one environment class, parameterised by the task id (the five
+task-oriented tasks and lift-and-hold), the object folder and the grasp records to start from.
+
+Episode: the object at rest at the origin (its base frame on the ground; fixed for cap twisting),
+the floating hand set at one of the grasps (drawn with the episode RNG, or ``options
+["grasp_index"]``) and its drive targets there; 100 control steps at 20 Hz (physics SIM_FREQ).
+Observation (state): hand qpos/qvel (the agent's), object base pose, object joint value and
+theta, the palm centre relative to the object centre, the object's rise, and the starting grasp
+(root joints + grasp joints: the goal a goal-conditioned policy reads). Reward and success:
+``sim.rewards.task_reward`` with the task's constants.
+
+Runs on ``sim_backend="physx_cpu"`` with ``render_backend="none"`` here (num_envs = 1 per
+process) and on ``physx_cuda`` with many parallel envs from the same code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ENV_ID = "DexTOG-v1"
+HORIZON = 100
+CONTROL_FREQ = 20
+# Physics rate. The side-wrap bottle grasp of the tests holds and lifts at 500 Hz and slips
+# at 100 and 200 Hz with the same drives (the raw SAPIEN lift test holds it at 240 Hz, with
+# SAPIEN's default solver settings rather than ManiSkill's): grasp contact needs small steps.
+SIM_FREQ = 500
+
+_registered = False
+
+
+def register_env() -> str:
+    """Register the environment id with ManiSkill (once per process)."""
+    global _registered
+    if _registered:
+        return ENV_ID
+    import sapien
+    from mani_skill.envs.sapien_env import BaseEnv
+    from mani_skill.utils.registration import register_env as ms_register
+    from mani_skill.utils.structs.pose import Pose
+    from mani_skill.utils.structs.types import SimConfig
+
+    from dextog_dist.grasp.pose import rot6d_to_matrix
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.sim.agent import register_floating_hand
+    from dextog_dist.sim.floating import ROOT_JOINTS, root_qpos
+    from dextog_dist.sim.rewards import task_reward
+    from dextog_dist.tasks import get_task
+
+    @ms_register(ENV_ID, max_episode_steps=HORIZON, override=True)
+    class DexTogEnv(BaseEnv):
+        SUPPORTED_OBS_MODES = ("state", "state_dict", "none")
+
+        def __init__(self, *args, task_id: str = "lift_and_hold", object_folder: str | None = None,
+                     grasps=None, hand: str = "shadow", friction: float = 1.0, sim_freq: int = SIM_FREQ, **kwargs):
+            self.friction, self._physics_hz = friction, sim_freq
+            self.task = get_task(task_id)
+            if object_folder is None:
+                raise ValueError("DexTOG-v1 needs object_folder")
+            self.object_model = ObjectModel.load(Path(object_folder))
+            if self.task.family is not None and self.object_model.family != self.task.family:
+                raise ValueError(f"task {task_id!r} needs a {self.task.family} object, not {self.object_model.id}")
+            self.hand_model = HandModel.from_name(hand)
+            self.grasp_table = _grasp_table(self.hand_model, grasps, rot6d_to_matrix, root_qpos)
+            uid = register_floating_hand(self.hand_model, friction=friction)
+            centre = self.object_model.surface_points(0.0, 2048, seed=0)[0][0]
+            self._centre_local = (centre.amin(0) + centre.amax(0)) / 2
+            super().__init__(*args, robot_uids=uid, **kwargs)
+
+        @property
+        def _default_sim_config(self):
+            return SimConfig(sim_freq=self._physics_hz, control_freq=CONTROL_FREQ)
+
+        @property
+        def _default_sensor_configs(self):
+            return []
+
+        @property
+        def _default_human_render_camera_configs(self):
+            return []
+
+        def _load_agent(self, options: dict):
+            super()._load_agent(options, sapien.Pose())
+
+        def _load_scene(self, options: dict):
+            b = self.scene.create_actor_builder()
+            b.add_box_collision(sapien.Pose(p=[0, 0, -0.05]), half_size=[2.0, 2.0, 0.05])
+            b.initial_pose = sapien.Pose()
+            self.ground = b.build_static(name="ground")
+            loader = self.scene.create_urdf_loader()
+            loader.fix_root_link = self.task.fixed_base
+            loader.set_material(self.friction, self.friction, 0.0)  # as the lift test: rubber on plastic
+            builder = loader.parse(str(self.object_model.folder / "object_novisual.urdf"))["articulation_builders"][0]
+            builder.initial_pose = sapien.Pose()
+            self.obj = builder.build(name="object")
+            for j in self.obj.active_joints:  # sprung to rest (a stapler's spring, a pen's button)
+                stiff = 3000.0 if j.type[0] == "prismatic" else 0.5
+                j.set_drive_properties(stiff, 20.0 if j.type[0] == "prismatic" else 0.02)
+                j.set_drive_target(0.0)
+            names = [j.name for j in self.agent.robot.active_joints]
+            self._order = torch.tensor([names.index(n) for n in (*ROOT_JOINTS, *self.hand_model.joint_names)])
+            self._palm = self.agent.robot.links_map[self.hand_model.spec.palm_link]
+
+        def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+            b = len(env_idx)
+            table = self.grasp_table
+            if "grasp_index" in options:
+                gi = torch.as_tensor(options["grasp_index"]).reshape(-1).expand(b)
+            else:
+                gi = torch.as_tensor(self._batched_episode_rng[env_idx].randint(0, len(table)), dtype=torch.long).reshape(b)
+            self.obj.set_pose(Pose.create_from_pq(p=torch.zeros(b, 3), q=torch.tensor([[1.0, 0, 0, 0]]).expand(b, 4)))
+            self.obj.set_qpos(torch.zeros(b, self.obj.max_dof))
+            self.obj.set_qvel(torch.zeros(b, self.obj.max_dof))
+            q = torch.zeros(b, len(self._order))
+            q[:, self._order] = table[gi].float()
+            self.agent.reset(q)
+            self.agent.robot.set_qpos(q)
+            self.agent.controller.reset()
+            if not hasattr(self, "goal") or self.goal.shape[0] != self.num_envs:
+                self.goal = torch.zeros(self.num_envs, table.shape[1])
+                self.grasp_index = torch.zeros(self.num_envs, dtype=torch.long)
+                self.h0 = torch.zeros(self.num_envs)
+                self.theta0 = torch.zeros(self.num_envs)
+            self.goal[env_idx] = table[gi].float()
+            self.grasp_index[env_idx] = gi
+            self.h0[env_idx] = 0.0
+            self.theta0[env_idx] = 0.0
+
+        # ------------------------------------------------------------------ task state
+        def _state(self):
+            pose = self.obj.pose
+            R = pose.to_transformation_matrix()[:, :3, :3]
+            centre = pose.p + (R @ self._centre_local.to(R)[:, None])[..., 0]
+            palm_link = self._palm.pose
+            Rp = palm_link.to_transformation_matrix()[:, :3, :3]
+            palm = palm_link.p + (Rp @ self.hand_model.palm_centre_local.to(Rp)[:, None])[..., 0]
+            theta = self.object_model.theta(self.obj.qpos[:, 0].cpu()).to(pose.p)
+            return {"centre": centre, "palm": palm, "theta": theta, "h": pose.p[:, 2]}
+
+        def evaluate(self):
+            s = self._state()
+            terms = task_reward(self.task, s["theta"], self.theta0.to(s["h"]), s["h"], self.h0.to(s["h"]),
+                                (s["palm"] - s["centre"]).norm(dim=-1))
+            return {**terms, "theta": s["theta"], "rise": s["h"] - self.h0.to(s["h"])}
+
+        def _get_obs_extra(self, info: dict):
+            s = self._state()
+            return dict(object_pose=self.obj.pose.raw_pose, object_qpos=self.obj.qpos, theta=s["theta"][:, None],
+                        palm_to_object=s["centre"] - s["palm"], rise=(s["h"] - self.h0.to(s["h"]))[:, None],
+                        goal=self.goal.to(s["h"]))
+
+        def compute_dense_reward(self, obs, action, info: dict):
+            return info["reward"]
+
+        def compute_normalized_dense_reward(self, obs, action, info: dict):
+            a = self.task.reward
+            return info["reward"] / (a.alpha_task + a.alpha_lift * a.h_max + a.alpha_complete)
+
+    _registered = True
+    return ENV_ID
+
+
+def _grasp_table(hand, grasps, rot6d_to_matrix, root_qpos) -> torch.Tensor:
+    """Grasps (a GraspPose, or a dataset's columns dict with trans/rot/qpos) -> G,6+J starts."""
+    if grasps is None:
+        raise ValueError("DexTOG-v1 needs grasps (a GraspPose or dataset columns) to start from")
+    if isinstance(grasps, dict):
+        R, t, q = np.asarray(grasps["rot"]), np.asarray(grasps["trans"]), np.asarray(grasps["qpos"])
+    else:
+        R = rot6d_to_matrix(grasps.rot6d).detach().double().numpy()
+        t, q = grasps.trans.detach().double().numpy(), grasps.qpos.detach().double().numpy()
+    if len(t) == 0:
+        raise ValueError("DexTOG-v1 got an empty grasp set")
+    if q.shape[1] != hand.num_joints:
+        raise ValueError(f"grasps have {q.shape[1]} joints, hand {hand.spec.name!r} has {hand.num_joints}")
+    return torch.as_tensor(np.concatenate([root_qpos(R, t), q], axis=1))
+
+
+def make_env(task_id: str, object_folder, grasps, hand: str = "shadow", sim_backend: str = "physx_cpu",
+             num_envs: int = 1, **kw):
+    """gym.make of DexTOG-v1 with no rendering (the only mode without a render device)."""
+    import gymnasium as gym
+
+    register_env()
+    return gym.make(ENV_ID, num_envs=num_envs, obs_mode="state", render_mode=None, sim_backend=sim_backend,
+                    render_backend="none", control_mode="pd_joint_delta_pos", task_id=task_id,
+                    object_folder=str(object_folder), grasps=grasps, hand=hand, **kw)

@@ -1,0 +1,76 @@
+"""DexTOG-v1 on the CPU backend: spaces, seeded resets, the scripted verifier on known grasps."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dextog_dist.grasp.pose import GraspPose
+
+pytest.importorskip("mani_skill")
+
+
+@pytest.fixture(scope="module")
+def grasps():
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
+    beside = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([[_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]]]),
+                                   torch.zeros(1, 22))
+    return torch.cat([wrap, beside])
+
+
+@pytest.fixture(scope="module")
+def lift_env(objects, grasps):
+    from dextog_dist.sim.envs import make_env
+
+    env = make_env("lift_and_hold", objects("bottle", 0).folder, grasps)
+    yield env
+    env.close()
+
+
+def test_spaces_and_the_hand_starts_at_the_grasp(lift_env, grasps, shadow):
+    obs, info = lift_env.reset(seed=0, options={"grasp_index": 0})
+    u = lift_env.unwrapped
+    assert lift_env.action_space.shape == (6 + 22,)
+    assert obs.shape[0] == 1 and torch.isfinite(obs).all()
+    # The hand's palm link sits where our FK puts it for the grasp.
+    lp = shadow.link_poses(grasps[0:1])
+    palm = lp.t[0, shadow.link_names.index("palm")]
+    assert torch.allclose(u.agent.robot.links_map["palm"].pose.p[0], palm, atol=1e-4)
+    assert torch.allclose(u.goal[0, 6:], grasps.qpos[0], atol=1e-6)
+    assert set(info) >= {"success", "reward", "r_t", "r_l", "r_c", "p_d"}
+
+
+def test_seeded_resets_draw_the_same_grasps(objects, grasps):
+    from dextog_dist.sim.envs import make_env
+
+    env = make_env("lift_and_hold", objects("bottle", 0).folder, torch.cat([grasps] * 4))
+    draws = []
+    for _ in range(2):
+        seq = []
+        for s in range(6):
+            env.reset(seed=s)
+            seq.append(int(env.unwrapped.grasp_index[0]))
+        draws.append(seq)
+    env.close()
+    assert draws[0] == draws[1] and len(set(draws[0])) > 1
+
+
+def test_scripted_verifier_lifts_the_wrap_and_not_the_open_hand(lift_env):
+    from dextog_dist.sim.scripted import scripted_episode
+
+    good, bad = scripted_episode(lift_env, 0), scripted_episode(lift_env, 1)
+    assert good["success"] and good["rise"] > 0.10 and good["r_c"] == 50.0
+    assert not bad["success"] and abs(bad["rise"]) < 0.01
+
+
+def test_bad_env_arguments_fail_clearly(objects, grasps):
+    from dextog_dist.sim.envs import make_env
+
+    with pytest.raises(ValueError, match="needs a pen object"):
+        make_env("pen_press", objects("bottle", 0).folder, grasps)
+    with pytest.raises(KeyError, match="unknown task"):
+        make_env("juggle", objects("bottle", 0).folder, grasps)
+    with pytest.raises(ValueError, match="empty grasp set"):
+        make_env("lift_and_hold", objects("bottle", 0).folder, grasps[:0])
