@@ -1,0 +1,62 @@
+"""Physics throughput of the hand-object task (DexTOG-v1, CPU backend, one process).
+
+    python bench/bench_sim.py [--steps 400] [--sim-freq 500]
+
+Prints control steps per second of the ManiSkill env under zero actions (the hand holding the
+bottle side-wrap grasp of the tests) and of the TorchRL wrapper, and the scripted verifier's
+episodes per second. Target (issue 7): >= 1,000 control steps per second per CPU core.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import torch
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--sim-freq", type=int, default=None, help="physics Hz (default: the env's)")
+    args = ap.parse_args()
+    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.sim.envs import SIM_FREQ, make_env
+    from dextog_dist.sim.scripted import scripted_episode
+
+    R = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
+    q = [0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
+         0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365]
+    grasp = GraspPose.from_matrix(torch.tensor([R]), torch.tensor([[0.0511, -0.124, 0.079]]), torch.tensor([q]))
+    folder = ObjectModel.generated("bottle", 0).folder
+    hz = args.sim_freq or SIM_FREQ
+    print(f"machine: {platform.machine()}, torch threads {torch.get_num_threads()}, physics {hz} Hz, control 20 Hz")
+    env = make_env("lift_and_hold", folder, grasp, sim_freq=hz)
+    env.reset(seed=0)
+    a = torch.zeros(env.action_space.shape)
+    t = time.perf_counter()
+    for k in range(args.steps):
+        _, _, term, trunc, _ = env.step(a)
+        if bool(term.any() or trunc.any()):
+            env.reset()
+    dt = time.perf_counter() - t
+    print(f"ManiSkill env: {args.steps / dt:.0f} control steps/s ({args.steps * hz / 20 / dt:.0f} physics steps/s)")
+    t = time.perf_counter()
+    n_ep = 5
+    for s in range(n_ep):
+        scripted_episode(env, 0, seed=s)
+    print(f"scripted verifier: {n_ep / (time.perf_counter() - t):.2f} episodes/s (ends at success)")
+    env.close()
+    tenv = DexTogEnv("lift_and_hold", folder, grasp, sim_freq=hz)
+    tenv.set_seed(0)
+    t = time.perf_counter()
+    tenv.rollout(args.steps, break_when_any_done=False)
+    print(f"TorchRL wrapper rollout: {args.steps / (time.perf_counter() - t):.0f} control steps/s")
+    tenv.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,75 @@
+"""A TorchRL environment over DexTOG-v1 (ManiSkill), batched as the simulator is.
+
+Batch size = the ManiSkill env's num_envs (1 per process on the CPU backend, where TorchRL's
+ParallelEnv runs several processes; thousands in one process on physx_cuda). Keys:
+``observation`` [B, obs], ``action`` [B, 28] in [-1, 1] (normalised delta targets), ``reward``
+[B, 1], ``done`` / ``terminated`` / ``truncated`` [B, 1], and ``success`` [B, 1] (the task's
+completion condition, for logging). ManiSkill does not auto-reset; TorchRL's resets (with a
+``_reset`` mask for partial resets) go to ``env.reset(options={"env_idx": ...})``.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+
+class DexTogEnv(EnvBase):
+    def __init__(self, task_id: str, object_folder, grasps, hand: str = "shadow", sim_backend: str = "physx_cpu",
+                 num_envs: int = 1, device: str | torch.device = "cpu", **kwargs):
+        from dextog_dist.sim.envs import make_env
+
+        self._env = make_env(task_id, object_folder, grasps, hand=hand, sim_backend=sim_backend, num_envs=num_envs,
+                             **kwargs)
+        n = num_envs
+        super().__init__(device=device, batch_size=torch.Size([n]))
+        obs_dim = self._env.observation_space.shape[-1]
+        act_dim = self._env.action_space.shape[-1]
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(n, obs_dim), dtype=torch.float32, device=self.device),
+            success=Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device), shape=(n,), device=self.device)
+        self.action_spec = Bounded(low=-1.0, high=1.0, shape=(n, act_dim), dtype=torch.float32, device=self.device)
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
+        flag = lambda: Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device)  # noqa: E731
+        self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(n,), device=self.device)
+        self._seed: int | None = None
+
+    @property
+    def unwrapped(self):
+        return self._env.unwrapped
+
+    def _out(self, obs, success, terminated, truncated, reward=None) -> TensorDict:
+        n = self.batch_size[0]
+        col = lambda x: torch.as_tensor(x, device=self.device).reshape(n, 1)  # noqa: E731
+        td = {"observation": torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(n, -1),
+              "success": col(success).bool(), "terminated": col(terminated).bool(), "truncated": col(truncated).bool()}
+        td["done"] = td["terminated"] | td["truncated"]
+        if reward is not None:
+            td["reward"] = col(reward).float()
+        return TensorDict(td, batch_size=self.batch_size, device=self.device)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        options = {}
+        if tensordict is not None and "_reset" in tensordict.keys():
+            idx = torch.nonzero(tensordict["_reset"].reshape(-1)).squeeze(-1)
+            if len(idx) < self.batch_size[0]:
+                options["env_idx"] = idx
+        obs, info = self._env.reset(seed=self._seed, options=options)
+        self._seed = None  # later resets continue the episode RNG
+        false = torch.zeros(self.batch_size[0], dtype=torch.bool)
+        return self._out(obs, info.get("success", false), false, false)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs, reward, terminated, truncated, info = self._env.step(tensordict["action"].to(torch.float32))
+        return self._out(obs, info["success"], terminated, truncated, reward)
+
+    def _set_seed(self, seed: int | None):
+        self._seed = seed
+        return seed
+
+    def close(self, *, raise_if_closed: bool = True):
+        if not self.is_closed:
+            self._env.close()
+        super().close(raise_if_closed=raise_if_closed)
