@@ -202,6 +202,34 @@ class DiffusionConfig:
 
 
 @dataclass
+class PPOConfig:
+    """PPO per task (paper: learning rate 1e-4, horizon 100), TorchRL's parts."""
+
+    lr: float = 1e-4
+    frames_per_batch: int = 1000
+    total_frames: int = 200_000
+    epochs: int = 10  # passes over each batch
+    minibatch: int = 250
+    gamma: float = 0.99
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 1e-3
+    critic_coeff: float = 1.0
+    hidden: int = 256
+    grad_clip: float = 1.0
+    sim_freq: int = 500  # physics Hz of DexTOG-v1 (sim.envs.SIM_FREQ)
+
+    def __post_init__(self):
+        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq"):
+            if not getattr(self, k) > 0:
+                raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")
+        if self.minibatch > self.frames_per_batch:
+            raise ConfigError("ppo.minibatch cannot exceed ppo.frames_per_batch")
+        if not 0 < self.gamma <= 1 or not 0 <= self.lmbda <= 1:
+            raise ConfigError("ppo.gamma must be in (0, 1] and ppo.lmbda in [0, 1]")
+
+
+@dataclass
 class Config:
     hand: HandConfig = field(default_factory=HandConfig)
     rules: RuleConfig = field(default_factory=RuleConfig)
@@ -209,6 +237,7 @@ class Config:
     synthesis: SynthesisConfig = field(default_factory=SynthesisConfig)
     lift: LiftConfig = field(default_factory=LiftConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
     seed: int = 0
     # Where a run writes its outputs (datasets, checkpoints, figures, reports).
     run_dir: str = "runs/local"

@@ -35,6 +35,8 @@ class DexTogEnv(EnvBase):
         flag = lambda: Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device)  # noqa: E731
         self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(n,), device=self.device)
         self._seed: int | None = None
+        # Set to start the next reset from this grasp (verification walks the grasps in order).
+        self.next_grasp_index: int | None = None
 
     @property
     def unwrapped(self):
@@ -56,6 +58,8 @@ class DexTogEnv(EnvBase):
             idx = torch.nonzero(tensordict["_reset"].reshape(-1)).squeeze(-1)
             if len(idx) < self.batch_size[0]:
                 options["env_idx"] = idx
+        if self.next_grasp_index is not None:
+            options["grasp_index"] = self.next_grasp_index
         obs, info = self._env.reset(seed=self._seed, options=options)
         self._seed = None  # later resets continue the episode RNG
         false = torch.zeros(self.batch_size[0], dtype=torch.bool)

@@ -186,5 +186,5 @@ def make_env(task_id: str, object_folder, grasps, hand: str = "shadow", sim_back
 
     register_env()
     return gym.make(ENV_ID, num_envs=num_envs, obs_mode="state", render_mode=None, sim_backend=sim_backend,
-                    render_backend="none", control_mode="pd_joint_delta_pos", task_id=task_id,
+                    render_backend="none", control_mode="pd_joint_delta_pos", reward_mode="dense", task_id=task_id,
                     object_folder=str(object_folder), grasps=grasps, hand=hand, **kw)

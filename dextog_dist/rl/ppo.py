@@ -1,0 +1,167 @@
+"""PPO for the DexTOG tasks with TorchRL's own parts: a Collector, GAE, ClipPPOLoss and a replay
+buffer for the minibatches. The policy is goal-conditioned by construction: the observation
+carries the starting grasp (``goal``), so one policy per task serves many grasps.
+
+``train_ppo`` logs one CSV row per collected batch (frames, mean reward, mean return of the
+episodes that ended, success rate of those episodes, losses) and checkpoints the actor and the
+critic (safetensors) with the config. ``verify`` runs the deterministic policy from each grasp
+of the env's table for a few seeds: the verifier the closed loop calls.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import io
+import json
+import time
+from pathlib import Path
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+
+from dextog_dist.config import PPOConfig
+from dextog_dist.io import atomic_write_bytes, atomic_write_text
+
+
+def build_policy(obs_dim: int, act_dim: int, hidden: int = 256, init_scale: float = 0.3):
+    """-> (actor: ProbabilisticActor with a TanhNormal in [-1, 1], critic: ValueOperator).
+    The action scale starts at ``init_scale`` (a delta-target action of 1 moves the wrist 1 cm:
+    the default unit scale shakes a held object loose before anything is learnt)."""
+    from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+
+    net = nn.Sequential(MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[hidden, hidden],
+                            activation_class=nn.Tanh),
+                        NormalParamExtractor(scale_mapping=f"biased_softplus_{init_scale}"))
+    actor = ProbabilisticActor(TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"]),
+                               in_keys=["loc", "scale"], distribution_class=TanhNormal,
+                               distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True)
+    critic = ValueOperator(MLP(in_features=obs_dim, out_features=1, num_cells=[hidden, hidden],
+                               activation_class=nn.Tanh), in_keys=["observation"])
+    return actor, critic
+
+
+def _episode_stats(batch) -> tuple[float, float, int]:
+    """Mean return and success rate of the episodes that ended in a collected batch."""
+    done = batch["next", "done"].reshape(-1)
+    if not done.any():
+        return float("nan"), float("nan"), 0
+    ret = batch["next", "episode_reward"].reshape(-1)[done] if ("next", "episode_reward") in batch.keys(True) else None
+    succ = batch["next", "success"].reshape(-1)[done].float()
+    return (float(ret.mean()) if ret is not None else float("nan")), float(succ.mean()), int(done.sum())
+
+
+def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress: bool = True) -> list[dict]:
+    """Train on the env ``make_env()`` builds (a TorchRL env); returns the per-batch log."""
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+    from torchrl.envs import RewardSum, TransformedEnv
+    from torchrl.objectives import ClipPPOLoss
+    from torchrl.objectives.value import GAE
+    from tqdm import tqdm
+
+    torch.manual_seed(seed)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = TransformedEnv(make_env(), RewardSum())
+    env.set_seed(seed)
+    obs_dim = env.observation_spec["observation"].shape[-1]
+    act_dim = env.action_spec.shape[-1]
+    actor, critic = build_policy(obs_dim, act_dim, cfg.hidden)
+    collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=cfg.total_frames)
+    gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
+    loss_fn = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
+                          critic_coeff=cfg.critic_coeff, normalize_advantage=False)
+    opt = torch.optim.Adam(loss_fn.parameters(), lr=cfg.lr)
+    buffer = ReplayBuffer(storage=LazyTensorStorage(cfg.frames_per_batch), sampler=SamplerWithoutReplacement(),
+                          batch_size=cfg.minibatch)
+    log, frames, t0 = [], 0, time.perf_counter()
+    bar = tqdm(total=cfg.total_frames, desc="ppo", unit="frame", disable=not progress)
+    try:
+        for batch in collector:
+            frames += batch.numel()
+            with torch.no_grad():
+                gae(batch)
+            buffer.extend(batch.reshape(-1))
+            losses = {}
+            for _ in range(cfg.epochs):
+                for _ in range(max(1, cfg.frames_per_batch // cfg.minibatch)):
+                    mb = buffer.sample()
+                    ld = loss_fn(mb)
+                    loss = ld["loss_objective"] + ld["loss_critic"] + ld["loss_entropy"]
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(loss_fn.parameters(), cfg.grad_clip)
+                    opt.step()
+                    losses = {k: float(ld[k].detach()) for k in ("loss_objective", "loss_critic", "loss_entropy")}
+            collector.update_policy_weights_()
+            ret, succ, n_ep = _episode_stats(batch)
+            row = {"frames": frames, "mean_reward": float(batch["next", "reward"].mean()), "episodes": n_ep,
+                   "mean_return": ret, "success_rate": succ, **losses, "seconds": round(time.perf_counter() - t0, 2)}
+            log.append(row)
+            _write_csv(out / "ppo_log.csv", log)
+            bar.update(batch.numel())
+            bar.set_postfix(R=f"{row['mean_reward']:.3f}", succ=f"{succ:.2f}")
+    finally:
+        bar.close()
+        collector.shutdown()
+    save_policy(out, actor, critic, cfg, obs_dim, act_dim)
+    return log
+
+
+def save_policy(out: Path, actor, critic, cfg: PPOConfig, obs_dim: int, act_dim: int) -> None:
+    from safetensors.torch import save
+
+    tensors = {f"actor.{k}": v.contiguous() for k, v in actor.state_dict().items()}
+    tensors.update({f"critic.{k}": v.contiguous() for k, v in critic.state_dict().items()})
+    atomic_write_bytes(Path(out) / "policy.safetensors", save(tensors))
+    atomic_write_text(Path(out) / "policy.json", json.dumps({"format": "dextog-policy", "version": 1, "obs_dim": obs_dim,
+                                                             "act_dim": act_dim, "config": dataclasses.asdict(cfg)}))
+
+
+def load_policy(folder: str | Path):
+    from safetensors.torch import load_file
+
+    from dextog_dist.config import _build
+    from dextog_dist.diffusion.train import CheckpointError
+    from dextog_dist.io import read_document
+
+    folder = Path(folder)
+    if not (folder / "policy.json").is_file():
+        raise CheckpointError(f"{folder}: not a policy folder (no policy.json)")
+    meta = read_document(folder / "policy.json", CheckpointError, "dextog-policy", 1, ("obs_dim", "act_dim", "config"))
+    cfg = _build(PPOConfig, meta["config"], "ppo")
+    actor, critic = build_policy(meta["obs_dim"], meta["act_dim"], cfg.hidden)
+    t = load_file(str(folder / "policy.safetensors"))
+    actor.load_state_dict({k[6:]: v for k, v in t.items() if k.startswith("actor.")})
+    critic.load_state_dict({k[7:]: v for k, v in t.items() if k.startswith("critic.")})
+    return actor, critic, cfg
+
+
+@torch.no_grad()
+def verify(actor, env, seeds: int = 1, max_steps: int = 100) -> dict:
+    """Deterministic rollouts from every grasp of the env's table -> per-grasp success share
+    and mean return (env: a ``rl.env.DexTogEnv`` with batch size 1)."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    n = len(env.unwrapped.grasp_table)
+    success, returns = torch.zeros(n), torch.zeros(n)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        for g in range(n):
+            for s in range(seeds):
+                env.next_grasp_index = g
+                env.set_seed(s)
+                td = env.rollout(max_steps, policy=actor, break_when_any_done=True)
+                success[g] += float(td["next", "success"].any()) / seeds
+                returns[g] += float(td["next", "reward"].sum()) / seeds
+    env.next_grasp_index = None
+    return {"success": success, "return": returns}
+
+
+def _write_csv(path: Path, rows: list[dict]) -> None:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
