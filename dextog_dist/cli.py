@@ -232,6 +232,89 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _task_grasps(ds, task_id: str, object_id: str | None):
+    """(object entry, columns) of a dataset's grasps for a task's family (kind: the task's)."""
+    import numpy as np
+
+    from dextog_dist.tasks import get_task
+
+    task = get_task(task_id)
+    out = []
+    for o in ds.objects:
+        if (task.family is not None and o["family"] != task.family) or (object_id and o["id"] != object_id):
+            continue
+        cols = ds.grasps(o["id"])
+        if not cols:
+            continue
+        keep = cols["task"] == task_id if task.task_oriented else np.ones(len(cols["trans"]), bool)
+        if keep.any():
+            out.append((o, {k: v[keep] for k, v in cols.items()}))
+    if not out:
+        raise ValueError(f"{ds.root}: no grasps for task {task_id!r}" + (f" on {object_id}" if object_id else ""))
+    return out
+
+
+def _rl_train(args) -> int:
+    from dextog_dist.config import load_config
+    from dextog_dist.dataset import read_dataset
+    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.rl.ppo import train_ppo
+
+    cfg = load_config(args.config, args.set)
+    ds = read_dataset(args.dataset)
+    (entry, cols), *_ = _task_grasps(ds, args.task, args.object)
+    folder = ds.object_folder(entry["id"])
+    print(f"PPO on {args.task} from {len(cols['trans'])} grasps of {entry['id']}")
+    log = train_ppo(lambda: DexTogEnv(args.task, folder, cols, hand=ds.hand["name"], sim_freq=cfg.ppo.sim_freq),
+                    cfg.ppo, args.out, seed=cfg.seed)
+    last = log[-1]
+    print(f"{last['frames']} frames in {last['seconds']:.0f} s; last batch: mean reward {last['mean_reward']:.3f}, "
+          f"success {last['success_rate']:.2f}; wrote {args.out}")
+    return 0
+
+
+def _verify(args) -> int:
+    import numpy as np
+    import torch
+
+    from dextog_dist.config import load_config
+    from dextog_dist.dataset import read_dataset, write_dataset
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.rl.env import DexTogEnv
+
+    cfg = load_config(args.config, args.set)
+    ds = read_dataset(args.dataset)
+    if args.policy is not None:
+        from dextog_dist.rl.ppo import load_policy, verify
+
+        actor, _, _ = load_policy(args.policy)
+    hand = HandModel.from_name(ds.hand["name"])
+    objects, grasps, total, passed = [], {}, 0, 0
+    for entry, cols in _task_grasps(ds, args.task, None):
+        folder = ds.object_folder(entry["id"])
+        env = DexTogEnv(args.task, folder, cols, hand=hand.spec.name, sim_freq=cfg.ppo.sim_freq)
+        if args.policy is None:
+            from dextog_dist.sim.scripted import scripted_verify
+
+            res = scripted_verify(env._env, seeds=args.seeds, progress=True)
+        else:
+            res = verify(actor, env, seeds=args.seeds)
+        env.close()
+        ok = res["success"] >= 0.5
+        cols = dict(cols)
+        cols["success"] = ok.numpy().astype(np.int8)
+        cols["source"] = np.where(ok.numpy(), "verified", cols["source"])
+        objects.append((ObjectModel.load(folder), entry["split"]))
+        grasps[entry["id"]] = cols
+        total, passed = total + len(ok), passed + int(ok.sum())
+        print(f"{entry['id']}: {int(ok.sum())} of {len(ok)} grasps complete {args.task}")
+    tasks = sorted({str(t) for c in grasps.values() for t in c["task"]})
+    write_dataset(args.out, hand, objects, grasps, tasks, overwrite=args.overwrite)
+    print(f"{passed} of {total} verified ({'PPO policy' if args.policy else 'scripted'}); wrote {args.out}")
+    return 0
+
+
 def _generate(args) -> int:
     import torch
 
@@ -381,6 +464,26 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--config", type=Path, default=None)
     ev.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
     ev.set_defaults(func=_evaluate)
+    rl = sub.add_parser("rl", help="PPO policies for the tasks")
+    rsub = rl.add_subparsers(dest="rl_command", required=True)
+    rt = rsub.add_parser("train", help="train a goal-conditioned PPO policy on a task's grasps")
+    rt.add_argument("--task", required=True, choices=sorted(TASKS))
+    rt.add_argument("--dataset", type=Path, required=True, help="grasps to start episodes from")
+    rt.add_argument("--object", default=None, help="one object id of the dataset (default: the first with grasps)")
+    rt.add_argument("--out", type=Path, required=True)
+    rt.add_argument("--config", type=Path, default=None)
+    rt.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. ppo.total_frames=50000")
+    rt.set_defaults(func=_rl_train)
+    ve = sub.add_parser("verify", help="verify a dataset's grasps for a task in simulation -> a dataset")
+    ve.add_argument("dataset", type=Path)
+    ve.add_argument("--task", required=True, choices=sorted(TASKS))
+    ve.add_argument("--policy", type=Path, default=None, help="a PPO policy folder (default: the scripted verifier)")
+    ve.add_argument("--seeds", type=int, default=1)
+    ve.add_argument("--out", type=Path, required=True)
+    ve.add_argument("--overwrite", action="store_true")
+    ve.add_argument("--config", type=Path, default=None)
+    ve.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
+    ve.set_defaults(func=_verify)
     ge = sub.add_parser("generate", help="sample and refine grasps for an object -> a dataset + picture")
     ge.add_argument("--checkpoint", type=Path, required=True)
     ge.add_argument("--object", required=True, help="an object id (bottle_003) or folder")

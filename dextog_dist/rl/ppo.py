@@ -69,7 +69,8 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
     obs_dim = env.observation_spec["observation"].shape[-1]
     act_dim = env.action_spec.shape[-1]
     actor, critic = build_policy(obs_dim, act_dim, cfg.hidden)
-    collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=cfg.total_frames)
+    collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=cfg.total_frames,
+                          auto_register_policy_transforms=False)  # an MLP policy: no recurrent state to track
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
     loss_fn = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
                           critic_coeff=cfg.critic_coeff, normalize_advantage=False)

@@ -1,0 +1,35 @@
+"""dextog verify (scripted) and dextog rl train on a small dataset."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+pytest.importorskip("mani_skill")
+
+
+def test_verify_and_rl_train_commands(shadow, objects, tmp_path):
+    from dextog_dist.cli import main
+    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.records import GraspRecord, Provenance
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
+    beside = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([[_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]]]),
+                                   torch.zeros(1, 22))
+    rec = GraspRecord.create(torch.cat([wrap, beside]), hand="shadow", object_id=bottle.id, task_id="lift_and_hold",
+                             text="pick up the bottle", source=Provenance.ANALYTIC)
+    ds = write_dataset(tmp_path / "d", shadow, [(bottle, "seen")], {bottle.id: records_to_arrays(rec)}, ["lift_and_hold"])
+    out = tmp_path / "verified"
+    assert main(["verify", str(ds), "--task", "lift_and_hold", "--out", str(out)]) == 0
+    cols = read_dataset(out).grasps(bottle.id)
+    assert cols["success"].tolist() == [1, 0] and cols["source"].tolist() == ["verified", "analytic"]
+    assert main(["rl", "train", "--task", "lift_and_hold", "--dataset", str(ds), "--out", str(tmp_path / "pol"),
+                 "--set", "ppo.total_frames=200", "--set", "ppo.frames_per_batch=100", "--set", "ppo.minibatch=50",
+                 "--set", "ppo.hidden=32", "--set", "ppo.sim_freq=100", "--set", "ppo.epochs=1"]) == 0
+    assert (tmp_path / "pol" / "policy.safetensors").is_file()
+    assert main(["verify", str(ds), "--task", "lift_and_hold", "--policy", str(tmp_path / "pol"), "--out",
+                 str(tmp_path / "v2"), "--set", "ppo.sim_freq=100"]) == 0
+    assert main(["verify", str(ds), "--task", "pen_press", "--out", str(tmp_path / "v3")]) == 2  # no pen grasps
