@@ -228,7 +228,10 @@ class HandModel:
     @staticmethod
     def points_on_links(local: torch.Tensor, link: torch.Tensor, lp: LinkPoses) -> torch.Tensor:
         """local: P,3 points fixed to links ``link`` (P) -> B,P,3 in the object frame."""
-        return (lp.R[:, link] @ local[None, :, :, None])[..., 0] + lp.t[:, link]
+        # index_select, not lp.R[:, link]: its backward is an index_add, several times faster
+        # than the accumulating index_put that advanced indexing's backward runs.
+        R, t = lp.R.index_select(1, link), lp.t.index_select(1, link)
+        return (R @ local[None, :, :, None])[..., 0] + t
 
     def surface_points(self, lp: LinkPoses) -> torch.Tensor:
         """B,N2,3: the fixed surface cloud placed by FK (link-grouped, so no per-point gather)."""
@@ -239,8 +242,8 @@ class HandModel:
     def oriented_points_on_links(local: torch.Tensor, normal: torch.Tensor, link: torch.Tensor,
                                  lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """Points (P,3) with directions (P,3) fixed to links (P) -> both B,P,3 in the object frame."""
-        R = lp.R[:, link]
-        return (R @ local[None, :, :, None])[..., 0] + lp.t[:, link], (R @ normal[None, :, :, None])[..., 0]
+        R = lp.R.index_select(1, link)
+        return (R @ local[None, :, :, None])[..., 0] + lp.t.index_select(1, link), (R @ normal[None, :, :, None])[..., 0]
 
     def fingertips(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """-> (tip points B,F,3, pad normals B,F,3), F in ``finger_roles`` order."""
@@ -258,8 +261,8 @@ class HandModel:
     # ------------------------------------------------------------------ collision geometry
     def primitive_frames(self, lp: LinkPoses) -> tuple[torch.Tensor, torch.Tensor]:
         """World pose of every collision primitive: (R B,K,3,3, t B,K,3)."""
-        R = lp.R[:, self.prim_link]
-        return R @ self.prim_R, (R @ self.prim_t[..., None])[..., 0] + lp.t[:, self.prim_link]
+        R = lp.R.index_select(1, self.prim_link)
+        return R @ self.prim_R, (R @ self.prim_t[..., None])[..., 0] + lp.t.index_select(1, self.prim_link)
 
     def signed_distance(self, points: torch.Tensor, lp: LinkPoses) -> torch.Tensor:
         """points: B,P,3 (or P,3 shared by all hands) -> B,P signed distance to the hand (m)."""
