@@ -111,15 +111,9 @@ def _filter(args) -> int:
 
 
 def _object_from_arg(text: str):
-    """An object id like bottle_003 (generated) or an object folder path."""
-    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.objects.library import resolve_object
 
-    if Path(text).is_dir():
-        return ObjectModel.load(text)
-    family, _, seed = text.rpartition("_")
-    if not family or not seed.isdigit():
-        raise ValueError(f"object {text!r}: expected FAMILY_SEED (e.g. bottle_003) or an object folder")
-    return ObjectModel.generated(family, int(seed))
+    return resolve_object(text)
 
 
 def _synthesize(args) -> int:

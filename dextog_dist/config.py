@@ -230,6 +230,54 @@ class PPOConfig:
 
 
 @dataclass
+class RoleConfig:
+    """Ray resources of one role and how many actors play it."""
+
+    count: int = 1
+    num_cpus: float = 1.0
+    num_gpus: float = 0.0
+
+    def __post_init__(self):
+        if self.count < 1 or self.num_cpus < 0 or self.num_gpus < 0:
+            raise ConfigError(f"a role needs count >= 1 and non-negative resources, got {self}")
+
+
+@dataclass
+class LoopConfig:
+    """The closed loop (``python -m dextog_dist.loop``)."""
+
+    families: list[str] = field(default_factory=lambda: ["stapler", "spray_press", "spray_trigger", "bottle", "pen"])
+    per_family: int = 1  # objects per family from the benchmark set (seed order)
+    tasks: list[str] = field(default_factory=lambda: ["stapler_click", "spray_press", "spray_trigger", "cap_twist",
+                                                      "pen_press"])
+    analytic_per_object: int = 32  # grasps attempted by the analytic synthesiser per object
+    rounds: int = 2  # learner fit -> sample -> verify rounds
+    samples_per_task: int = 64  # DexDiffu samples per (object, task) per round
+    train_epochs: int = 20  # learner epochs per round
+    max_pending: int = 512  # candidates awaiting verification before samplers wait
+    export_per_object: int = 500  # per object: up to this many task-oriented and task-agnostic
+    ray_address: str = "local"  # "local": a private loopback cluster; "auto" or host:port to join one
+    local_cpus: int = 2
+    samplers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
+    verifiers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
+    learner: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
+    store: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.0))
+
+    def __post_init__(self):
+        from dextog_dist.objects.library import FAMILY_ORDER
+
+        bad = sorted(set(self.families) - set(FAMILY_ORDER))
+        if bad:
+            raise ConfigError(f"loop.families: unknown {bad}; families: {list(FAMILY_ORDER)}")
+        for k in ("per_family", "analytic_per_object", "rounds", "samples_per_task", "train_epochs", "max_pending",
+                  "export_per_object", "local_cpus"):
+            if getattr(self, k) <= 0:
+                raise ConfigError(f"loop.{k} must be positive, got {getattr(self, k)}")
+        if self.store.count != 1 or self.learner.count != 1:
+            raise ConfigError("loop.store.count and loop.learner.count must be 1")
+
+
+@dataclass
 class Config:
     hand: HandConfig = field(default_factory=HandConfig)
     rules: RuleConfig = field(default_factory=RuleConfig)
@@ -238,6 +286,7 @@ class Config:
     lift: LiftConfig = field(default_factory=LiftConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    loop: LoopConfig = field(default_factory=LoopConfig)
     seed: int = 0
     # Where a run writes its outputs (datasets, checkpoints, figures, reports).
     run_dir: str = "runs/local"

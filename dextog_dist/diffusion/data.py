@@ -56,13 +56,42 @@ class TrainingSet:
         return x0, cloud, self.text_emb[g["text"]]
 
 
+def training_set_from_columns(cols_by_object: dict[str, dict], objects: dict, encoder, n_points: int,
+                              n_clouds: int) -> TrainingSet:
+    """A TrainingSet from dataset-v1 columns per object id (``objects``: id -> ObjectModel)."""
+    rows, clouds, object_ids, texts, task_of = [], [], [], [], []
+    text_index: dict[str, int] = {}
+    for oid, cols in cols_by_object.items():
+        if not len(cols["trans"]):
+            continue
+        obj = objects[oid]
+        object_ids.append(oid)
+        clouds.append(torch.stack([obj.surface_points(0.0, n_points, seed=1000 + k)[0][0] for k in range(n_clouds)]))
+        oi = len(object_ids) - 1
+        for i in range(len(cols["trans"])):
+            t = str(cols["text"][i])
+            if t not in text_index:
+                text_index[t] = len(texts)
+                texts.append(t)
+            rows.append((cols["trans"][i], cols["rot"][i], cols["qpos"][i], oi, text_index[t]))
+            task_of.append(str(cols["task"][i]))
+    if not rows:
+        raise DatasetError("no grasps to train on")
+    tr, rot, q, oi, ti = zip(*rows)
+    grasps = TensorDict({"trans": torch.as_tensor(np.stack(tr), dtype=torch.float32),
+                         "rot": torch.as_tensor(np.stack(rot), dtype=torch.float32),
+                         "qpos": torch.as_tensor(np.stack(q), dtype=torch.float32),
+                         "obj": torch.as_tensor(oi), "text": torch.as_tensor(ti)}, batch_size=[len(rows)])
+    return TrainingSet(grasps, torch.stack(clouds), encoder.encode(texts), object_ids, texts, task_of)
+
+
 def load_training_set(folders: list[str | Path], hand, encoder, n_points: int, n_clouds: int,
                       tasks: list[str] | None = None, sources: list[str] | None = None) -> TrainingSet:
     """Grasps of the given datasets (optionally only some tasks / sources) for ``hand``."""
     from dextog_dist.objects.model import ObjectModel
 
-    rows, clouds, object_ids, texts, task_of = [], [], [], [], []
-    text_index: dict[str, int] = {}
+    cols_by_object: dict[str, dict] = {}
+    objects: dict = {}
     for folder in folders:
         ds = read_dataset(folder)
         if ds.hand["name"] != hand.spec.name or list(ds.hand["joints"]) != list(hand.joint_names):
@@ -78,23 +107,12 @@ def load_training_set(folders: list[str | Path], hand, encoder, n_points: int, n
                 keep &= np.isin(cols["source"], sources)
             if not keep.any():
                 continue
-            if o["id"] not in object_ids:
-                obj = ObjectModel.load(ds.object_folder(o["id"]))
-                object_ids.append(o["id"])
-                clouds.append(torch.stack([obj.surface_points(0.0, n_points, seed=1000 + k)[0][0] for k in range(n_clouds)]))
-            oi = object_ids.index(o["id"])
-            for i in np.nonzero(keep)[0]:
-                t = str(cols["text"][i])
-                if t not in text_index:
-                    text_index[t] = len(texts)
-                    texts.append(t)
-                rows.append((cols["trans"][i], cols["rot"][i], cols["qpos"][i], oi, text_index[t]))
-                task_of.append(str(cols["task"][i]))
-    if not rows:
+            part = {k: v[keep] for k, v in cols.items()}
+            if o["id"] in cols_by_object:
+                part = {k: np.concatenate([cols_by_object[o["id"]][k], v]) for k, v in part.items()}
+            else:
+                objects[o["id"]] = ObjectModel.load(ds.object_folder(o["id"]))
+            cols_by_object[o["id"]] = part
+    if not cols_by_object:
         raise DatasetError(f"no grasps in {[str(f) for f in folders]} for tasks={tasks} sources={sources}")
-    tr, rot, q, oi, ti = zip(*rows)
-    grasps = TensorDict({"trans": torch.as_tensor(np.stack(tr), dtype=torch.float32),
-                         "rot": torch.as_tensor(np.stack(rot), dtype=torch.float32),
-                         "qpos": torch.as_tensor(np.stack(q), dtype=torch.float32),
-                         "obj": torch.as_tensor(oi), "text": torch.as_tensor(ti)}, batch_size=[len(rows)])
-    return TrainingSet(grasps, torch.stack(clouds), encoder.encode(texts), object_ids, texts, task_of)
+    return training_set_from_columns(cols_by_object, objects, encoder, n_points, n_clouds)

@@ -53,3 +53,17 @@ def build_benchmark(entries: list[ObjectEntry], with_sdf: bool = True, progress:
     out = objects_cache() / "benchmark.json"
     atomic_write_text(out, json.dumps({"generator_version": GENERATOR_VERSION, "objects": rows}, indent=1) + "\n")
     return out
+
+
+def resolve_object(text: str):
+    """An object id like bottle_003 (generated, cached) or an object folder path -> ObjectModel."""
+    from pathlib import Path
+
+    from dextog_dist.objects.model import ObjectModel
+
+    if Path(text).is_dir():
+        return ObjectModel.load(text)
+    family, _, seed = text.rpartition("_")
+    if not family or not seed.isdigit():
+        raise ValueError(f"object {text!r}: expected FAMILY_SEED (e.g. bottle_003) or an object folder")
+    return ObjectModel.generated(family, int(seed))

@@ -1,0 +1,155 @@
+"""The shared replay store of the closed loop: every grasp record the engine produces, indexed by
+object, task, source and verification status, durable on disk.
+
+Choice: a store of our own over the dataset-v1 columns rather than TorchRL's ReplayBuffer. The
+loop needs queries by object / task / source / status, status updates when a verifier answers,
+idempotent adds (a retried or resumed sampler must not duplicate records) and an export to the
+dataset format; TorchRL's buffers (with LazyMemmapStorage) give durable sampling storage but
+none of those, so they would sit under an index we would write anyway.
+
+Durability: ``add`` and ``set_success`` append one segment file (npz, written atomically) to
+``root/segments`` before they return, so anything acknowledged survives a crash of the store or
+the driver; opening the store replays the segments in order. Records are keyed by a uid (hash
+of object id, task and the pose bytes): adding a record already present is a no-op.
+Backpressure: ``pending`` counts candidates not verified yet; producers wait while it exceeds
+the configured bound.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from pathlib import Path
+
+import numpy as np
+
+from dextog_dist.io import atomic_write_bytes
+
+COLUMNS = ("trans", "rot", "qpos", "object_qpos", "task", "text", "kind", "source", "q1", "pen_cm", "success")
+
+
+def record_uids(object_id: str, cols: dict[str, np.ndarray]) -> np.ndarray:
+    n = len(cols["trans"])
+    out = []
+    for i in range(n):
+        h = hashlib.sha1(object_id.encode())
+        h.update(str(cols["task"][i]).encode())
+        for k in ("trans", "rot", "qpos"):
+            h.update(np.ascontiguousarray(cols[k][i], dtype=np.float32).tobytes())
+        out.append(h.hexdigest()[:20])
+    return np.array(out, dtype=str)
+
+
+class GraspStore:
+    def __init__(self, root: str | Path):
+        self.root = Path(root)
+        (self.root / "segments").mkdir(parents=True, exist_ok=True)
+        self._cols: dict[str, dict[str, np.ndarray]] = {}  # object id -> columns (+ uid)
+        self._uid_index: dict[str, tuple[str, int]] = {}
+        self._seq = 0
+        for path in sorted((self.root / "segments").glob("*.npz")):
+            self._apply(path)
+            self._seq = max(self._seq, int(path.stem.split("_")[0]) + 1)
+
+    # ------------------------------------------------------------------ persistence
+    def _write_segment(self, kind: str, arrays: dict[str, np.ndarray]) -> None:
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write_bytes(self.root / "segments" / f"{self._seq:08d}_{kind}.npz", buf.getvalue())
+        self._seq += 1
+
+    def _apply(self, path: Path) -> None:
+        with np.load(path, allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+        if path.stem.endswith("_add"):
+            self._insert(str(a["object_id"]), {k: a[k] for k in (*COLUMNS, "uid")})
+        elif path.stem.endswith("_success"):
+            self._set(a["uid"], a["success"], a.get("source"))
+
+    def _insert(self, object_id: str, cols: dict[str, np.ndarray]) -> int:
+        keep = np.array([u not in self._uid_index for u in cols["uid"]], dtype=bool)
+        _, first = np.unique(cols["uid"], return_index=True)  # within one batch, the first copy
+        mask = np.zeros(len(keep), bool)
+        mask[first] = True
+        keep &= mask
+        if not keep.any():
+            return 0
+        new = {k: v[keep] for k, v in cols.items()}
+        new["source"] = new["source"].astype("<U16")  # room for "verified" (numpy strings are fixed-width)
+        old = self._cols.get(object_id)
+        base = 0 if old is None else len(old["uid"])
+        self._cols[object_id] = new if old is None else {k: np.concatenate([old[k], new[k]]) for k in old}
+        for i, u in enumerate(new["uid"]):
+            self._uid_index[str(u)] = (object_id, base + i)
+        return int(keep.sum())
+
+    def _set(self, uids, success, source=None) -> None:
+        for j, u in enumerate(uids):
+            where = self._uid_index.get(str(u))
+            if where is None:
+                continue
+            oid, i = where
+            self._cols[oid]["success"][i] = success[j]
+            if source is not None and str(source[j]):
+                self._cols[oid]["source"][i] = source[j]
+
+    # ------------------------------------------------------------------ API
+    def add(self, object_id: str, cols: dict[str, np.ndarray]) -> int:
+        """Persist then index records of one object (dataset-v1 columns); returns how many were
+        new (duplicates of stored records are skipped)."""
+        missing = [k for k in COLUMNS if k not in cols]
+        if missing:
+            raise ValueError(f"store.add: columns {missing} missing")
+        n = len(cols["trans"])
+        if n == 0:
+            return 0
+        cols = {k: np.asarray(cols[k]) for k in COLUMNS}
+        cols["uid"] = record_uids(object_id, cols)
+        fresh = np.array([u not in self._uid_index for u in cols["uid"]], dtype=bool)
+        if not fresh.any():
+            return 0
+        cols = {k: v[fresh] for k, v in cols.items()}
+        self._write_segment("add", {**cols, "object_id": np.array(object_id)})
+        return self._insert(object_id, cols)
+
+    def set_success(self, uids, success, verified_source: bool = True) -> None:
+        """Record verification results (1 / 0); successful records become source ``verified``."""
+        uids = np.asarray(uids, dtype=str)
+        success = np.asarray(success, dtype=np.int8)
+        source = np.where(success == 1, "verified", "") if verified_source else np.full(len(uids), "")
+        self._write_segment("success", {"uid": uids, "success": success, "source": source.astype(str)})
+        self._set(uids, success, source)
+
+    def query(self, object_id: str | None = None, task: str | None = None, source: str | None = None,
+              kind: str | None = None, status: int | None = None) -> dict[str, dict[str, np.ndarray]]:
+        """Columns per object of the records matching every given field (status: -1, 0, 1)."""
+        out = {}
+        for oid, cols in self._cols.items():
+            if object_id is not None and oid != object_id:
+                continue
+            m = np.ones(len(cols["uid"]), bool)
+            for key, val in (("task", task), ("source", source), ("kind", kind), ("success", status)):
+                if val is not None:
+                    m &= cols[key] == val
+            if m.any():
+                out[oid] = {k: v[m] for k, v in cols.items()}
+        return out
+
+    def pending(self) -> int:
+        """Task-oriented candidates awaiting verification (the backpressure measure)."""
+        return sum(int(((c["success"] == -1) & (c["kind"] == "task_oriented")).sum()) for c in self._cols.values())
+
+    def counts(self) -> dict:
+        """{source: {task: n}} and the verified successes per task."""
+        out: dict = {"total": 0, "by_source": {}, "verified_success": {}}
+        for cols in self._cols.values():
+            out["total"] += len(cols["uid"])
+            for s, t, ok in zip(cols["source"], cols["task"], cols["success"]):
+                out["by_source"].setdefault(str(s), {}).setdefault(str(t), 0)
+                out["by_source"][str(s)][str(t)] += 1
+                if ok == 1:
+                    out["verified_success"][str(t)] = out["verified_success"].get(str(t), 0) + 1
+        return out
+
+    def __len__(self) -> int:
+        return sum(len(c["uid"]) for c in self._cols.values())

@@ -1,0 +1,64 @@
+"""The closed loop end to end under the debug preset on a local loopback Ray cluster (shared by
+the tests here), its resume, and bad input stopping it before any actor starts."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("ray")
+
+
+@pytest.fixture(scope="module")
+def ray_cluster():
+    from dextog_dist.loop.raylocal import local_ray
+
+    with local_ray(2) as ray:
+        yield ray
+
+
+def _cfg(tmp_path, *extra):
+    from dextog_dist.config import load_config
+
+    return load_config("configs/debug.yaml", [f"run_dir={tmp_path}", *extra])
+
+
+def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(ray_cluster, tmp_path):
+    from dextog_dist.dataset import read_dataset
+    from dextog_dist.loop.driver import LoopError, run
+    from dextog_dist.loop.store import GraspStore
+
+    rep = run(_cfg(tmp_path), progress=False)
+    assert rep["store"]["by_source"]["analytic"]["lift_and_hold"] >= 1
+    assert rep["rounds"][0]["verified"] >= 1  # the lenient debug rule leaves candidates to verify
+    ds = read_dataset(tmp_path / "dataset")
+    cols = ds.grasps("bottle_000")
+    assert set(cols["kind"]) <= {"task_agnostic", "task_oriented"} and len(cols["trans"]) >= 1
+    assert (tmp_path / "report.md").read_text().startswith("# DexTOG loop report")
+    assert json.loads((tmp_path / "report.json").read_text())["objects"] == ["bottle_000"]
+    before = GraspStore(tmp_path / "store")
+    uids_before = np.concatenate([c["uid"] for c in before.query().values()])
+    with pytest.raises(LoopError, match="--resume"):
+        run(_cfg(tmp_path), progress=False)
+    run(_cfg(tmp_path), resume=True, progress=False)
+    after = GraspStore(tmp_path / "store")
+    uids_after = np.concatenate([c["uid"] for c in after.query().values()])
+    assert set(uids_before) <= set(uids_after)  # nothing acknowledged was lost
+    assert len(uids_after) == len(set(uids_after))  # and nothing duplicated
+    # analytic synthesis was not redone: the same analytic records
+    assert after.counts()["by_source"]["analytic"] == before.counts()["by_source"]["analytic"]
+
+
+def test_bad_input_fails_before_any_actor(tmp_path):
+    from dextog_dist.config import ConfigError
+    from dextog_dist.loop.__main__ import main
+
+    with pytest.raises(ConfigError, match="families"):
+        _cfg(tmp_path, "loop.families=[teapot]")
+    assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
+                 "loop.tasks=[juggle]"]) == 2
+    assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
+                 "loop.tasks=[lift_and_hold]"]) == 2
+    assert not (tmp_path / "store").exists()  # nothing was started or written
