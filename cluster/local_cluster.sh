@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# A local multi-node Ray cluster on loopback (a head and N worker nodes on this machine), for
+# trying `ray job submit` and multi-node placement without a cloud. Everything stays on
+# 127.0.0.0/8 (shared/RAY.md): the cluster variable, a private HOME with a local provider, a
+# usage-stats URL on loopback. Usage:
+#   cluster/local_cluster.sh start [WORKERS]   # prints the exports to use the cluster
+#   cluster/local_cluster.sh submit -- python -m dextog_dist.loop --config configs/debug.yaml
+#   cluster/local_cluster.sh stop
+set -euo pipefail
+STATE="${DEXTOG_RAY_STATE:-/tmp/dextog-ray-local}"
+export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_USAGE_STATS_REPORT_URL=http://127.0.0.1:9/
+export HOME="$STATE/home" RAY_AUTH_MODE=token TMPDIR="$STATE/tmp"
+RAY="${RAY:-ray}"
+case "${1:-}" in
+  start)
+    mkdir -p "$HOME" "$TMPDIR" "$STATE/t"
+    echo 'provider: {type: local}' > "$HOME/ray_bootstrap_config.yaml"
+    "$RAY" get-auth-token --generate >/dev/null
+    "$RAY" start --head --num-cpus=1 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats \
+      --port=6390 >/dev/null
+    for _ in $(seq 1 "${2:-1}"); do
+      "$RAY" start --address=127.0.0.1:6390 --num-cpus=1 >/dev/null
+    done
+    echo "export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_AUTH_MODE=token HOME=$HOME TMPDIR=$TMPDIR"
+    ;;
+  submit)
+    shift; [ "${1:-}" = "--" ] && shift
+    "$RAY" job submit --address http://127.0.0.1:8265 --working-dir . -- "$@"
+    ;;
+  stop)
+    "$RAY" stop >/dev/null 2>&1 || true
+    rm -f "$STATE/t/ray_current_cluster"
+    ;;
+  *) echo "usage: $0 start [WORKERS] | submit -- CMD... | stop" >&2; exit 2 ;;
+esac
