@@ -5,39 +5,45 @@ resources of their role from the config. Nothing here computes: it only places a
 from __future__ import annotations
 
 
-def _remote(cls, role, restarts: int):
+def _remote(cls, role, restarts: int, name: str):
+    """The class as a Ray actor with its role's resources. Killed or crashed, Ray restarts it
+    (``restarts`` times) and retries the call in flight; the name (per run) lets operators and
+    the fault tests find it."""
     import ray
 
     return ray.remote(num_cpus=role.num_cpus, num_gpus=role.num_gpus, max_restarts=restarts,
-                      max_task_retries=restarts)(cls)
+                      max_task_retries=restarts)(cls).options(name=name)
 
 
-def store_actor(cfg, root):
+def store_actor(cfg, root, run: str):
     from dextog_dist.loop.store import GraspStore
 
     # The store replays its segments when restarted: acknowledged records survive a crash.
-    return _remote(GraspStore, cfg.loop.store, restarts=3).remote(str(root))
+    return _remote(GraspStore, cfg.loop.store, 3, f"{run}/store").remote(str(root))
 
 
-def synthesiser_actors(cfg):
+def synthesiser_actors(cfg, run: str):
     from dextog_dist.loop.roles import Synthesiser
 
-    return [_remote(Synthesiser, cfg.loop.samplers, restarts=2).remote(cfg) for _ in range(cfg.loop.samplers.count)]
+    return [_remote(Synthesiser, cfg.loop.samplers, 2, f"{run}/synthesiser-{i}").remote(cfg)
+            for i in range(cfg.loop.samplers.count)]
 
 
-def sampler_actors(cfg, text_dim: int):
+def sampler_actors(cfg, text_dim: int, run: str):
     from dextog_dist.loop.roles import Sampler
 
-    return [_remote(Sampler, cfg.loop.samplers, restarts=2).remote(cfg, text_dim) for _ in range(cfg.loop.samplers.count)]
+    return [_remote(Sampler, cfg.loop.samplers, 2, f"{run}/sampler-{i}").remote(cfg, text_dim)
+            for i in range(cfg.loop.samplers.count)]
 
 
-def verifier_actors(cfg):
+def verifier_actors(cfg, run: str):
     from dextog_dist.loop.roles import Verifier
 
-    return [_remote(Verifier, cfg.loop.verifiers, restarts=2).remote(cfg) for _ in range(cfg.loop.verifiers.count)]
+    return [_remote(Verifier, cfg.loop.verifiers, 2, f"{run}/verifier-{i}").remote(cfg)
+            for i in range(cfg.loop.verifiers.count)]
 
 
-def learner_actor(cfg, text_dim: int, out):
+def learner_actor(cfg, text_dim: int, out, run: str):
     from dextog_dist.loop.roles import Learner
 
-    return _remote(Learner, cfg.loop.learner, restarts=1).remote(cfg, text_dim, str(out))
+    return _remote(Learner, cfg.loop.learner, 1, f"{run}/learner").remote(cfg, text_dim, str(out))

@@ -269,7 +269,6 @@ def _rl_train(args) -> int:
 
 def _verify(args) -> int:
     import numpy as np
-    import torch
 
     from dextog_dist.config import load_config
     from dextog_dist.dataset import read_dataset, write_dataset

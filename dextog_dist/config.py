@@ -110,7 +110,7 @@ class SynthesisConfig:
         if not 0 < self.temperature_decay <= 1 or not 0 <= self.switch_prob <= 1:
             raise ConfigError("synthesis.temperature_decay must be in (0, 1] and switch_prob in [0, 1]")
         if not 0 <= self.init_distance[0] <= self.init_distance[1]:
-            raise ConfigError(f"synthesis.init_distance must be (low, high) with 0 <= low <= high")
+            raise ConfigError("synthesis.init_distance must be (low, high) with 0 <= low <= high")
 
 
 @dataclass

@@ -25,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg = load_config(args.config, args.set)
-        rep = run(cfg, resume=args.resume)
+        run(cfg, resume=args.resume)
     except (ConfigError, AssetError, KeyError, ValueError) as e:
         import os
 

@@ -67,17 +67,13 @@ def _export(store_cols: dict, limit: int) -> dict:
 
 
 def run(cfg: Config, resume: bool = False, progress: bool = True) -> dict:
+    """Validate, start the roles as actors, run every stage, export; the actors are removed
+    at the end (also on error), the store's segments stay for ``--resume``."""
     import ray
-    from tqdm import tqdm
 
-    import actors
-    from dextog_dist.dataset import write_dataset
-    from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
-    from dextog_dist.language.templates import sample_descriptions
     from dextog_dist.loop.raylocal import local_ray
-    from dextog_dist.tasks import TASKS
 
     L = cfg.loop
     run_dir = Path(cfg.run_dir)
@@ -91,106 +87,135 @@ def run(cfg: Config, resume: bool = False, progress: bool = True) -> dict:
     t0 = time.perf_counter()
     log: list[dict] = []
     timing: dict[str, float] = {}
+    ctx = local_ray(L.local_cpus) if L.ray_address == "local" else _join(L.ray_address)
+    run_name = run_id(cfg)
+    started: list = []
+    with ctx:
+        try:
+            return _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, store_root, run_name, started,
+                           log, timing, t0)
+        finally:
+            for a in started:  # the run's actors go with it (a shared cluster outlives the run)
+                ray.kill(a, no_restart=True)
+
+
+def run_id(cfg: Config) -> str:
+    """The actor-name prefix of a run: stable per run folder, so the fault tests can find them."""
+    import hashlib
+
+    return "dextog-" + hashlib.sha1(str(Path(cfg.run_dir).resolve()).encode()).hexdigest()[:8]
+
+
+def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, store_root, run_name, started, log,
+            timing, t0):
+    import ray
+    from tqdm import tqdm
+
+    import actors
+    from dextog_dist.dataset import arrays_to_records, write_dataset
+    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.language.templates import sample_descriptions
+    from dextog_dist.tasks import TASKS
+
+    L = cfg.loop
 
     def timed(name, t):
         timing[name] = timing.get(name, 0.0) + time.perf_counter() - t
 
-    ctx = local_ray(L.local_cpus) if L.ray_address == "local" else _join(L.ray_address)
-    with ctx:
-        store = actors.store_actor(cfg, store_root)
-        # ---------------------------------------------------------------- 1. analytic synthesis
+    store = actors.store_actor(cfg, store_root, run_name)
+    started.append(store)
+    # ---------------------------------------------------------------- 1. analytic synthesis
+    t = time.perf_counter()
+    done = set(ray.get(store.query.remote(source="analytic")))
+    todo = [o.id for o, _ in objects if o.id not in done]
+    synths = actors.synthesiser_actors(cfg, run_name) if todo else []
+    futures = {synths[i % len(synths)].synthesize.remote(oid, L.analytic_per_object, cfg.seed): oid
+               for i, oid in enumerate(todo)}
+    synth_counts = {}
+    for _ in tqdm(range(len(futures)), desc="analytic synthesis", unit="object", disable=not progress):
+        ready, _ = ray.wait(list(futures), num_returns=1)
+        oid = futures.pop(ready[0])
+        cols, counts = ray.get(ready[0])
+        synth_counts[oid] = counts
+        if cols:
+            ray.get(store.add.remote(oid, cols))
+    for a in synths:
+        ray.kill(a)
+    timed("synthesis", t)
+    # ---------------------------------------------------------------- 2. rule filtering
+    t = time.perf_counter()
+    analytic = ray.get(store.query.remote(source="analytic"))
+    rule_counts = {}
+    for task_id in L.tasks:
+        task = TASKS[task_id]
+        for oid, cols in analytic.items():
+            obj = by_id[oid][0]
+            if obj.family != task.family:
+                continue
+            rec = arrays_to_records({k: v for k, v in cols.items() if k != "uid"}, hand.spec.name, oid)
+            ok = rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules).numpy()
+            rule_counts[f"{oid}/{task_id}"] = [int(ok.sum()), int(len(ok))]
+            if ok.any():
+                sel = {k: v[ok].copy() for k, v in cols.items() if k != "uid"}
+                n = int(ok.sum())
+                sel.update(task=np.array([task_id] * n), kind=np.array(["task_oriented"] * n),
+                           source=np.array(["rule"] * n), success=np.full(n, -1, dtype=np.int8),
+                           text=np.array(sample_descriptions(task_id, n, seed=cfg.seed)))
+                ray.get(store.add.remote(oid, sel))
+    timed("rules", t)
+    # ---------------------------------------------------------------- 3. rounds
+    learner = actors.learner_actor(cfg, text_dim, run_dir / "checkpoint", run_name)
+    samplers = actors.sampler_actors(cfg, text_dim, run_name)
+    verifiers = actors.verifier_actors(cfg, run_name)
+    started.extend([learner, *samplers, *verifiers])
+    jobs = [(o.id, t_id) for o, _ in objects for t_id in L.tasks if TASKS[t_id].family == o.family]
+    for r in tqdm(range(L.rounds), desc="rounds", unit="round", disable=not progress):
+        row = {"round": r}
         t = time.perf_counter()
-        done = set(ray.get(store.query.remote(source="analytic")))
-        todo = [o.id for o, _ in objects if o.id not in done]
-        synths = actors.synthesiser_actors(cfg) if todo else []
-        futures = {synths[i % len(synths)].synthesize.remote(oid, L.analytic_per_object, cfg.seed): oid
-                   for i, oid in enumerate(todo)}
-        synth_counts = {}
-        for _ in tqdm(range(len(futures)), desc="analytic synthesis", unit="object", disable=not progress):
-            ready, _ = ray.wait(list(futures), num_returns=1)
-            oid = futures.pop(ready[0])
-            cols, counts = ray.get(ready[0])
-            synth_counts[oid] = counts
+        train_cols = {oid: {k: v[c["success"] != 0] for k, v in c.items()}
+                      for oid, c in ray.get(store.query.remote()).items()}
+        train_cols = {oid: c for oid, c in train_cols.items() if len(c["trans"])}
+        if train_cols:
+            version, weights, stats = ray.get(learner.fit.remote(train_cols, L.train_epochs, cfg.seed + r))
+            ref = ray.put(weights)
+            ray.get([s.set_weights.remote(version, ref) for s in samplers])
+            row.update(version=version, train_grasps=stats["grasps"], loss=stats.get("loss", float("nan")))
+        timed("learner", t)
+        t = time.perf_counter()
+        sampled = kept = 0
+        pending_futures = {}
+        for i, (oid, task_id) in enumerate(jobs):
+            while ray.get(store.pending.remote()) > L.max_pending:  # backpressure: let verifiers catch up
+                time.sleep(0.5)
+            pending_futures[samplers[i % len(samplers)].generate.remote(oid, task_id, L.samples_per_task,
+                                                                        cfg.seed + 1000 * r + i)] = oid
+        for f, oid in pending_futures.items():
+            cols, st = ray.get(f)
+            sampled, kept = sampled + st["sampled"], kept + st["kept"]
             if cols:
                 ray.get(store.add.remote(oid, cols))
-        for a in synths:
-            ray.kill(a)
-        timed("synthesis", t)
-        # ---------------------------------------------------------------- 2. rule filtering
+        row.update(sampled=sampled, rule_kept=kept)
+        timed("samplers", t)
         t = time.perf_counter()
-        analytic = ray.get(store.query.remote(source="analytic"))
-        rule_counts = {}
-        for task_id in L.tasks:
-            task = TASKS[task_id]
-            for oid, cols in analytic.items():
-                obj = by_id[oid][0]
-                if obj.family != task.family:
-                    continue
-                from dextog_dist.dataset import arrays_to_records
-
-                rec = arrays_to_records({k: v for k, v in cols.items() if k != "uid"}, hand.spec.name, oid)
-                ok = rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules).numpy()
-                rule_counts[f"{oid}/{task_id}"] = [int(ok.sum()), int(len(ok))]
-                if ok.any():
-                    sel = {k: v[ok].copy() for k, v in cols.items() if k != "uid"}
-                    n = int(ok.sum())
-                    sel.update(task=np.array([task_id] * n), kind=np.array(["task_oriented"] * n),
-                               source=np.array(["rule"] * n), success=np.full(n, -1, dtype=np.int8),
-                               text=np.array(sample_descriptions(task_id, n, seed=cfg.seed)))
-                    ray.get(store.add.remote(oid, sel))
-        timed("rules", t)
-        # ---------------------------------------------------------------- 3. rounds
-        learner = actors.learner_actor(cfg, text_dim, run_dir / "checkpoint")
-        samplers = actors.sampler_actors(cfg, text_dim)
-        verifiers = actors.verifier_actors(cfg)
-        jobs = [(o.id, t_id) for o, _ in objects for t_id in L.tasks if TASKS[t_id].family == o.family]
-        for r in tqdm(range(L.rounds), desc="rounds", unit="round", disable=not progress):
-            row = {"round": r}
-            t = time.perf_counter()
-            train_cols = {oid: {k: v[c["success"] != 0] for k, v in c.items()}
-                          for oid, c in ray.get(store.query.remote()).items()}
-            train_cols = {oid: c for oid, c in train_cols.items() if len(c["trans"])}
-            if train_cols:
-                version, weights, stats = ray.get(learner.fit.remote(train_cols, L.train_epochs, cfg.seed + r))
-                ref = ray.put(weights)
-                ray.get([s.set_weights.remote(version, ref) for s in samplers])
-                row.update(version=version, train_grasps=stats["grasps"], loss=stats.get("loss", float("nan")))
-            timed("learner", t)
-            t = time.perf_counter()
-            sampled = kept = 0
-            pending_futures = {}
-            for i, (oid, task_id) in enumerate(jobs):
-                while ray.get(store.pending.remote()) > L.max_pending:  # backpressure: let verifiers catch up
-                    time.sleep(0.5)
-                pending_futures[samplers[i % len(samplers)].generate.remote(oid, task_id, L.samples_per_task,
-                                                                            cfg.seed + 1000 * r + i)] = oid
-            for f, oid in pending_futures.items():
-                cols, st = ray.get(f)
-                sampled, kept = sampled + st["sampled"], kept + st["kept"]
-                if cols:
-                    ray.get(store.add.remote(oid, cols))
-            row.update(sampled=sampled, rule_kept=kept)
-            timed("samplers", t)
-            t = time.perf_counter()
-            todo = ray.get(store.query.remote(kind="task_oriented", status=-1))
-            vjobs = []
-            for i, (oid, cols) in enumerate(todo.items()):
-                for task_id in np.unique(cols["task"]):
-                    sel = {k: v[cols["task"] == task_id] for k, v in cols.items()}
-                    v = verifiers[len(vjobs) % len(verifiers)]
-                    vjobs.append((v.verify.remote(oid, str(task_id), {k: x for k, x in sel.items() if k != "uid"}),
-                                  sel["uid"]))
-            verified = succeeded = 0
-            for f, uids in vjobs:
-                ok = ray.get(f)
-                ray.get(store.set_success.remote(uids, ok))
-                verified, succeeded = verified + len(ok), succeeded + int(ok.sum())
-            row.update(verified=verified, succeeded=succeeded, seconds=round(time.perf_counter() - t0, 1))
-            timed("verifiers", t)
-            log.append(row)
-            _write_csv(run_dir / "loop_log.csv", log)
-        counts = ray.get(store.counts.remote())
-        final = ray.get(store.query.remote())
+        todo = ray.get(store.query.remote(kind="task_oriented", status=-1))
+        vjobs = []
+        for i, (oid, cols) in enumerate(todo.items()):
+            for task_id in np.unique(cols["task"]):
+                sel = {k: v[cols["task"] == task_id] for k, v in cols.items()}
+                v = verifiers[len(vjobs) % len(verifiers)]
+                vjobs.append((v.verify.remote(oid, str(task_id), {k: x for k, x in sel.items() if k != "uid"}),
+                              sel["uid"]))
+        verified = succeeded = 0
+        for f, uids in vjobs:
+            ok = ray.get(f)
+            ray.get(store.set_success.remote(uids, ok))
+            verified, succeeded = verified + len(ok), succeeded + int(ok.sum())
+        row.update(verified=verified, succeeded=succeeded, seconds=round(time.perf_counter() - t0, 1))
+        timed("verifiers", t)
+        log.append(row)
+        _write_csv(run_dir / "loop_log.csv", log)
+    counts = ray.get(store.counts.remote())
+    final = ray.get(store.query.remote())
     # -------------------------------------------------------------------- 4. export and report
     export = _export(final, L.export_per_object)
     tasks = sorted({str(t) for c in export.values() for t in c["task"]} | set(L.tasks))

@@ -51,6 +51,45 @@ def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(ray_cluster, t
     assert after.counts()["by_source"]["analytic"] == before.counts()["by_source"]["analytic"]
 
 
+def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, tmp_path):
+    """Ray restarts a killed actor and retries the call it was serving: the run finishes with
+    the same verified count as an undisturbed run of the same seeds."""
+    import threading
+    import time
+
+    from dextog_dist.loop.driver import run, run_id
+    from dextog_dist.loop.store import GraspStore
+
+    base = run(_cfg(tmp_path / "base"), progress=False)
+    cfg = _cfg(tmp_path / "kill")
+    prefix = run_id(cfg)
+    killed = []
+
+    def killer():
+        for role in ("sampler-0", "verifier-0"):
+            deadline = time.time() + 120
+            while time.time() < deadline:
+                try:
+                    h = ray_cluster.get_actor(f"{prefix}/{role}")
+                except ValueError:
+                    time.sleep(0.2)
+                    continue
+                time.sleep(0.5)
+                ray_cluster.kill(h, no_restart=False)
+                killed.append(role)
+                break
+
+    th = threading.Thread(target=killer, daemon=True)
+    th.start()
+    rep = run(cfg, progress=False)
+    th.join(timeout=5)
+    assert killed == ["sampler-0", "verifier-0"]
+    assert rep["rounds"][0]["verified"] == base["rounds"][0]["verified"]
+    assert rep["store"]["verified_success"] == base["store"]["verified_success"]
+    store = GraspStore(tmp_path / "kill" / "store")
+    assert store.pending() == 0  # every candidate got its answer despite the kills
+
+
 def test_bad_input_fails_before_any_actor(tmp_path):
     from dextog_dist.config import ConfigError
     from dextog_dist.loop.__main__ import main
