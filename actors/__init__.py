@@ -22,11 +22,10 @@ def store_actor(cfg, root, run: str):
     return _remote(GraspStore, cfg.loop.store, 3, f"{run}/store").remote(str(root))
 
 
-def synthesiser_actors(cfg, run: str):
+def synthesiser_actors(cfg, run: str, count: int):
     from dextog_dist.loop.roles import Synthesiser
 
-    return [_remote(Synthesiser, cfg.loop.samplers, 2, f"{run}/synthesiser-{i}").remote(cfg)
-            for i in range(cfg.loop.samplers.count)]
+    return [_remote(Synthesiser, cfg.loop.samplers, 2, f"{run}/synthesiser-{i}").remote(cfg) for i in range(count)]
 
 
 def sampler_actors(cfg, text_dim: int, run: str):

@@ -128,7 +128,10 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
     t = time.perf_counter()
     done = set(ray.get(store.query.remote(source="analytic")))
     todo = [o.id for o, _ in objects if o.id not in done]
-    synths = actors.synthesiser_actors(cfg, run_name) if todo else []
+    # Synthesis runs before any sampler or verifier exists, so it gets both roles' slots.
+    n_synth = min(len(todo), L.samplers.count + L.verifiers.count)
+    synths = actors.synthesiser_actors(cfg, run_name, n_synth) if todo else []
+    started.extend(synths)
     futures = {synths[i % len(synths)].synthesize.remote(oid, L.analytic_per_object, cfg.seed): oid
                for i, oid in enumerate(todo)}
     synth_counts = {}
@@ -139,8 +142,9 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
         synth_counts[oid] = counts
         if cols:
             ray.get(store.add.remote(oid, cols))
-    for a in synths:
-        ray.kill(a)
+    for a in synths:  # free their memory for the next roles
+        ray.kill(a, no_restart=True)
+    started[:] = [x for x in started if all(x is not y for y in synths)]
     timed("synthesis", t)
     # ---------------------------------------------------------------- 2. rule filtering
     t = time.perf_counter()
