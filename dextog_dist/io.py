@@ -100,3 +100,18 @@ def read_document(path: str | os.PathLike, error: type[Exception], fmt: str | No
     if missing:
         raise error(f"{path}: missing keys {missing}")
     return doc
+
+
+def atomic_write_csv(path: str | os.PathLike, rows: list[dict]) -> Path | None:
+    """Rows of figures as CSV (header = every key in first-seen order; a row lacking a key
+    leaves it empty), written atomically; nothing is written for no rows."""
+    import csv
+    import io
+
+    if not rows:
+        return None
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+    w.writeheader()
+    w.writerows(rows)
+    return atomic_write_text(path, buf.getvalue())

@@ -37,3 +37,11 @@ def test_written_files_get_normal_permissions(tmp_path: Path):
     mask = os.umask(0)
     os.umask(mask)
     assert p.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_atomic_write_csv_takes_every_key_and_skips_no_rows(tmp_path):
+    from dextog_dist.io import atomic_write_csv
+
+    assert atomic_write_csv(tmp_path / "none.csv", []) is None and not (tmp_path / "none.csv").exists()
+    atomic_write_csv(tmp_path / "log.csv", [{"step": 0, "loss": 1.5}, {"step": 1, "loss": 1.0, "lr": 0.1}])
+    assert (tmp_path / "log.csv").read_text().splitlines() == ["step,loss,lr", "0,1.5,", "1,1.0,0.1"]

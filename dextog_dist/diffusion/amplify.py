@@ -10,8 +10,6 @@ Training continues from the previous iteration's weights (the set only grows).
 
 from __future__ import annotations
 
-import csv
-import io
 import time
 from pathlib import Path
 
@@ -19,7 +17,7 @@ import torch
 from tensordict import TensorDict
 
 from dextog_dist.config import Config
-from dextog_dist.io import atomic_write_text
+from dextog_dist.io import atomic_write_csv
 
 
 def extend(data, pose, obj_index: int, texts: list[str], encoder) -> None:
@@ -108,7 +106,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
                **{k: v for k, v in diversity(data.grasps["qpos"], lo, hi).items() if k != "count"},
                "seconds": round(time.perf_counter() - t0, 2)}
         log.append(row)
-        _write_csv(out / "amplify_log.csv", log)
+        atomic_write_csv(out / "amplify_log.csv", log)
     grasps = {}
     for oid, parts in found.items():
         if not parts:
@@ -122,11 +120,3 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     write_dataset(out / "dataset", hand, [(objs[o], split[o]) for o in data.object_ids], grasps, [task_id],
                   overwrite=True)
     return log
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())

@@ -23,7 +23,7 @@ import torch
 
 from dextog_dist.config import DiffusionConfig
 from dextog_dist.errors import AssetError
-from dextog_dist.io import atomic_write_bytes, atomic_write_text, read_document
+from dextog_dist.io import atomic_write_bytes, atomic_write_csv, atomic_write_text, read_document
 
 CHECKPOINT_FORMAT = "dextog-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -160,22 +160,11 @@ def train(model, data, cfg: DiffusionConfig, out: str | Path, *, kind: str, text
         meta = {"kind": kind, "hand": model.hand.spec.name, "text_encoder": text_encoder, "text_dim": model.text_dim,
                 "config": dataclasses.asdict(cfg), "epoch": epoch + 1, "step": step}
         save_checkpoint(out, model, ema, opt, meta)
-        _write_log(log_path, rows)
+        atomic_write_csv(log_path, rows)
     if writer is not None:
         writer.close()
     model.eval()
     return {"steps": step, "seconds": time.perf_counter() - t0, **last}
-
-
-def _write_log(path: Path, rows: list[dict]) -> None:
-    if not rows:
-        return
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=keys)
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
 
 
 def _tensorboard(out: Path):

@@ -14,7 +14,6 @@ Grasps are accepted at the end by thresholds (config ``synthesis.accept_*``).
 
 from __future__ import annotations
 
-import csv
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -190,17 +189,9 @@ class Synthesiser:
 
 def write_history(history: list[dict], path: Path) -> None:
     """The per-step figures as CSV (for plotting energy and acceptance against the step)."""
-    import io
+    from dextog_dist.io import atomic_write_csv
 
-    from dextog_dist.io import atomic_write_text
-
-    if not history:
-        return
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(history[0]))
-    w.writeheader()
-    w.writerows(history)
-    atomic_write_text(path, buf.getvalue())
+    atomic_write_csv(path, history)
 
 
 def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, progress: bool = True,

@@ -11,8 +11,6 @@ an out-of-range config value) fails here before any actor starts.
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import time
 from pathlib import Path
@@ -20,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from dextog_dist.config import Config
-from dextog_dist.io import atomic_write_text
+from dextog_dist.io import atomic_write_csv, atomic_write_text
 
 
 class LoopError(ValueError):
@@ -217,7 +215,7 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
         row.update(verified=verified, succeeded=succeeded, seconds=round(time.perf_counter() - t0, 1))
         timed("verifiers", t)
         log.append(row)
-        _write_csv(run_dir / "loop_log.csv", log)
+        atomic_write_csv(run_dir / "loop_log.csv", log)
     counts = ray.get(store.counts.remote())
     final = ray.get(store.query.remote())
     # -------------------------------------------------------------------- 4. export and report
@@ -246,15 +244,6 @@ def _join(address: str):
             ray.shutdown()
 
     return ctx()
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    keys = list(dict.fromkeys(k for r in rows for k in r))
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=keys)
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
 
 
 def _markdown(rep: dict) -> str:

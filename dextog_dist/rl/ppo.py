@@ -10,9 +10,7 @@ of the env's table for a few seeds: the verifier the closed loop calls.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import io
 import json
 import time
 from pathlib import Path
@@ -22,7 +20,7 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 
 from dextog_dist.config import PPOConfig
-from dextog_dist.io import atomic_write_bytes, atomic_write_text
+from dextog_dist.io import atomic_write_bytes, atomic_write_csv, atomic_write_text
 
 
 def build_policy(obs_dim: int, act_dim: int, hidden: int = 256, init_scale: float = 0.3):
@@ -101,7 +99,7 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
             row = {"frames": frames, "mean_reward": float(batch["next", "reward"].mean()), "episodes": n_ep,
                    "mean_return": ret, "success_rate": succ, **losses, "seconds": round(time.perf_counter() - t0, 2)}
             log.append(row)
-            _write_csv(out / "ppo_log.csv", log)
+            atomic_write_csv(out / "ppo_log.csv", log)
             bar.update(batch.numel())
             bar.set_postfix(R=f"{row['mean_reward']:.3f}", succ=f"{succ:.2f}")
     finally:
@@ -158,11 +156,3 @@ def verify(actor, env, seeds: int = 1, max_steps: int = 100) -> dict:
                 returns[g] += float(td["next", "reward"].sum()) / seeds
     env.next_grasp_index = None
     return {"success": success, "return": returns}
-
-
-def _write_csv(path: Path, rows: list[dict]) -> None:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(path, buf.getvalue())
