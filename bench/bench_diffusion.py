@@ -29,15 +29,11 @@ def timed(fn):
 
 
 def _near_object_grasps(hand, n: int):
-    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.grasp.examples import bottle_side_wrap
 
-    R = torch.tensor([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]).expand(n, 3, 3)
-    g = torch.Generator().manual_seed(0)
-    t = torch.tensor([0.0511, -0.124, 0.079]) + 0.01 * torch.randn(n, 3, generator=g)
-    q = torch.tensor([0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
-                      0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365])
-    q = (q + 0.15 * torch.randn(n, 22, generator=g)).clamp(hand.joint_lower, hand.joint_upper)
-    return GraspPose.from_matrix(R.contiguous(), t, q)
+    pose = bottle_side_wrap(n, jitter_m=0.01, jitter_rad=0.15)
+    pose.qpos = pose.qpos.clamp(hand.joint_lower, hand.joint_upper)
+    return pose
 
 
 def main() -> None:

@@ -21,16 +21,13 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--sim-freq", type=int, default=None, help="physics Hz (default: the env's)")
     args = ap.parse_args()
-    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.grasp.examples import bottle_side_wrap
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.rl.env import DexTogEnv
     from dextog_dist.sim.envs import SIM_FREQ, make_env
     from dextog_dist.sim.scripted import scripted_episode
 
-    R = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
-    q = [0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
-         0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365]
-    grasp = GraspPose.from_matrix(torch.tensor([R]), torch.tensor([[0.0511, -0.124, 0.079]]), torch.tensor([q]))
+    grasp = bottle_side_wrap()
     folder = ObjectModel.generated("bottle", 0).folder
     hz = args.sim_freq or SIM_FREQ
     print(f"machine: {platform.machine()}, torch threads {torch.get_num_threads()}, physics {hz} Hz, control 20 Hz")

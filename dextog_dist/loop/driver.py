@@ -54,7 +54,6 @@ def _export(store_cols: dict, limit: int) -> dict:
     amplified, never failed ones) and up to ``limit`` task-agnostic grasps."""
     out = {}
     for oid, c in store_cols.items():
-        keep = []
         to = np.flatnonzero((c["kind"] == "task_oriented") & (c["success"] != 0))
         to = to[np.argsort(-c["success"][to], kind="stable")][:limit]
         ta = np.flatnonzero(c["kind"] == "task_agnostic")[:limit]
@@ -201,7 +200,7 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
         t = time.perf_counter()
         todo = ray.get(store.query.remote(kind="task_oriented", status=-1))
         vjobs = []
-        for i, (oid, cols) in enumerate(todo.items()):
+        for oid, cols in todo.items():
             for task_id in np.unique(cols["task"]):
                 sel = {k: v[cols["task"] == task_id] for k, v in cols.items()}
                 v = verifiers[len(vjobs) % len(verifiers)]

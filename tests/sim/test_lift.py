@@ -11,14 +11,10 @@ from dextog_dist.grasp.pose import GraspPose
 
 pytest.importorskip("sapien")
 
-# Palm facing the bottle's side (palm normal -> world -x, fingers -> world +y), palm 4 cm from
-# the axis at 9 cm height; joints from closing every distal and middle phalanx onto the surface
-# from a thumb-opposed preshape (the recipe in the closing note of issue 4). It touches the
-# bottle with 15 links and wraps past the far side with the fingers, the thumb on the near side.
-_WRAP_R = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
-_WRAP_T = [0.0511, -0.124, 0.079]
-_WRAP_Q = [0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
-           0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365]
+# The side-wrap bottle grasp (dextog_dist.grasp.examples): the other tests import these names.
+from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q  # noqa: E402
+from dextog_dist.grasp.examples import BOTTLE_WRAP_R as _WRAP_R  # noqa: E402
+from dextog_dist.grasp.examples import BOTTLE_WRAP_T as _WRAP_T  # noqa: E402
 
 
 def _pose(R, t, q):

@@ -1,0 +1,30 @@
+"""Known grasps used as references by tests and benchmarks.
+
+``bottle_side_wrap``: a Shadow side grasp of bottle_000 (generator version 3). Palm facing the
+bottle's side (palm normal -> world -x, fingers -> world +y), palm centre 4 cm from the axis at
+9 cm height, slid back along the fingers so the knuckles sit past the axis; joints from 150 Adam
+steps pulling every distal and middle phalanx onto the surface from a thumb-opposed preshape.
+It touches the bottle with 15 links, the fingers wrap past the far side and the thumb holds the
+near side; it passes the lift test and the scripted verifier's lift.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from dextog_dist.grasp.pose import GraspPose
+
+BOTTLE_WRAP_R = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
+BOTTLE_WRAP_T = [0.0511, -0.124, 0.079]
+BOTTLE_WRAP_Q = [0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
+                 0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365]
+
+
+def bottle_side_wrap(n: int = 1, jitter_m: float = 0.0, jitter_rad: float = 0.0, seed: int = 0) -> GraspPose:
+    """n copies of the grasp, optionally jittered (translation, joints; clamped to the Shadow
+    hand's limits by the caller if needed)."""
+    g = torch.Generator().manual_seed(seed)
+    R = torch.tensor(BOTTLE_WRAP_R).expand(n, 3, 3).contiguous()
+    t = torch.tensor(BOTTLE_WRAP_T) + jitter_m * torch.randn(n, 3, generator=g)
+    q = torch.tensor(BOTTLE_WRAP_Q) + jitter_rad * torch.randn(n, len(BOTTLE_WRAP_Q), generator=g)
+    return GraspPose.from_matrix(R, t, q)
