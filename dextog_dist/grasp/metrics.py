@@ -1,16 +1,21 @@
 """Grasp metrics every later table uses: Q1, penetration depth, collision-free rate, diversity.
 
-Q1 protocol (Ferrari-Canny epsilon, following UniDexGrasp's evaluation):
+Q1 protocol (Ferrari-Canny epsilon, UniDexGrasp's evaluation settings: mu 1, 8 cone edges,
+torques times 10 (a 0.1 m length), 1 cm contact threshold with one contact per link, 0.5 cm
+penetration gate; the DexTOG paper's Q1 figures come from the same protocol):
 * contacts: for every hand link, the point of its collision surface nearest the object; a link
   whose nearest point is within ``contact_cm`` (1 cm) of the object makes a contact, placed on
   the object surface (p - d grad d) with the inward object normal (-grad d);
-* each contact is a friction cone of coefficient ``friction`` (0.1) approximated by
+* each contact is a friction cone of coefficient ``friction`` (1.0) approximated by
   ``cone_edges`` (8) unit-normal-force edges; the wrench of an edge f at contact c is
-  (f, (c - o) x f / L) with o the object's bounding-box centre and L its bounding radius
-  (so torques are forces times a fraction of the object's size: scale-free);
+  (f, (c - o) x f / L) with o the object's bounding-box centre and L = ``torque_length_m``
+  (0.1 m; None: the object's bounding radius, a scale-free variant);
 * Q1 is the distance from the origin to the boundary of the convex hull of all edge wrenches
-  (scipy ConvexHull), 0 when the hull does not contain the origin strictly, is degenerate, or
-  when the grasp penetrates the object by more than ``max_penetration_cm`` (0.5 cm).
+  (scipy ConvexHull), capped at 1 as UniDexGrasp does, 0 when the hull does not contain the
+  origin strictly, is degenerate, or when the grasp penetrates the object by more than
+  ``max_penetration_cm`` (0.5 cm).
+Before session 3 the friction was 0.1 with L = the bounding radius; under that protocol
+nearly every grasp scored 0 (its cones are too narrow for a few pad contacts to close).
 """
 
 from __future__ import annotations
@@ -23,8 +28,9 @@ import torch
 
 @dataclass
 class Q1Config:
-    friction: float = 0.1
+    friction: float = 1.0
     cone_edges: int = 8
+    torque_length_m: float | None = 0.1
     contact_cm: float = 1.0
     max_penetration_cm: float = 0.5
 
@@ -54,7 +60,7 @@ def q1_from_wrenches(w: np.ndarray) -> float:
     except (QhullError, ValueError):  # degenerate: the wrenches span less than 6 dimensions
         return 0.0
     offsets = hull.equations[:, -1]  # n.x + offset <= 0 inside, unit normals
-    return float(-offsets.max()) if (offsets < 0).all() else 0.0
+    return min(float(-offsets.max()), 1.0) if (offsets < 0).all() else 0.0
 
 
 def q1(points: np.ndarray, normals: np.ndarray, centre: np.ndarray, torque_length: float,
@@ -93,9 +99,10 @@ def contacts(hand, lp, obj, object_q, contact_cm: float = 1.0):
     """Per grasp: the contact points on the object and inward normals (lists of C_i,3 arrays)."""
     B = lp.batch_size[0]
     q = obj._q(object_q, B)
-    pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp).detach().requires_grad_(True)
-    d = obj.signed_distance(pts, q)
-    (grad,) = torch.autograd.grad(d.sum(), pts)
+    with torch.enable_grad():  # the normals are SDF gradients, also when the caller is in no_grad
+        pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp).detach().requires_grad_(True)
+        d = obj.signed_distance(pts, q)
+        (grad,) = torch.autograd.grad(d.sum(), pts)
     grad = torch.nn.functional.normalize(grad, dim=-1)
     d = d.detach()
     out = []
@@ -116,9 +123,10 @@ def grasp_q1(hand, lp, obj, object_q, cfg: Q1Config = Q1Config(), penetration_cm
     if penetration_cm is None:
         penetration_cm = penetration_depth_cm(hand, lp, obj, object_q)
     centre, radius = object_frame_info(obj)
+    length = radius if cfg.torque_length_m is None else cfg.torque_length_m
     out = []
     for (cp, cn), pen in zip(contacts(hand, lp, obj, object_q, cfg.contact_cm), penetration_cm.tolist()):
-        out.append(0.0 if pen > cfg.max_penetration_cm else q1(cp, cn, centre, radius, cfg))
+        out.append(0.0 if pen > cfg.max_penetration_cm else q1(cp, cn, centre, length, cfg))
     return torch.tensor(out)
 
 

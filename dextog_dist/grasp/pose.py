@@ -56,6 +56,11 @@ def rot6d_to_matrix(x: torch.Tensor) -> torch.Tensor:
     p1, p2 = x[..., :3], x[..., 3:6]
     r1 = p1 / p1.norm(dim=-1, keepdim=True).clamp(min=_NORM_EPS)
     u = p2 - (r1 * p2).sum(-1, keepdim=True) * r1
+    # p2 (nearly) parallel to p1 leaves no second direction (a raw network output can do this):
+    # take any direction orthogonal to r1 instead of a degenerate, non-rotation matrix.
+    axis = torch.nn.functional.one_hot(r1.abs().argmin(-1), 3).to(r1.dtype)
+    fallback = torch.cross(r1, axis, dim=-1)
+    u = torch.where(u.norm(dim=-1, keepdim=True) < 1e-6, fallback, u)
     r2 = u / u.norm(dim=-1, keepdim=True).clamp(min=_NORM_EPS)
     r3 = torch.cross(r1, r2, dim=-1)
     return torch.stack((r1, r2, r3), dim=-1)
