@@ -4,6 +4,22 @@ resources of their role from the config. Nothing here computes: it only places a
 
 from __future__ import annotations
 
+import time
+
+
+class _Timed:
+    """``timed(method, ...)`` returns (result, start, end) of the work inside the actor, so the
+    driver's ledger (``dextog_dist.loop.ledger``) can tell work from Ray's messaging."""
+
+    def ping(self) -> bool:
+        """Answers once the actor's constructor ran: the driver times start-up apart from calls."""
+        return True
+
+    def timed(self, method: str, *args, **kwargs):
+        start = time.time()
+        out = getattr(self, method)(*args, **kwargs)
+        return out, start, time.time()
+
 
 def _remote(cls, role, restarts: int, name: str):
     """The class as a Ray actor with its role's resources. Killed or crashed, Ray restarts it
@@ -11,8 +27,9 @@ def _remote(cls, role, restarts: int, name: str):
     the fault tests find it."""
     import ray
 
+    timed_cls = type(cls.__name__, (cls, _Timed), {"__module__": cls.__module__})
     return ray.remote(num_cpus=role.num_cpus, num_gpus=role.num_gpus, max_restarts=restarts,
-                      max_task_retries=restarts)(cls).options(name=name)
+                      max_task_retries=restarts)(timed_cls).options(name=name)
 
 
 def store_actor(cfg, root, run: str):

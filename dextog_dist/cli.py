@@ -226,6 +226,31 @@ def _evaluate(args) -> int:
     return 0
 
 
+def _eval(args) -> int:
+    from dextog_dist.config import load_config
+    from dextog_dist.evaluation.report import fmt
+    from dextog_dist.evaluation.tables import evaluate_run
+
+    cfg = load_config(args.config, args.set)
+    rep = evaluate_run(args.run_dir, cfg)
+    for split in ("seen", "unseen"):
+        for name, row in rep["tables"]["task_agnostic"]["rows"].items():
+            if split in row:
+                print(f"Table I {split:6s} {name:9s} Q1 {fmt(row[split]['q1'], 4)}  pen cm {fmt(row[split]['pen_cm'])}")
+    for name, row in rep["tables"]["task_success"]["rows"].items():
+        print(f"Table II {name:18s} " + "  ".join(f"{t} {fmt(c, percent=True)}" for t, c in row.items()))
+    print(f"{rep['seconds']} s; wrote {args.run_dir / 'eval' / 'tables.json'} (render it: dextog report {args.run_dir})")
+    return 0
+
+
+def _report(args) -> int:
+    from dextog_dist.evaluation.report import write_report
+
+    path = write_report(args.run_dir, bench_dir=args.bench, pictures=not args.no_pictures)
+    print(f"wrote {path}")
+    return 0
+
+
 def _task_grasps(ds, task_id: str, object_id: str | None):
     """(object entry, columns) of a dataset's grasps for a task's family (kind: the task's)."""
     import numpy as np
@@ -457,6 +482,16 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--config", type=Path, default=None)
     ev.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
     ev.set_defaults(func=_evaluate)
+    bm = sub.add_parser("eval", help="the benchmark: the paper's tables measured on a loop run -> RUN_DIR/eval")
+    bm.add_argument("run_dir", type=Path, help="a run folder of python -m dextog_dist.loop (dataset + checkpoint)")
+    bm.add_argument("--config", type=Path, default=None)
+    bm.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. eval.n=16 eval.seeds=[0]")
+    bm.set_defaults(func=_eval)
+    rp = sub.add_parser("report", help="Markdown report of an evaluated run (tables beside the paper's, plots)")
+    rp.add_argument("run_dir", type=Path)
+    rp.add_argument("--bench", type=Path, default=Path("bench/results"), help="saved bench/ figures")
+    rp.add_argument("--no-pictures", action="store_true", help="skip the grasp picture sheet (slow to draw)")
+    rp.set_defaults(func=_report)
     rl = sub.add_parser("rl", help="PPO policies for the tasks")
     rsub = rl.add_subparsers(dest="rl_command", required=True)
     rt = rsub.add_parser("train", help="train a goal-conditioned PPO policy on a task's grasps")

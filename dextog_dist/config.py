@@ -278,6 +278,31 @@ class LoopConfig:
 
 
 @dataclass
+class EvalConfig:
+    """The benchmark (``dextog eval RUN_DIR``): the paper's tables measured on a run's outputs."""
+
+    seen_per_family: int = 1  # seen objects per family (the run's dataset objects, in its order)
+    unseen_per_family: int = 1  # unseen benchmark objects per family (never in any training set)
+    n: int = 64  # grasps sampled per object, condition and seed
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])  # spread over seeds (sampled rows)
+    train_epochs: int = 50  # the CVAE baseline and the two Emb_H-ablation models (same budget)
+    analytic_per_object: int = 32  # analytic grasps synthesised for objects the dataset lacks
+    verify_max: int = 32  # grasps per (object, task, method) sent to the verifier
+    ppo_frames: int = 0  # Table IV: PPO frames per (task, data); 0 = the scripted verifier
+    sheet_grasps: int = 2  # grasps per task and split in the report's picture sheet
+
+    def __post_init__(self):
+        for k in ("n", "train_epochs", "analytic_per_object", "verify_max"):
+            if getattr(self, k) <= 0:
+                raise ConfigError(f"eval.{k} must be positive, got {getattr(self, k)}")
+        for k in ("seen_per_family", "unseen_per_family", "ppo_frames", "sheet_grasps"):
+            if getattr(self, k) < 0:
+                raise ConfigError(f"eval.{k} must be >= 0, got {getattr(self, k)}")
+        if not self.seeds:
+            raise ConfigError("eval.seeds must name at least one seed")
+
+
+@dataclass
 class Config:
     hand: HandConfig = field(default_factory=HandConfig)
     rules: RuleConfig = field(default_factory=RuleConfig)
@@ -287,6 +312,7 @@ class Config:
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
     seed: int = 0
     # Where a run writes its outputs (datasets, checkpoints, figures, reports).
     run_dir: str = "runs/local"

@@ -115,3 +115,13 @@ def atomic_write_csv(path: str | os.PathLike, rows: list[dict]) -> Path | None:
     w.writeheader()
     w.writerows(rows)
     return atomic_write_text(path, buf.getvalue())
+
+
+def tensorboard_writer(folder: Path):
+    """A TensorBoard SummaryWriter on ``folder``, or None when tensorboard is not installed (it
+    is optional: every long job also writes its figures to CSV)."""
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except ImportError:
+        return None
+    return SummaryWriter(str(folder))

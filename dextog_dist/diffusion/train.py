@@ -23,7 +23,13 @@ import torch
 
 from dextog_dist.config import DiffusionConfig
 from dextog_dist.errors import AssetError
-from dextog_dist.io import atomic_write_bytes, atomic_write_csv, atomic_write_text, read_document
+from dextog_dist.io import (
+    atomic_write_bytes,
+    atomic_write_csv,
+    atomic_write_text,
+    read_document,
+    tensorboard_writer,
+)
 
 CHECKPOINT_FORMAT = "dextog-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -124,7 +130,7 @@ def train(model, data, cfg: DiffusionConfig, out: str | Path, *, kind: str, text
         start_epoch, step = int(meta["epoch"]), int(meta["step"])
         if log_path.is_file():
             rows = list(csv.DictReader(log_path.open()))
-    writer = _tensorboard(out)
+    writer = tensorboard_writer(out / "tensorboard")
     g = torch.Generator().manual_seed(seed + 7919 * start_epoch)
     n = len(data)
     bs = min(cfg.batch, n)
@@ -167,9 +173,3 @@ def train(model, data, cfg: DiffusionConfig, out: str | Path, *, kind: str, text
     return {"steps": step, "seconds": time.perf_counter() - t0, **last}
 
 
-def _tensorboard(out: Path):
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:  # tensorboard is optional: the CSV log always exists
-        return None
-    return SummaryWriter(str(out / "tensorboard"))

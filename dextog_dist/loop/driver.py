@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from dextog_dist.config import Config
-from dextog_dist.io import atomic_write_csv, atomic_write_text
+from dextog_dist.io import atomic_write_csv, atomic_write_text, tensorboard_writer
+from dextog_dist.loop.ledger import Ledger
 
 
 class LoopError(ValueError):
@@ -119,6 +120,9 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
     def timed(name, t):
         timing[name] = timing.get(name, 0.0) + time.perf_counter() - t
 
+    ledger = Ledger()
+    if resume:
+        _remove_stale_actors(ray, run_name)
     store = actors.store_actor(cfg, store_root, run_name)
     started.append(store)
     # ---------------------------------------------------------------- 1. analytic synthesis
@@ -129,13 +133,17 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
     n_synth = min(len(todo), L.samplers.count + L.verifiers.count)
     synths = actors.synthesiser_actors(cfg, run_name, n_synth) if todo else []
     started.extend(synths)
-    futures = {synths[i % len(synths)].synthesize.remote(oid, L.analytic_per_object, cfg.seed): oid
-               for i, oid in enumerate(todo)}
+    _wait_started(ray, ledger, {"synthesiser": synths})
+    futures = {}
+    for i, oid in enumerate(todo):
+        ref = synths[i % len(synths)].timed.remote("synthesize", oid, L.analytic_per_object, cfg.seed)
+        ledger.submit(ref, "synthesiser", f"synthesiser-{i % len(synths)}", "synthesize")
+        futures[ref] = oid
     synth_counts = {}
     for _ in tqdm(range(len(futures)), desc="analytic synthesis", unit="object", disable=not progress):
         ready, _ = ray.wait(list(futures), num_returns=1)
         oid = futures.pop(ready[0])
-        cols, counts = ray.get(ready[0])
+        cols, counts = ledger.done(ready[0], ray.get(ready[0]))
         synth_counts[oid] = counts
         if cols:
             ray.get(store.add.remote(oid, cols))
@@ -155,7 +163,7 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
                 continue
             rec = arrays_to_records({k: v for k, v in cols.items() if k != "uid"}, hand.spec.name, oid)
             ok = rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules).numpy()
-            rule_counts[f"{oid}/{task_id}"] = [int(ok.sum()), int(len(ok))]
+            rule_counts[f"{oid}/{task_id}"] = [int(ok.sum()), len(ok)]
             if ok.any():
                 sel = {k: v[ok].copy() for k, v in cols.items() if k != "uid"}
                 n = int(ok.sum())
@@ -169,64 +177,176 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
     samplers = actors.sampler_actors(cfg, text_dim, run_name)
     verifiers = actors.verifier_actors(cfg, run_name)
     started.extend([learner, *samplers, *verifiers])
+    _wait_started(ray, ledger, {"learner": [learner], "sampler": samplers, "verifier": verifiers})
     jobs = [(o.id, t_id) for o, _ in objects for t_id in L.tasks if TASKS[t_id].family == o.family]
-    for r in tqdm(range(L.rounds), desc="rounds", unit="round", disable=not progress):
+    state_path = run_dir / "loop_state.json"
+    first = 0
+    if resume and state_path.is_file():  # rounds finished before the crash are not redone
+        state = json.loads(state_path.read_text())
+        first, log[:] = int(state["rounds_done"]), state["log"]
+    tb = tensorboard_writer(run_dir / "tensorboard")
+    for r in tqdm(range(first, L.rounds), desc="rounds", unit="round", disable=not progress,
+                  initial=first, total=L.rounds):
         row = {"round": r}
         t = time.perf_counter()
         train_cols = {oid: {k: v[c["success"] != 0] for k, v in c.items()}
                       for oid, c in ray.get(store.query.remote()).items()}
         train_cols = {oid: c for oid, c in train_cols.items() if len(c["trans"])}
         if train_cols:
-            version, weights, stats = ray.get(learner.fit.remote(train_cols, L.train_epochs, cfg.seed + r))
-            ref = ray.put(weights)
-            ray.get([s.set_weights.remote(version, ref) for s in samplers])
+            ref = learner.timed.remote("fit", train_cols, L.train_epochs, cfg.seed + r)
+            ledger.submit(ref, "learner", "learner", "fit")
+            version, weights, stats = ledger.done(ref, ray.get(ref))
+            tp = time.perf_counter()
+            wref = ray.put(weights)  # once per version: every sampler reads the same object
+            ledger.put("weights", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in weights.values()))
+            ray.get([s.set_weights.remote(version, wref) for s in samplers])
             row.update(version=version, train_grasps=stats["grasps"], loss=stats.get("loss", float("nan")))
         timed("learner", t)
         t = time.perf_counter()
-        sampled = kept = 0
-        pending_futures = {}
-        for i, (oid, task_id) in enumerate(jobs):
-            while ray.get(store.pending.remote()) > L.max_pending:  # backpressure: let verifiers catch up
-                time.sleep(0.5)
-            pending_futures[samplers[i % len(samplers)].generate.remote(oid, task_id, L.samples_per_task,
-                                                                        cfg.seed + 1000 * r + i)] = oid
-        for f, oid in pending_futures.items():
-            cols, st = ray.get(f)
-            sampled, kept = sampled + st["sampled"], kept + st["kept"]
-            if cols:
-                ray.get(store.add.remote(oid, cols))
-        row.update(sampled=sampled, rule_kept=kept)
-        timed("samplers", t)
-        t = time.perf_counter()
-        todo = ray.get(store.query.remote(kind="task_oriented", status=-1))
-        vjobs = []
-        for oid, cols in todo.items():
-            for task_id in np.unique(cols["task"]):
-                sel = {k: v[cols["task"] == task_id] for k, v in cols.items()}
-                v = verifiers[len(vjobs) % len(verifiers)]
-                vjobs.append((v.verify.remote(oid, str(task_id), {k: x for k, x in sel.items() if k != "uid"}),
-                              sel["uid"]))
-        verified = succeeded = 0
-        for f, uids in vjobs:
-            ok = ray.get(f)
-            ray.get(store.set_success.remote(uids, ok))
-            verified, succeeded = verified + len(ok), succeeded + int(ok.sum())
-        row.update(verified=verified, succeeded=succeeded, seconds=round(time.perf_counter() - t0, 1))
-        timed("verifiers", t)
+        row.update(_stream_round(ray, store, samplers, verifiers, jobs, r, cfg, ledger, progress))
+        row.update(_diversity(ray.get(store.query.remote(kind="task_oriented")), hand))
+        row["seconds"] = round(time.perf_counter() - t0, 1)
+        timed("generate+verify", t)
         log.append(row)
         atomic_write_csv(run_dir / "loop_log.csv", log)
+        atomic_write_text(state_path, json.dumps({"rounds_done": r + 1, "log": log}, indent=1) + "\n")
+        if tb is not None:
+            for k, v in row.items():
+                if k != "round" and isinstance(v, (int, float)):
+                    tb.add_scalar(f"loop/{k}", v, r)
+            tb.flush()
+    if tb is not None:
+        tb.close()
     counts = ray.get(store.counts.remote())
     final = ray.get(store.query.remote())
     # -------------------------------------------------------------------- 4. export and report
     export = _export(final, L.export_per_object)
     tasks = sorted({str(t) for c in export.values() for t in c["task"]} | set(L.tasks))
     write_dataset(run_dir / "dataset", hand, [by_id[oid] for oid in by_id], export, tasks, overwrite=True)
+    wall = time.perf_counter() - t0
+    n_actors = {"synthesiser": n_synth, "sampler": L.samplers.count, "verifier": L.verifiers.count, "learner": 1}
+    verified = int(sum(r["verified"] for r in log))
+    cpus = float(ray.cluster_resources().get("CPU", 0.0))
     report = {"objects": list(by_id), "synthesis": synth_counts, "rules": rule_counts, "rounds": log,
-              "store": counts, "seconds": round(time.perf_counter() - t0, 1),
-              "role_seconds": {k: round(v, 1) for k, v in timing.items()}}
+              "store": counts, "seconds": round(wall, 1),
+              "role_seconds": {k: round(v, 1) for k, v in timing.items()},
+              "ledger": ledger.summary(wall, n_actors), "cluster_cpus": cpus,
+              # this invocation's verifications (a resumed run counts only its own rounds' work)
+              "verified_per_hour_per_core": round(verified / (wall / 3600) / cpus, 2) if cpus else float("nan")}
     atomic_write_text(run_dir / "report.json", json.dumps(report, indent=1) + "\n")
     atomic_write_text(run_dir / "report.md", _markdown(report))
     return report
+
+
+def _wait_started(ray, ledger, roles: dict[str, list]) -> None:
+    """Wait until new actors answer (they start in parallel); each role's start-up is the time
+    until the last of its actors answered."""
+    t = time.perf_counter()
+    refs = {h.ping.remote(): role for role, hs in roles.items() for h in hs}
+    left = {role: len(hs) for role, hs in roles.items()}
+    while refs:
+        (ref,), _ = ray.wait(list(refs), num_returns=1)
+        role = refs.pop(ref)
+        ray.get(ref)
+        left[role] -= 1
+        if left[role] == 0:
+            ledger.startup(role, time.perf_counter() - t)
+
+
+def _diversity(cols_by_object: dict, hand) -> dict:
+    """The paper's bootstrapping figures over the task-oriented grasps not failed so far: how
+    many (valid), the mean normalised joint variance and the mean joint range."""
+    import torch
+
+    from dextog_dist.grasp.metrics import diversity
+
+    q = [c["qpos"][c["success"] != 0] for c in cols_by_object.values()]
+    q = np.concatenate(q) if q else np.zeros((0, hand.num_joints))
+    d = diversity(torch.as_tensor(q, dtype=torch.float32), hand.joint_lower, hand.joint_upper)
+    return {"valid": d["count"], "mean_variance": round(d["mean_variance"], 6), "mean_range": round(d["mean_range"], 4)}
+
+
+def _remove_stale_actors(ray, run_name: str) -> None:
+    """A driver killed mid-run leaves its named actors until Ray notices the job died; a
+    resumed run takes the same names, so it removes any left over first."""
+    from ray.util import list_named_actors
+
+    for name in list_named_actors():
+        if name.startswith(run_name + "/"):
+            try:
+                ray.kill(ray.get_actor(name), no_restart=True)
+            except ValueError:  # gone meanwhile
+                pass
+    deadline = time.time() + 30
+    while any(n.startswith(run_name + "/") for n in list_named_actors()) and time.time() < deadline:
+        time.sleep(0.2)
+
+
+def _stream_round(ray, store, samplers, verifiers, jobs, r, cfg, ledger, progress) -> dict:
+    """One round's generation and verification as a stream: each sampler result is stored (and
+    acknowledged) as it arrives and its new candidates go straight to the least busy verifier,
+    so samplers and verifiers work at the same time. Candidates left unverified by a crashed
+    run are verified first. Samplers wait while more than ``loop.max_pending`` candidates are
+    out for verification (backpressure)."""
+    from tqdm import tqdm
+
+    from dextog_dist.loop.store import record_uids
+
+    L = cfg.loop
+    inflight: dict = {}  # ref -> ("sample", oid) | ("verify", uids)
+    out_for_verification = 0
+    stats = {"sampled": 0, "rule_kept": 0, "verified": 0, "succeeded": 0}
+
+    def least_busy(pool, role):
+        i = min(range(len(pool)), key=lambda k: ledger.in_flight(role, f"{role}-{k}"))
+        return i, pool[i]
+
+    def send_verify(oid, cols, uids):
+        nonlocal out_for_verification
+        for task_id in np.unique(cols["task"]):
+            m = cols["task"] == task_id
+            i, v = least_busy(verifiers, "verifier")
+            ref = v.timed.remote("verify", oid, str(task_id), {k: x[m] for k, x in cols.items() if k != "uid"})
+            ledger.submit(ref, "verifier", f"verifier-{i}", "verify")
+            inflight[ref] = ("verify", uids[m])
+            out_for_verification += int(m.sum())
+
+    for oid, cols in ray.get(store.query.remote(kind="task_oriented", status=-1)).items():
+        send_verify(oid, cols, cols["uid"])
+    queue = [(oid, task_id, cfg.seed + 1000 * r + i) for i, (oid, task_id) in enumerate(jobs)]
+    bar = tqdm(total=len(queue), desc=f"round {r}", unit="job", disable=not progress, leave=False)
+    while queue or inflight:
+        while queue and out_for_verification <= L.max_pending:
+            oid, task_id, seed = queue.pop(0)
+            i, s = least_busy(samplers, "sampler")
+            ref = s.timed.remote("generate", oid, task_id, L.samples_per_task, seed)
+            ledger.submit(ref, "sampler", f"sampler-{i}", "generate")
+            inflight[ref] = ("sample", oid)
+        (ref,), _ = ray.wait(list(inflight), num_returns=1)
+        kind, info = inflight.pop(ref)
+        if kind == "sample":
+            cols, st = ledger.done(ref, ray.get(ref))
+            stats["sampled"] += st["sampled"]
+            stats["rule_kept"] += st["kept"]
+            if cols:
+                new = ray.get(store.insert.remote(info, cols))  # acknowledged: durable from here on
+                if len(new):
+                    uids = record_uids(info, cols)  # the store's own key, computed the same way here
+                    sel = np.isin(uids, new)
+                    send_verify(info, {k: v[sel] for k, v in cols.items()}, uids[sel])
+            bar.update(1)
+        else:
+            ok = ledger.done(ref, ray.get(ref))
+            ray.get(store.set_success.remote(info, ok))
+            out_for_verification -= len(ok)
+            stats["verified"] += len(ok)
+            stats["succeeded"] += int(ok.sum())
+        busy = {c: ledger.in_flight(actor=c) for c in [f"sampler-{k}" for k in range(len(samplers))]
+                + [f"verifier-{k}" for k in range(len(verifiers))]}
+        bar.set_postfix(verified=stats["verified"], ok=stats["succeeded"],
+                        queued=",".join(f"{k.split('-')[0][0]}{k.split('-')[1]}:{v}" for k, v in busy.items()))
+    bar.close()
+    return stats
 
 
 def _join(address: str):
@@ -259,5 +379,17 @@ def _markdown(rep: dict) -> str:
     for r in rep["rounds"]:
         lines.append(f"| {r['round']} | {r.get('train_grasps', 0)} | {r['sampled']} | {r['rule_kept']} | "
                      f"{r['verified']} | {r['succeeded']} | {r['seconds']} |")
-    lines += ["", "## Time per role (s)", ""] + [f"- {k}: {v}" for k, v in rep["role_seconds"].items()]
+    lines += ["", "## Time per stage (s)", ""] + [f"- {k}: {v}" for k, v in rep["role_seconds"].items()]
+    led = rep.get("ledger")
+    if led:
+        lines += ["", "## Where the time went (actor calls)", "",
+                  "| role | actors | start-up s | calls | work s | busy share | dispatch s | return s |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for role, v in sorted(led["roles"].items()):
+            lines.append(f"| {role} | {v['actors']} | {v.get('startup_s', 0.0):.1f} | {v['calls']} | {v['work_s']:.1f} | "
+                         f"{v['busy_share']:.2f} | {v['dispatch_s']:.2f} | {v['return_s']:.2f} |")
+        lines += ["", (f"Ray overhead (messaging + weight puts) / work: {led['overhead_share']:.4f} "
+                  f"({led['messaging_s']:.2f} s + {led['put_s']:.3f} s against {led['work_s']:.1f} s of work; "
+                  f"{led['put_bytes'] / 1e6:.1f} MB of weights put). Verified grasps per hour per core: "
+                  f"{rep['verified_per_hour_per_core']} ({rep['cluster_cpus']:g} CPUs).")]
     return "\n".join(lines) + "\n"

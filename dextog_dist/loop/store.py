@@ -66,14 +66,14 @@ class GraspStore:
         elif path.stem.endswith("_success"):
             self._set(a["uid"], a["success"], a.get("source"))
 
-    def _insert(self, object_id: str, cols: dict[str, np.ndarray]) -> int:
+    def _insert(self, object_id: str, cols: dict[str, np.ndarray]) -> np.ndarray:
         keep = np.array([u not in self._uid_index for u in cols["uid"]], dtype=bool)
         _, first = np.unique(cols["uid"], return_index=True)  # within one batch, the first copy
         mask = np.zeros(len(keep), bool)
         mask[first] = True
         keep &= mask
         if not keep.any():
-            return 0
+            return np.array([], dtype=str)
         new = {k: v[keep] for k, v in cols.items()}
         new["source"] = new["source"].astype("<U16")  # room for "verified" (numpy strings are fixed-width)
         old = self._cols.get(object_id)
@@ -81,7 +81,7 @@ class GraspStore:
         self._cols[object_id] = new if old is None else {k: np.concatenate([old[k], new[k]]) for k in old}
         for i, u in enumerate(new["uid"]):
             self._uid_index[str(u)] = (object_id, base + i)
-        return int(keep.sum())
+        return new["uid"]
 
     def _set(self, uids, success, source=None) -> None:
         for j, u in enumerate(uids):
@@ -97,17 +97,22 @@ class GraspStore:
     def add(self, object_id: str, cols: dict[str, np.ndarray]) -> int:
         """Persist then index records of one object (dataset-v1 columns); returns how many were
         new (duplicates of stored records are skipped)."""
+        return len(self.insert(object_id, cols))
+
+    def insert(self, object_id: str, cols: dict[str, np.ndarray]) -> np.ndarray:
+        """``add`` returning the uids of the records that were new, in input order (the driver
+        sends exactly those to the verifiers)."""
         missing = [k for k in COLUMNS if k not in cols]
         if missing:
             raise ValueError(f"store.add: columns {missing} missing")
         n = len(cols["trans"])
         if n == 0:
-            return 0
+            return np.array([], dtype=str)
         cols = {k: np.asarray(cols[k]) for k in COLUMNS}
         cols["uid"] = record_uids(object_id, cols)
         fresh = np.array([u not in self._uid_index for u in cols["uid"]], dtype=bool)
         if not fresh.any():
-            return 0
+            return np.array([], dtype=str)
         cols = {k: v[fresh] for k, v in cols.items()}
         self._write_segment("add", {**cols, "object_id": np.array(object_id)})
         return self._insert(object_id, cols)

@@ -1,0 +1,476 @@
+"""``dextog eval RUN_DIR``: the paper's tables measured on a run's outputs.
+
+Inputs: the run's dataset (``RUN_DIR/dataset``, format v1: analytic, rule and loop grasps of
+the seen objects) and its DexDiffu checkpoint (``RUN_DIR/checkpoint``, the loop's learner).
+The evaluation trains what the tables compare against on the same dataset with the same budget
+(``eval.train_epochs``), into ``RUN_DIR/eval/models``: the CVAE baseline (GraspTTA with the text
+embedding, as the paper modifies it) and, for the Emb_H ablation, DexDiffu with and without the
+hand encoder. Unseen objects are benchmark objects no training set holds.
+
+Protocol (every cell carries its sample count; sampled cells are a mean over ``eval.seeds`` with
+the standard deviation of the per-seed figures):
+* Table I, task-agnostic: n grasps per object without text, refined (test-time collision
+  handling, E_pen descent; applied to the CVAE as well, standing in for GraspTTA's own TTA);
+  Q1 (``grasp.metrics`` protocol) and penetration (cm). Analytic row: the dataset's analytic
+  grasps on seen objects, freshly synthesised ones (no lift filter) on unseen objects.
+* Table II, task success: per task, n grasps per object of its family conditioned on a
+  training phrasing, refined, the collision-free ones (penetration < 0.5 cm, as the paper
+  filters) up to ``eval.verify_max`` verified in DexTOG-v1; the dataset row verifies the
+  dataset's task-oriented grasps of that task.
+* Table III, ablations: the twin DexDiffu models, raw samples (w. Emb_H) and refined (+ T):
+  Q1, penetration, eta_f (share under 0.5 cm).
+* Table IV, the loop's effect: success of grasps from each stage of the data engine for the
+  task's family: raw analytic grasps, those passing the task's rule, the loop's task-oriented
+  grasps. The verifier is a PPO policy trained on that data (``eval.ppo_frames`` > 0) or the
+  scripted verifier.
+* Diversity per bootstrapping round from ``loop_log.csv`` (and ``amplify_log.csv`` files).
+* Language: rule pass and success of DexDiffu samples with training against held-out
+  phrasings, and the analytic grasps' rule pass as the reference.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import platform
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dextog_dist.config import Config
+from dextog_dist.errors import AssetError
+
+EVAL_FORMAT, EVAL_VERSION = "dextog-eval", 1
+
+
+class EvalError(AssetError):
+    """A run folder the benchmark cannot evaluate (no dataset, no checkpoint, no objects)."""
+
+
+def cell(values, n: int | None = None) -> dict:
+    """{mean, sd, n}: ``values`` are per-seed figures (sd over them) or one figure."""
+    v = [float(x) for x in np.atleast_1d(values) if np.isfinite(x)]
+    return {"mean": float(np.mean(v)) if v else float("nan"),
+            "sd": float(np.std(v)) if len(v) > 1 else None, "n": int(n if n is not None else len(v))}
+
+
+# ----------------------------------------------------------------------------------- inputs
+def eval_objects(cfg: Config, ds) -> list[tuple[object, str]]:
+    """Seen: the dataset's seen objects (``eval.seen_per_family`` per family); unseen: the first
+    unseen benchmark objects of each family the run covers."""
+    from dextog_dist.objects.library import UNSEEN_SEEDS, resolve_object
+
+    E = cfg.eval
+    out, per = [], {}
+    for o in ds.objects:
+        if o["split"] == "seen" and per.get(o["family"], 0) < E.seen_per_family:
+            per[o["family"]] = per.get(o["family"], 0) + 1
+            out.append((resolve_object(o["id"]), "seen"))
+    for fam in sorted({o["family"] for o in ds.objects}):
+        for s in UNSEEN_SEEDS[fam][: E.unseen_per_family]:
+            obj = resolve_object(f"{fam}_{s:03d}")
+            obj.sdf_grids()
+            out.append((obj, "unseen"))
+    if not out:
+        raise EvalError(f"{ds.root}: no objects to evaluate")
+    return out
+
+
+def _dataset_cols(ds) -> dict[str, dict]:
+    return {o["id"]: c for o in ds.objects if (c := ds.grasps(o["id"])) and len(c["trans"])}
+
+
+def _train_models(cfg: Config, ds_root: Path, out: Path, hand, encoder, progress: bool) -> dict:
+    """The CVAE baseline and the Emb_H twins, trained once per run (re-used when present)."""
+    import dataclasses
+
+    from dextog_dist.diffusion.data import load_training_set
+    from dextog_dist.diffusion.train import (
+        build_model,
+        load_checkpoint,
+        read_meta,
+        train,
+    )
+
+    models = {}
+    data = None
+    for name, kind, hand_encoder in (("cvae", "cvae", True), ("dexdiffu_hand", "dexdiffu", True),
+                                     ("dexdiffu_nohand", "dexdiffu", False)):
+        folder = out / name
+        if (folder / "meta.json").is_file() and int(read_meta(folder)["epoch"]) >= cfg.eval.train_epochs:
+            models[name] = load_checkpoint(folder, hand)[0]
+            continue
+        if data is None:
+            d = cfg.diffusion
+            data = load_training_set([ds_root], hand, encoder, d.object_points, d.object_clouds)
+        dcfg = dataclasses.replace(cfg.diffusion, hand_encoder=hand_encoder)
+        model = build_model(kind, hand, dcfg, encoder.dim)
+        train(model, data, dcfg, folder, kind=kind, text_encoder=cfg.text.encoder, seed=cfg.seed, progress=progress,
+              epochs=cfg.eval.train_epochs)
+        models[name] = load_checkpoint(folder, hand)[0]
+    return models
+
+
+# ---------------------------------------------------------------------------------- sampling
+class _Draws:
+    """Samples of one model for (object, text, seed), raw and refined, with their metrics;
+    cached so that Tables I-III and the language rows share draws."""
+
+    def __init__(self, hand, cfg: Config, encoder):
+        self.hand, self.cfg, self.encoder = hand, cfg, encoder
+        self._cache: dict = {}
+        self.grasps = 0
+
+    def __call__(self, model, name: str, obj, text: str | None, seed: int) -> dict:
+        key = (name, obj.id, text, seed)
+        if key in self._cache:
+            return self._cache[key]
+        from dextog_dist.diffusion.refine import refine
+        from dextog_dist.grasp.metrics import grasp_q1
+
+        d, n = self.cfg.diffusion, self.cfg.eval.n
+        g = torch.Generator().manual_seed(seed)
+        cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
+        emb = None if text is None else self.encoder.encode([text])[0]
+        with torch.no_grad():
+            raw = model.sample(cloud, n, emb, sampler=d.sampler, steps=d.sample_steps, guidance=d.guidance, generator=g)
+        ref, rep = refine(self.hand, obj, raw, steps=d.refine_steps, lr=d.refine_lr,
+                          n_object_points=d.refine_object_points)
+        out = {"raw": raw, "refined": ref, "pen_raw": rep.pen_before_cm, "pen": rep.pen_after_cm}
+        with torch.no_grad():
+            out["q1_raw"] = grasp_q1(self.hand, self.hand.link_poses(raw), obj, 0.0, penetration_cm=rep.pen_before_cm)
+            out["q1"] = grasp_q1(self.hand, self.hand.link_poses(ref), obj, 0.0, penetration_cm=rep.pen_after_cm)
+        self._cache[key] = out
+        self.grasps += n
+        return out
+
+
+def _quality(hand, obj, pose) -> tuple[torch.Tensor, torch.Tensor]:
+    from dextog_dist.grasp.metrics import grasp_q1, penetration_depth_cm
+
+    with torch.no_grad():
+        lp = hand.link_poses(pose)
+        pen = penetration_depth_cm(hand, lp, obj, 0.0)
+        return grasp_q1(hand, lp, obj, 0.0, penetration_cm=pen), pen
+
+
+def _split_cells(per_seed: dict[int, list[torch.Tensor]], reduce) -> dict:
+    vals = [reduce(torch.cat(v)) for v in per_seed.values() if v]
+    n = sum(int(sum(len(x) for x in v)) for v in per_seed.values())
+    return cell(vals, n)
+
+
+# -------------------------------------------------------------------------------- verification
+class _Verify:
+    """Success of grasps (dataset-v1 columns) of one task on one object, counting episodes."""
+
+    def __init__(self, cfg: Config, hand, out: Path, progress: bool):
+        from dextog_dist.loop.roles import Verifier
+
+        self.cfg, self.hand, self.out, self.progress = cfg, hand, out, progress
+        self.scripted = Verifier(cfg)
+        self.episodes = 0
+
+    def columns(self, obj, task_id: str, pose, text: str) -> dict:
+        from dextog_dist.dataset import records_to_arrays
+        from dextog_dist.records import GraspRecord
+
+        rec = GraspRecord.create(pose, hand=self.hand.spec.name, object_id=obj.id, task_id=task_id, text=text,
+                                 source="amplified")
+        return records_to_arrays(rec)
+
+    def __call__(self, obj, task_id: str, cols: dict, policy: str | None = None) -> np.ndarray:
+        m = min(len(cols["trans"]), self.cfg.eval.verify_max)
+        if m == 0:
+            return np.zeros(0, dtype=np.int8)
+        cols = {k: v[:m] for k, v in cols.items()}
+        self.episodes += m
+        if policy is None:
+            return self.scripted.verify(obj.id, task_id, cols)
+        from dextog_dist.loop.roles import Verifier
+
+        return Verifier(self.cfg, {task_id: policy}).verify(obj.id, task_id, cols)
+
+    def train_policy(self, obj, task_id: str, cols: dict, name: str) -> str | None:
+        """A PPO policy trained from these grasps (Table IV), or None for the scripted verifier."""
+        if self.cfg.eval.ppo_frames <= 0 or not len(cols["trans"]):
+            return None
+        import dataclasses
+
+        from dextog_dist.rl.env import DexTogEnv
+        from dextog_dist.rl.ppo import train_ppo
+
+        pcfg = dataclasses.replace(self.cfg.ppo, total_frames=self.cfg.eval.ppo_frames,
+                                   frames_per_batch=min(self.cfg.ppo.frames_per_batch, self.cfg.eval.ppo_frames),
+                                   minibatch=min(self.cfg.ppo.minibatch, self.cfg.eval.ppo_frames))
+        folder = self.out / "policies" / f"{name}_{task_id}_{obj.id}"
+        train_ppo(lambda: DexTogEnv(task_id, obj.folder, cols, hand=self.hand.spec.name, sim_freq=pcfg.sim_freq),
+                  pcfg, folder, seed=self.cfg.seed, progress=False)
+        return str(folder)
+
+
+# ------------------------------------------------------------------------------------- tables
+def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples, progress) -> dict:
+    from tqdm import tqdm
+
+    from dextog_dist.dataset import arrays_to_records
+    from dextog_dist.grasp.synthesis import synthesize_object
+
+    rows = {"analytic": {}, "CVAE": {}, "DexDiffu": {}}
+    for split in ("seen", "unseen"):
+        objs = [o for o, s in objects if s == split]
+        if not objs:
+            continue
+        q_a, p_a = [], []
+        for obj in tqdm(objs, desc=f"table I analytic {split}", disable=not progress, leave=False):
+            cols = ds_cols.get(obj.id)
+            if cols is not None and (m := (cols["source"] == "analytic")).any():
+                pose = arrays_to_records({k: v[m] for k, v in cols.items()}, hand.spec.name, obj.id).pose
+            else:
+                rec, _, _ = synthesize_object(hand, obj, cfg.eval.analytic_per_object, cfg.synthesis,
+                                              seed=cfg.eval.seeds[0], progress=False, lift=None)
+                if rec is None:
+                    continue
+                pose = rec.pose
+            q, p = _quality(hand, obj, pose)
+            q_a.append(q), p_a.append(p)
+        if q_a:
+            q, p = torch.cat(q_a), torch.cat(p_a)
+            rows["analytic"][split] = {"q1": cell(float(q.mean()), len(q)), "pen_cm": cell(float(p.mean()), len(p))}
+            out_samples[f"pen_analytic_{split}"] = p.tolist()
+        for label, name in (("CVAE", "cvae"), ("DexDiffu", "dexdiffu")):
+            qs, ps = {}, {}
+            for seed in cfg.eval.seeds:
+                for obj in objs:
+                    dr = draws(models[name], name, obj, None, seed)
+                    qs.setdefault(seed, []).append(dr["q1"]), ps.setdefault(seed, []).append(dr["pen"])
+            rows[label][split] = {"q1": _split_cells(qs, lambda x: float(x.mean())),
+                                  "pen_cm": _split_cells(ps, lambda x: float(x.mean()))}
+            out_samples[f"pen_{name}_{split}"] = torch.cat([torch.cat(v) for v in ps.values()]).tolist()
+    return {"title": "Task-agnostic grasps: Q1 and penetration (cm)", "rows": rows}
+
+
+def _table_ablation(cfg, objects, models, draws) -> dict:
+    rows = {"w. Emb_H": {}, "w.o. Emb_H + T": {}, "w. Emb_H + T": {}}
+    for split in ("seen", "unseen"):
+        objs = [o for o, s in objects if s == split]
+        if not objs:
+            continue
+        for label, name, refined in (("w. Emb_H", "dexdiffu_hand", False), ("w.o. Emb_H + T", "dexdiffu_nohand", True),
+                                     ("w. Emb_H + T", "dexdiffu_hand", True)):
+            qs, ps = {}, {}
+            for seed in cfg.eval.seeds:
+                for obj in objs:
+                    dr = draws(models[name], name, obj, None, seed)
+                    qs.setdefault(seed, []).append(dr["q1"] if refined else dr["q1_raw"])
+                    ps.setdefault(seed, []).append(dr["pen"] if refined else dr["pen_raw"])
+            rows[label][split] = {"q1": _split_cells(qs, lambda x: float(x.mean())),
+                                  "pen_cm": _split_cells(ps, lambda x: float(x.mean())),
+                                  "eta_f": _split_cells(ps, lambda x: float((x < 0.5).float().mean()))}
+    return {"title": "Ablations (twin models, same data and budget): Q1, penetration (cm), eta_f", "rows": rows}
+
+
+def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, progress, sheet) -> tuple[dict, list]:
+    from tqdm import tqdm
+
+    from dextog_dist.dataset import arrays_to_records
+    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.language.templates import sample_descriptions
+    from dextog_dist.tasks import TASKS
+
+    rows: dict = {"dataset (seen)": {}, "CVAE (seen)": {}, "DexDiffu (seen)": {}, "CVAE (unseen)": {},
+                  "DexDiffu (unseen)": {}}
+    language = []
+    for task_id in tqdm(tasks, desc="table II tasks", disable=not progress, leave=False):
+        fam = TASKS[task_id].family
+        ok_ds = []
+        for obj, split in objects:
+            cols = ds_cols.get(obj.id)
+            if split != "seen" or obj.family != fam or cols is None:
+                continue
+            m = (cols["task"] == task_id) & (cols["kind"] == "task_oriented") & (cols["success"] != 0)
+            if m.any():
+                ok_ds.append(verify(obj, task_id, {k: v[m] for k, v in cols.items()}))
+        ok = np.concatenate(ok_ds) if ok_ds else np.zeros(0)
+        rows["dataset (seen)"][task_id] = cell(ok.mean() if len(ok) else float("nan"), len(ok))
+        for split in ("seen", "unseen"):
+            objs = [o for o, s in objects if s == split and o.family == fam]
+            lang = {"task": task_id, "split": split}
+            for label, name in (("CVAE", "cvae"), ("DexDiffu", "dexdiffu")):
+                phrasings = ("train", "heldout") if name == "dexdiffu" else ("train",)
+                for phr in phrasings:
+                    rates, rules, n_ver, n_rule = [], [], 0, 0
+                    for seed in cfg.eval.seeds:
+                        succ, passed = [], []
+                        for obj in objs:
+                            text = sample_descriptions(task_id, 1, seed=seed, split=phr)[0]
+                            dr = draws(models[name], name, obj, text, seed)
+                            if name == "dexdiffu" and phr == "train" and not any(
+                                    e["task"] == task_id and e["split"] == split for e in sheet):
+                                k = min(cfg.eval.sheet_grasps, cfg.eval.n)
+                                p = dr["refined"][:k]
+                                sheet.append({"task": task_id, "split": split, "object": obj.id, "text": text,
+                                              "trans": p.trans.tolist(), "rot6d": p.rot6d.tolist(),
+                                              "qpos": p.qpos.tolist(), "q1": dr["q1"][:k].tolist(),
+                                              "pen_cm": dr["pen"][:k].tolist()})
+                            with torch.no_grad():
+                                passed.append(rule_pass(task_id, hand, obj, dr["refined"], 0.0, cfg.rules))
+                            free = dr["pen"] < 0.5
+                            if free.any():
+                                succ.append(verify(obj, task_id, verify.columns(obj, task_id, dr["refined"][free], text)))
+                        s = np.concatenate(succ) if succ else np.zeros(0)
+                        p = torch.cat(passed) if passed else torch.zeros(0)
+                        if len(s):
+                            rates.append(s.mean())
+                        if len(p):
+                            rules.append(float(p.float().mean()))
+                        n_ver, n_rule = n_ver + len(s), n_rule + len(p)
+                    if phr == "train":
+                        rows[f"{label} ({split})"][task_id] = cell(rates, n_ver)
+                    if name == "dexdiffu":
+                        lang[f"rule_pass_{phr}"], lang[f"success_{phr}"] = cell(rules, n_rule), cell(rates, n_ver)
+            # The reference: analytic (task-agnostic) grasps of the family passing this task's rule.
+            passes = []
+            for obj in objs:
+                cols = ds_cols.get(obj.id)
+                if cols is not None and (m := cols["source"] == "analytic").any():
+                    rec = arrays_to_records({k: v[m] for k, v in cols.items()}, hand.spec.name, obj.id)
+                    with torch.no_grad():
+                        passes.append(rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules))
+            if passes:
+                p = torch.cat(passes)
+                lang["rule_pass_analytic"] = cell(float(p.float().mean()), len(p))
+            if objs:
+                language.append(lang)
+    return {"title": "Task-oriented success (share of grasps)", "rows": rows}, language
+
+
+def _table_loop_effect(cfg, hand, objects, ds_cols, verify, tasks, progress) -> dict:
+    from tqdm import tqdm
+
+    from dextog_dist.dataset import arrays_to_records
+    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.tasks import TASKS
+
+    rows: dict = {"raw": {}, "rule": {}, "loop": {}}
+    for task_id in tqdm(tasks, desc="table IV tasks", disable=not progress, leave=False):
+        fam = TASKS[task_id].family
+        res = {"raw": [], "rule": [], "loop": []}
+        for obj, split in objects:
+            cols = ds_cols.get(obj.id)
+            if split != "seen" or obj.family != fam or cols is None:
+                continue
+            ana = cols["source"] == "analytic"
+            stage = {"raw": ana}
+            if ana.any():
+                rec = arrays_to_records({k: v[ana] for k, v in cols.items()}, hand.spec.name, obj.id)
+                with torch.no_grad():
+                    ok = rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules).numpy()
+                stage["rule"] = np.zeros(len(ana), bool)
+                stage["rule"][np.flatnonzero(ana)[ok]] = True
+            stage["loop"] = (cols["task"] == task_id) & (cols["kind"] == "task_oriented") & (cols["success"] != 0)
+            for name, m in stage.items():
+                if m.any():
+                    sel = {k: v[m] for k, v in cols.items()}
+                    sel["task"] = np.array([task_id] * int(m.sum()))
+                    policy = verify.train_policy(obj, task_id, sel, name)
+                    res[name].append(verify(obj, task_id, sel, policy))
+        for name, parts in res.items():
+            ok = np.concatenate(parts) if parts else np.zeros(0)
+            rows[name][task_id] = cell(ok.mean() if len(ok) else float("nan"), len(ok))
+    how = f"PPO, {cfg.eval.ppo_frames} frames per task and data" if cfg.eval.ppo_frames else "scripted verifier"
+    return {"title": f"Success by the data the verifier starts from ({how})", "rows": rows}
+
+
+def _read_csv(path: Path) -> list[dict]:
+    with path.open() as f:
+        return [{k: _num(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def _num(v):
+    try:
+        return int(v)
+    except (TypeError, ValueError):
+        pass
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return v
+
+
+def _diversity(run_dir: Path) -> dict:
+    out = {}
+    if (run_dir / "loop_log.csv").is_file():
+        out["loop"] = [{k: r.get(k) for k in ("round", "valid", "mean_variance", "mean_range") if k in r}
+                       for r in _read_csv(run_dir / "loop_log.csv")]
+    for path in sorted(run_dir.glob("**/amplify_log.csv")):
+        out[str(path.parent.relative_to(run_dir))] = _read_csv(path)
+    return out
+
+
+# ------------------------------------------------------------------------------------- driver
+def evaluate_run(run_dir: str | Path, cfg: Config, progress: bool = True) -> dict:
+    """Measure every table on a run folder; writes ``RUN_DIR/eval/tables.json`` and returns it."""
+    from dextog_dist.dataset import read_dataset
+    from dextog_dist.diffusion.train import load_checkpoint
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.io import atomic_write_text
+    from dextog_dist.language.encoder import TextEncoder
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "dataset" / "manifest.json").is_file():
+        raise EvalError(f"{run_dir}: no dataset (run the loop first: python -m dextog_dist.loop)")
+    if not (run_dir / "checkpoint" / "meta.json").is_file():
+        raise EvalError(f"{run_dir}: no DexDiffu checkpoint in {run_dir / 'checkpoint'}")
+    t0 = time.perf_counter()
+    ds = read_dataset(run_dir / "dataset")
+    hand = HandModel.from_config(cfg.hand)
+    if ds.hand["name"] != hand.spec.name:
+        raise EvalError(f"{run_dir}: the dataset is for hand {ds.hand['name']!r}, the config names {hand.spec.name!r}")
+    encoder = TextEncoder.from_config(cfg.text)
+    out = run_dir / "eval"
+    objects = eval_objects(cfg, ds)
+    ds_cols = _dataset_cols(ds)
+    models = {"dexdiffu": load_checkpoint(run_dir / "checkpoint", hand)[0],
+              **_train_models(cfg, run_dir / "dataset", out / "models", hand, encoder, progress)}
+    draws = _Draws(hand, cfg, encoder)
+    verify = _Verify(cfg, hand, out, progress)
+    tasks = _tasks_with_objects(cfg.loop.tasks, objects)
+    samples: dict = {}
+    tables = {"task_agnostic": _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, samples, progress),
+              "ablation": _table_ablation(cfg, objects, models, draws)}
+    sheet: list = []
+    tables["task_success"], language = _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks,
+                                                      progress, sheet)
+    tables["loop_effect"] = _table_loop_effect(cfg, hand, objects, ds_cols, verify, tasks, progress)
+    rep = {"format": EVAL_FORMAT, "version": EVAL_VERSION, "run_dir": str(run_dir), "eval": asdict(cfg.eval),
+           "objects": [{"id": o.id, "family": o.family, "split": s} for o, s in objects], "tasks": tasks,
+           "tables": tables, "language": language, "diversity": _diversity(run_dir), "samples": samples, "sheet": sheet,
+           "sampler": {"sampler": cfg.diffusion.sampler, "steps": cfg.diffusion.sample_steps,
+                       "refine_steps": cfg.diffusion.refine_steps},
+           "counts": {"sampled_grasps": draws.grasps, "verified_episodes": verify.episodes},
+           "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+                       "torch": torch.__version__, "threads": torch.get_num_threads()},
+           "seconds": round(time.perf_counter() - t0, 1)}
+    atomic_write_text(out / "tables.json", json.dumps(rep, indent=1) + "\n")
+    return rep
+
+
+def _tasks_with_objects(tasks: list[str], objects) -> list[str]:
+    from dextog_dist.tasks import TASKS
+
+    fams = {o.family for o, _ in objects}
+    return [t for t in tasks if TASKS[t].family in fams]
+
+
+def read_tables(run_dir: str | Path) -> dict:
+    path = Path(run_dir) / "eval" / "tables.json"
+    if not path.is_file():
+        raise EvalError(f"{run_dir}: no eval/tables.json (run: dextog eval {run_dir})")
+    rep = json.loads(path.read_text())
+    if rep.get("format") != EVAL_FORMAT or rep.get("version") != EVAL_VERSION:
+        raise EvalError(f"{path}: not a {EVAL_FORMAT} v{EVAL_VERSION} file")
+    return rep
