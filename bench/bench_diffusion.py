@@ -14,6 +14,7 @@ import platform
 import time
 
 import torch
+from _timing import Results
 
 from dextog_dist.config import DiffusionConfig
 from dextog_dist.diffusion.model import DexDiffu
@@ -87,6 +88,14 @@ def main() -> None:
     step()
     _, dts = timed(lambda: [step() for _ in range(5)])
     print(f"training step (batch {cfg.batch}): {dts / 5 * 1000:.0f} ms, {5 * cfg.batch / dts:.0f} grasps/s")
+    res = Results("diffusion")
+    res.add(f"DDIM {args.ddim_steps} steps, batch {B}", B / dt, "grasps/s")
+    if not args.no_ddpm:
+        res.add(f"DDPM {cfg.steps} steps, batch {B}", B / dt2, "grasps/s")
+    res.add(f"refinement {args.refine_steps} steps, batch {B}", B / dtr, "grasps/s")
+    res.add(f"DDIM {args.ddim_steps} + refinement {args.refine_steps}", B / (dt + dtr), "refined grasps/s", ">= 200/s")
+    res.add(f"training, batch {cfg.batch}", 5 * cfg.batch / dts, "grasps/s")
+    res.save()
 
 
 if __name__ == "__main__":

@@ -13,11 +13,9 @@ import argparse
 import platform
 
 import torch
-from _timing import timed
+from _timing import Results, timed
 
 from dextog_dist.hand.model import HandModel
-
-
 
 
 def main() -> None:
@@ -69,6 +67,12 @@ def main() -> None:
     print(f"SDF {args.points} pts x {B} hands x {n_prim} prims  {t_sdf:8.2f} ms   (target <= 60)")
     print(f"FK + SDF + penetration, fwd + bwd    {t_sdf_bw:8.2f} ms")
     print(f"self-penetration ({hand.selfcol_local.shape[0]} pts)          {t_self:8.2f} ms")
+    res = Results(f"hand_{args.hand}")
+    res.add(f"FK, batch {B}", t_fk, "ms")
+    res.add(f"FK + hand cloud, batch {B}", t_cloud, "ms", "<= 20 ms")
+    res.add(f"hand SDF {args.points} pts x {B} hands", t_sdf, "ms", "<= 60 ms")
+    res.add(f"FK + SDF + penetration fwd+bwd, batch {B}", t_sdf_bw, "ms")
+    res.save()
 
 
 if __name__ == "__main__":

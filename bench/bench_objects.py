@@ -15,9 +15,7 @@ import tempfile
 import time
 
 import torch
-from _timing import timed
-
-
+from _timing import Results, timed
 
 
 def main() -> None:
@@ -32,6 +30,7 @@ def main() -> None:
     print(f"machine: {platform.machine()}, torch {torch.__version__}, threads {torch.get_num_threads()}, fp32")
     print(f"{'family':14s} {'build s':>8s} {'cells':>9s} {'sdf ms':>10s} {'fwd+bwd ms':>11s} {'cloud ms':>9s} {'partial ms':>10s}")
     g = torch.Generator().manual_seed(0)
+    res = Results("objects")
     for fam in args.families:
         t = time.perf_counter()
         obj = ObjectModel.generated(fam, 0)
@@ -50,8 +49,10 @@ def main() -> None:
         t_cloud = timed(lambda: obj.surface_points(q[:16], 2048), args.repeats)
         t_part = timed(lambda: obj.partial_points(q[:4], (1.0, 0.3, 0.5), 2048), max(2, args.repeats // 2))
         print(f"{fam:14s} {build:8.2f} {cells:9d} {t_sdf:10.1f} {t_bw:11.1f} {t_cloud:9.1f} {t_part:10.1f}")
+        res.add(f"object SDF, {B * (args.queries // B)} queries, {fam}", t_sdf, "ms", "<= 100 ms")
     print(f"(sdf: {B} x {args.queries // B} = {B * (args.queries // B)} points at random joint states; "
           "cloud: 16 states x 2048 points; partial: 4 states x 2048 points)")
+    res.save()
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ import platform
 import time
 
 import torch
+from _timing import Results
 
 
 def main() -> None:
@@ -41,18 +42,25 @@ def main() -> None:
             env.reset()
     dt = time.perf_counter() - t
     print(f"ManiSkill env: {args.steps / dt:.0f} control steps/s ({args.steps * hz / 20 / dt:.0f} physics steps/s)")
+    res = Results(f"sim_{hz}hz")
+    res.add(f"ManiSkill control steps ({hz} Hz physics)", args.steps / dt, "steps/s", ">= 1000/s per core")
     t = time.perf_counter()
     n_ep = 5
     for s in range(n_ep):
         scripted_episode(env, 0, seed=s)
-    print(f"scripted verifier: {n_ep / (time.perf_counter() - t):.2f} episodes/s (ends at success)")
+    eps = n_ep / (time.perf_counter() - t)
+    print(f"scripted verifier: {eps:.2f} episodes/s (ends at success)")
+    res.add("scripted verifier", eps, "episodes/s")
     env.close()
     tenv = DexTogEnv("lift_and_hold", folder, grasp, sim_freq=hz)
     tenv.set_seed(0)
     t = time.perf_counter()
     tenv.rollout(args.steps, break_when_any_done=False)
-    print(f"TorchRL wrapper rollout: {args.steps / (time.perf_counter() - t):.0f} control steps/s")
+    rate = args.steps / (time.perf_counter() - t)
+    print(f"TorchRL wrapper rollout: {rate:.0f} control steps/s")
+    res.add("TorchRL rollout (PPO frames, no learning)", rate, "frames/s")
     tenv.close()
+    res.save()
 
 
 if __name__ == "__main__":

@@ -16,13 +16,14 @@ import platform
 import time
 
 import torch
+from _timing import Results
 
 from dextog_dist.config import LiftConfig, SynthesisConfig
 from dextog_dist.grasp.metrics import collision_free_rate
 from dextog_dist.grasp.synthesis import synthesize_object
-from dextog_dist.sim.lift import lift_test
 from dextog_dist.hand.model import HandModel
 from dextog_dist.objects.model import ObjectModel
+from dextog_dist.sim.lift import lift_test
 
 
 def main() -> None:
@@ -58,6 +59,10 @@ def main() -> None:
         print(f"{fam:14s} {m:9d} {dt:8.1f} {m / dt:7.3f} {float(q1.mean()):7.4f} {float((q1 > 0).float().mean()):5.2f} "
               f"{float(pen.mean()):7.3f} {collision_free_rate(pen):6.2f} {float(lifted.float().mean()):5.2f} {lift_dt:6.1f}")
     print(f"mean accepted per second over families: {sum(rates) / len(rates):.3f}")
+    res = Results("synthesis")
+    res.add(f"analytic synthesis, batch {args.n}, {args.steps} steps (mean over families)", sum(rates) / len(rates),
+            "accepted/s", ">= 1/s")
+    res.save()
 
 
 if __name__ == "__main__":

@@ -38,8 +38,13 @@ def test_driver_sigkill_then_resume_loses_and_duplicates_nothing(tmp_path):
     children = psutil.Process(proc.pid).children(recursive=True)  # its private Ray cluster
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
+    # The cluster's core (GCS, raylet, workers) dies with the driver; Ray's dashboard and
+    # runtime-env agents notice their raylet is gone only after a timeout (~60-90 s here), so
+    # they are checked once more after the resumed run.
     gone, alive = psutil.wait_procs(children, timeout=30)
-    assert not alive, f"Ray processes outlived their killed driver: {[p.pid for p in alive]}"
+    agents = {"ray::DashboardAgent", "ray::RuntimeEnvAgent"}
+    core = [p for p in alive if _name(p) not in agents]
+    assert not core, f"Ray processes outlived their killed driver: {[(p.pid, _name(p)) for p in core]}"
     assert not (run_dir / "report.json").exists()  # it really died mid-run
 
     before = GraspStore(run_dir / "store").query()
@@ -60,3 +65,12 @@ def test_driver_sigkill_then_resume_loses_and_duplicates_nothing(tmp_path):
     assert state["rounds_done"] == 2 and [row["round"] for row in state["log"]] == [0, 1]
     rep = json.loads((run_dir / "report.json").read_text())
     assert set(rep["ledger"]["roles"]) >= {"sampler", "verifier"}
+    _, lingering = psutil.wait_procs(alive, timeout=120)
+    assert not lingering, f"Ray agents of the killed run never exited: {[p.pid for p in lingering]}"
+
+
+def _name(p) -> str:
+    try:
+        return p.name()
+    except psutil.Error:  # exited meanwhile
+        return ""
