@@ -84,7 +84,11 @@ class SynthesisConfig:
     step_size: float = 0.005
     temperature: float = 18.0
     temperature_decay: float = 0.95
-    annealing_period: int = 8  # DexGraspNet: 30 over 6000 steps; the same cooling over 1500 steps
+    # DexGraspNet: 30 over 6000 steps. 16 over 1500 steps cools (and shrinks the step) half as
+    # fast as that schedule scaled down (8): measured on 64 grasps per family, the lift-test pass
+    # rate of all final poses went 22% -> 41% (bottle), 5% -> 17% (stapler), 11% -> 23% (spray
+    # press); 30 left them hot (contacts 5 mm off).
+    annealing_period: int = 16
     rms_decay: float = 0.98
     switch_prob: float = 0.5
     init_distance: tuple[float, float] = (0.02, 0.06)  # palm centre to the surface, m
@@ -96,10 +100,17 @@ class SynthesisConfig:
     init_preshape: str = ""
     init_preshape_prefix: str = "TH"
     # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
-    accept_fc: float = 0.5
+    # Chosen on the lift test (192 grasps, 3 families): E_fc <= 0.5 and spen <= 1 mm accepted 7%
+    # (64% of them lift); <= 1.0 and <= 2 mm accept 17% (62% lift), so 2.3x the lifting grasps.
+    # Most lifting grasps have E_fc 0.8-1.4: four selected contacts summarise a grasp poorly.
+    accept_fc: float = 1.0
     accept_contact_mm: float = 5.0
     accept_pen_sum_mm: float = 5.0
-    accept_spen_mm: float = 1.0
+    accept_spen_mm: float = 2.0
+    # Task-guided synthesis (task seeds for the loop): weight of the soft rule, and how near the
+    # task's part (cm) the initial palms are placed.
+    w_task: float = 100.0
+    task_init_cm: float = 4.0
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
 
@@ -251,6 +262,10 @@ class LoopConfig:
     tasks: list[str] = field(default_factory=lambda: ["stapler_click", "spray_press", "spray_trigger", "cap_twist",
                                                       "pen_press"])
     analytic_per_object: int = 32  # grasps attempted by the analytic synthesiser per object
+    # Task-guided seeds: grasps attempted per (object, task) by the synthesiser with the task's
+    # soft rule (grasp.rules.rule_energy). 0 = the paper's path only (rule filter on analytic
+    # grasps, ~0.1% pass); a few dozen give the bootstrapping its first seeds on a laptop.
+    guided_per_task: int = 0
     rounds: int = 2  # learner fit -> sample -> verify rounds
     samples_per_task: int = 64  # DexDiffu samples per (object, task) per round
     train_epochs: int = 20  # learner epochs per round
@@ -273,6 +288,8 @@ class LoopConfig:
                   "export_per_object", "local_cpus"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"loop.{k} must be positive, got {getattr(self, k)}")
+        if self.guided_per_task < 0:
+            raise ConfigError(f"loop.guided_per_task must be >= 0, got {self.guided_per_task}")
         if self.store.count != 1 or self.learner.count != 1:
             raise ConfigError("loop.store.count and loop.learner.count must be 1")
 

@@ -106,3 +106,91 @@ def rule_pass(task_id: str, hand, obj, pose, object_q=0.0, cfg: RuleConfig | Non
     if task_id == "pen_press":
         return press_rule(tips, roles, surface("button_top_surface"), cfg.pen_mm * mm)
     raise ValueError(f"no rule written for task {task_id!r}")
+
+
+def actuating_fingers(task_id: str, hand, obj, pose, object_q=0.0) -> torch.Tensor:
+    """B,F bool: the fingertips that perform a task's action from each grasp (the scripted
+    verifier presses with them): the nearer of thumb and index to the button (spray and pen
+    pressing), the index on a trigger, thumb with index and middle on a stapler. Cap twisting
+    turns the wrist and actuates no finger."""
+    task = get_task(task_id)
+    B = pose.batch_size[0]
+    roles = hand.finger_roles
+    out = torch.zeros(B, len(roles), dtype=torch.bool)
+    if task_id in ("spray_press", "pen_press"):
+        q = obj._q(object_q, B)
+        pts, nrm = obj.label_points("button_top_surface", q)
+        surf = Surface(pts, nrm, surfel_radius(obj.labels["button_top_surface"][1]))
+        tips, _ = hand.fingertips(hand.link_poses(pose))
+        idx = torch.tensor([roles.index(r) for r in ("thumb", "index")])
+        d = surface_distance(tips[:, idx], surf)
+        out[torch.arange(B), idx[d.argmin(-1)]] = True
+    elif task_id == "spray_trigger":
+        out[:, roles.index("index")] = True
+    elif task_id == "stapler_click":
+        for r in ("thumb", "index", "middle"):
+            if r in roles:
+                out[:, roles.index(r)] = True
+    elif task.task_oriented and task_id != "cap_twist":
+        raise ValueError(f"no actuation written for task {task_id!r}")
+    return out
+
+
+def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | None = None) -> torch.Tensor:
+    """B, differentiable in the link poses: a soft version of the task's rule, zero once every
+    distance the rule tests is within half its threshold and the pads face their surfaces (m,
+    plus a facing penalty in units of cosine). The analytic synthesiser adds it to grow task
+    seeds (``synthesis.w_task``); ``rule_pass`` still decides."""
+    cfg = cfg or RuleConfig()
+    task = get_task(task_id)
+    if not task.task_oriented or obj.family != task.family:
+        raise ValueError(f"task {task_id!r} has no rule for {obj.family} objects")
+    B = lp.batch_size[0]
+    q = obj._q(object_q, B)
+    tips, pads = hand.fingertips(lp)
+    roles = hand.finger_roles
+    relu = torch.relu
+
+    def surface(name: str) -> Surface:
+        pts, nrm = obj.label_points(name, q)
+        return Surface(pts, nrm, surfel_radius(obj.labels[name][1]))
+
+    def near(finger: str, surf: Surface, thr: float) -> torch.Tensor:
+        i = roles.index(finger)
+        return relu(surface_distance(tips[:, i:i + 1], surf)[:, 0] - 0.5 * thr)
+
+    def facing(finger: str, surf: Surface) -> torch.Tensor:
+        i = roles.index(finger)
+        return relu((pads[:, i] * surf.mean_normal).sum(-1) + 0.3)
+
+    mm = 1e-3
+    if task_id in ("spray_press", "pen_press"):
+        button = surface("button_top_surface")
+        thr = (cfg.spray_press_mm if task_id == "spray_press" else cfg.pen_mm) * mm
+        return torch.minimum(near("thumb", button, thr), near("index", button, thr))
+    if task_id == "spray_trigger":
+        trig = surface("trigger_outer_surface")
+        return near("index", trig, cfg.trigger_mm * mm) + 0.01 * facing("index", trig)
+    if task_id == "stapler_click":
+        top, bottom, thr = surface("top_surface"), surface("bottom_surface"), cfg.stapler_mm * mm
+        others = [r for r in ("index", "middle") if r in roles]
+
+        def pair(a: Surface, b: Surface) -> torch.Tensor:
+            other = torch.stack([near(r, b, thr) + 0.01 * facing(r, b) for r in others]).min(0).values
+            return near("thumb", a, thr) + 0.01 * facing("thumb", a) + other
+
+        return torch.minimum(pair(top, bottom), pair(bottom, top))
+    if task_id == "cap_twist":
+        centre = obj.label_point("cap_centre", q)
+        return relu((tips - centre[:, None]).norm(dim=-1) - 0.5 * cfg.cap_cm * 1e-2).sum(-1)
+    raise ValueError(f"no rule written for task {task_id!r}")
+
+
+def task_region(task_id: str, obj) -> torch.Tensor:
+    """M,3 points of the object's labelled part a task acts on (at rest): where a task-guided
+    synthesiser starts its hands."""
+    task = get_task(task_id)
+    if task_id == "cap_twist":
+        return obj.label_point("cap_centre", 0.0)
+    pts = [obj.label_points(name, 0.0)[0][0] for name in task.affordance_parts]
+    return torch.cat(pts)

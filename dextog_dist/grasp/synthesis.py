@@ -56,13 +56,18 @@ def _rotation_facing(n: torch.Tensor, palm_normal: torch.Tensor, twist: torch.Te
     return R_twist @ R_align
 
 
-def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Generator) -> GraspPose:
-    """Palms facing random surface points of the object from ``init_distance`` away."""
+def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Generator,
+                  near: torch.Tensor | None = None) -> GraspPose:
+    """Palms facing random surface points of the object from ``init_distance`` away (only
+    points within ``task_init_cm`` of ``near``, M,3, when given: a task's part)."""
     surf, normals = obj.surface_points(0.0, 4096, seed=int(torch.randint(1 << 30, (1,), generator=generator)))
     surf, normals = surf[0], normals[0]
     ok = torch.ones(len(surf), dtype=torch.bool)
     if cfg.table:  # no approach from under the table
         ok &= normals[:, 2] > -0.3
+    if near is not None:
+        close = torch.cdist(surf, near.reshape(-1, 3)).min(1).values <= cfg.task_init_cm * 1e-2
+        ok = ok & close if (ok & close).any() else close
     idx = torch.nonzero(ok).squeeze(1)
     pick = idx[torch.randint(len(idx), (n,), generator=generator)]
     p, nrm = surf[pick], normals[pick]
@@ -94,8 +99,11 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
 class Synthesiser:
     """Holds the per-object constants (object points, torque reference); ``run`` is the loop."""
 
-    def __init__(self, hand, obj, cfg: SynthesisConfig | None = None):
-        self.hand, self.obj = hand, obj
+    def __init__(self, hand, obj, cfg: SynthesisConfig | None = None, task: str | None = None):
+        """``task``: a task-oriented task id: task-guided synthesis (hands start at the task's
+        part, the soft rule ``grasp.rules.rule_energy`` joins the energy with weight ``w_task``
+        and acceptance also requires the rule)."""
+        self.hand, self.obj, self.task = hand, obj, task
         self.cfg = cfg or SynthesisConfig()
         pts, _ = obj.surface_points(0.0, self.cfg.object_points, seed=1)
         self.object_points = pts[0]
@@ -127,8 +135,13 @@ class Synthesiser:
         }
         if cfg.table:
             terms["ground"] = energies.ground_penetration(hand_pts)
+        if self.task is not None:
+            from dextog_dist.grasp.rules import rule_energy
+
+            terms["task"] = rule_energy(self.task, hand, obj, lp)
         total = (terms["fc"] + cfg.w_dis * terms["dis"] + cfg.w_pen * terms["pen"] + cfg.w_spen * terms["spen"]
-                 + cfg.w_joints * terms["joints"] + cfg.w_ground * terms.get("ground", 0.0))
+                 + cfg.w_joints * terms["joints"] + cfg.w_ground * terms.get("ground", 0.0)
+                 + cfg.w_task * terms.get("task", 0.0))
         terms["total"] = total
         return terms
 
@@ -137,7 +150,12 @@ class Synthesiser:
 
         cfg = self.cfg
         g = torch.Generator().manual_seed(seed)
-        pose = initial_poses(self.hand, self.obj, n, cfg, g)
+        near = None
+        if self.task is not None:
+            from dextog_dist.grasp.rules import task_region
+
+            near = task_region(self.task, self.obj)
+        pose = initial_poses(self.hand, self.obj, n, cfg, g, near=near)
         x = [pose.trans.clone(), pose.rot6d.clone(), pose.qpos.clone()]
         contacts = torch.randint(self.n_candidates, (n, cfg.n_contacts), generator=g)
         ema = [torch.zeros_like(v) for v in x]
@@ -175,7 +193,13 @@ class Synthesiser:
                 history.append(row)
                 bar.set_postfix(E=f"{row['mean_total']:.3f}", acc=f"{row['acceptance']:.2f}")
         pose = GraspPose(trans=x[0], rot6d=x[1], qpos=x[2], batch_size=[n])
-        return SynthesisResult(pose, contacts, self.accepted(terms), terms, history)
+        ok = self.accepted(terms)
+        if self.task is not None:
+            from dextog_dist.grasp.rules import rule_pass
+
+            with torch.no_grad():
+                ok &= rule_pass(self.task, self.hand, self.obj, pose)
+        return SynthesisResult(pose, contacts, ok, terms, history)
 
     def accepted(self, terms: dict[str, torch.Tensor]) -> torch.Tensor:
         cfg = self.cfg
@@ -195,7 +219,7 @@ def write_history(history: list[dict], path: Path) -> None:
 
 
 def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, progress: bool = True,
-                      lift=None):
+                      lift=None, task: str | None = None):
     """Run the synthesiser in batches of ``cfg.batch`` until n grasps were attempted and keep
     the accepted ones; with ``lift`` (a LiftConfig) also run the lift test on them and keep
     those that lift the object (the paper's rule stage). Returns a GraspRecord (source
@@ -205,7 +229,7 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
     from dextog_dist.language.templates import TASK_AGNOSTIC, sample_descriptions
     from dextog_dist.records import GraspRecord, Provenance
 
-    synth = Synthesiser(hand, obj, cfg)
+    synth = Synthesiser(hand, obj, cfg, task=task)
     kept, history = [], []
     for k, start in enumerate(range(0, n, cfg.batch)):
         size = min(cfg.batch, n - start)
@@ -228,6 +252,9 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
     pen = penetration_depth_cm(hand, lp, obj, 0.0)
     q1 = grasp_q1(hand, lp, obj, 0.0, penetration_cm=pen)
     m = pose.batch_size[0]
-    rec = GraspRecord.create(pose.detach(), hand=hand.spec.name, object_id=obj.id, task_id=TASK_AGNOSTIC,
-                             text=sample_descriptions(TASK_AGNOSTIC, m, seed=seed), source=Provenance.ANALYTIC)
+    # Task-guided grasps passed the task's rule (and the lift test): they enter as rule records.
+    task_id = TASK_AGNOSTIC if task is None else task
+    rec = GraspRecord.create(pose.detach(), hand=hand.spec.name, object_id=obj.id, task_id=task_id,
+                             text=sample_descriptions(task_id, m, seed=seed),
+                             source=Provenance.ANALYTIC if task is None else Provenance.RULE)
     return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history, counts

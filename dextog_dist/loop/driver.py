@@ -128,23 +128,27 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
     # ---------------------------------------------------------------- 1. analytic synthesis
     t = time.perf_counter()
     done = set(ray.get(store.query.remote(source="analytic")))
-    todo = [o.id for o, _ in objects if o.id not in done]
+    todo = [(o.id, None, L.analytic_per_object) for o, _ in objects if o.id not in done]
+    if L.guided_per_task:  # task-guided seeds (loop.guided_per_task); done when the store has rule records
+        todo += [(o.id, t_id, L.guided_per_task) for o, _ in objects for t_id in L.tasks
+                 if TASKS[t_id].family == o.family and not ray.get(store.query.remote(object_id=o.id, task=t_id,
+                                                                                    source="rule"))]
     # Synthesis runs before any sampler or verifier exists, so it gets both roles' slots.
     n_synth = min(len(todo), L.samplers.count + L.verifiers.count)
     synths = actors.synthesiser_actors(cfg, run_name, n_synth) if todo else []
     started.extend(synths)
     _wait_started(ray, ledger, {"synthesiser": synths})
     futures = {}
-    for i, oid in enumerate(todo):
-        ref = synths[i % len(synths)].timed.remote("synthesize", oid, L.analytic_per_object, cfg.seed)
+    for i, (oid, t_id, n) in enumerate(todo):
+        ref = synths[i % len(synths)].timed.remote("synthesize", oid, n, cfg.seed, t_id)
         ledger.submit(ref, "synthesiser", f"synthesiser-{i % len(synths)}", "synthesize")
-        futures[ref] = oid
+        futures[ref] = (oid, t_id)
     synth_counts = {}
-    for _ in tqdm(range(len(futures)), desc="analytic synthesis", unit="object", disable=not progress):
+    for _ in tqdm(range(len(futures)), desc="analytic synthesis", unit="job", disable=not progress):
         ready, _ = ray.wait(list(futures), num_returns=1)
-        oid = futures.pop(ready[0])
+        oid, t_id = futures.pop(ready[0])
         cols, counts = ledger.done(ready[0], ray.get(ready[0]))
-        synth_counts[oid] = counts
+        synth_counts[oid if t_id is None else f"{oid}/{t_id} (guided)"] = counts
         if cols:
             ray.get(store.add.remote(oid, cols))
     for a in synths:  # free their memory for the next roles

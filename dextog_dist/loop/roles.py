@@ -44,12 +44,13 @@ class Synthesiser:
         self.hand = HandModel.from_config(cfg.hand)
         self.objects = _Objects()
 
-    def synthesize(self, object_id: str, n: int, seed: int = 0) -> tuple[dict, dict]:
+    def synthesize(self, object_id: str, n: int, seed: int = 0, task: str | None = None) -> tuple[dict, dict]:
+        """Analytic task-agnostic grasps, or task-guided seeds of ``task`` (source rule)."""
         from dextog_dist.grasp.synthesis import synthesize_object
 
         obj = self.objects(object_id)
         rec, _, counts = synthesize_object(self.hand, obj, n, self.cfg.synthesis, seed=seed, progress=False,
-                                           lift=self.cfg.lift if self.cfg.synthesis.lift_filter else None)
+                                           lift=self.cfg.lift if self.cfg.synthesis.lift_filter else None, task=task)
         return ({} if rec is None else _columns(rec)), counts
 
 

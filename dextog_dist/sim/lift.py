@@ -37,12 +37,14 @@ class LiftResult:
     slip_m: torch.Tensor  # B: object displacement relative to the hand root
 
 
-def squeeze_targets(hand, pose: GraspPose, distance: float, iters: int = 3, damping: float = 1e-4) -> torch.Tensor:
+def squeeze_targets(hand, pose: GraspPose, distance, iters: int = 3, damping: float = 1e-4) -> torch.Tensor:
     """B,J joint targets that move each fingertip pad ``distance`` along its outward pad normal
-    (into the object), by damped least squares on the fingertip positions; clamped to limits."""
+    (into the object), by damped least squares on the fingertip positions; clamped to limits.
+    ``distance``: one value, per fingertip (F,) or per grasp and fingertip (B,F)."""
     lp = hand.link_poses(pose)
     tips, normals = hand.fingertips(lp)
-    goal = (tips + distance * normals).detach()
+    dist = torch.as_tensor(distance, dtype=tips.dtype)
+    goal = (tips + (dist[..., None] if dist.dim() else dist) * normals).detach()
     q = pose.qpos.detach().clone()
     for _ in range(iters):
         def tip_fn(qq):

@@ -119,3 +119,38 @@ def test_rule_refuses_the_wrong_family_and_agnostic_task(shadow):
         rule_pass("lift_and_hold", shadow, pen, pose)
     with pytest.raises(KeyError, match="unknown task"):
         rule_pass("juggle", shadow, pen, pose)
+
+
+def test_rule_energy_is_zero_on_the_button_and_grows_off_it(shadow):
+    from dextog_dist.grasp.rules import rule_energy
+    from dextog_dist.objects.model import ObjectModel
+
+    pen = ObjectModel.generated("pen", 0)
+    button, _ = pen.label_points("button_top_surface")
+    centre = button[0].mean(0)
+    up = pen.labels["button_top_surface"][3]
+    pose = _thumb_at(shadow, torch.stack([centre, centre + 0.01 * up, centre + 0.02 * up]))
+    e = rule_energy("pen_press", shadow, pen, shadow.link_poses(pose))
+    assert e[0] == 0  # on the button: the soft rule is met
+    # Off it, the energy is the height above half the threshold (thumb or index, the nearer).
+    half = 0.5 * RuleConfig().pen_mm * 1e-3
+    assert abs(float(e[1]) - (0.01 - half)) < 1e-3 and abs(float(e[2]) - (0.02 - half)) < 1e-3
+    # Differentiable in the pose: the gradient of the height moves the thumb towards the button.
+    p = pose[1:2].clone()
+    p.trans = p.trans.clone().requires_grad_(True)
+    rule_energy("pen_press", shadow, pen, shadow.link_poses(p)).sum().backward()
+    assert float((p.trans.grad[0] * up).sum()) > 0.5
+
+
+def test_actuating_fingers_pick_the_finger_on_the_part(shadow):
+    from dextog_dist.grasp.rules import actuating_fingers
+    from dextog_dist.objects.model import ObjectModel
+
+    pen = ObjectModel.generated("pen", 0)
+    button, _ = pen.label_points("button_top_surface")
+    pose = _thumb_at(shadow, button[0].mean(0)[None])
+    roles = shadow.finger_roles
+    assert actuating_fingers("pen_press", shadow, pen, pose)[0].tolist() == [r == "thumb" for r in roles]
+    trig = ObjectModel.generated("spray_trigger", 0)
+    assert actuating_fingers("spray_trigger", shadow, trig, pose)[0].tolist() == [r == "index" for r in roles]
+    assert not actuating_fingers("cap_twist", shadow, ObjectModel.generated("bottle", 0), pose).any()

@@ -66,3 +66,20 @@ def test_lift_filter_keeps_only_grasps_that_lift(shadow, objects):
     rec, _, counts = synthesize_object(shadow, objects("bottle", 0), 4, cfg, progress=False, lift=LiftConfig(batch=2))
     assert counts["attempted"] == 4 and 0 <= counts["lifted"] <= counts["accepted"]
     assert (0 if rec is None else rec.batch_size[0]) == counts["lifted"]
+
+
+def test_task_guided_synthesis_grows_rule_passing_grasps(shadow, objects):
+    """With the soft rule and hands started at the button, far more grasps pass the spray-press
+    rule than without (the unguided planner's are task-agnostic); accepted ones pass it."""
+    from dextog_dist.grasp.rules import rule_pass
+
+    obj = objects("spray_press", 0)
+    cfg = SynthesisConfig(batch=16, steps=300, annealing_period=4, accept_fc=100, accept_contact_mm=1000,
+                          accept_pen_sum_mm=1000, accept_spen_mm=1000)
+    plain = Synthesiser(shadow, obj, cfg).run(16, seed=3, progress=False)
+    guided = Synthesiser(shadow, obj, cfg, task="spray_press").run(16, seed=3, progress=False)
+    p_plain = rule_pass("spray_press", shadow, obj, plain.pose).float().mean()
+    p_guided = rule_pass("spray_press", shadow, obj, guided.pose).float().mean()
+    assert p_guided >= 0.25 and p_guided > p_plain + 0.2
+    assert "task" in guided.terms and "task" not in plain.terms
+    assert rule_pass("spray_press", shadow, obj, guided.pose[guided.accepted]).all()

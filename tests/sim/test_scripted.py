@@ -1,0 +1,46 @@
+"""The scripted verifier's task actions, checked geometrically: the press targets move only
+the actuating finger, by the stated distance; the cap twist turns the wrist about the cap axis."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from dextog_dist.sim.floating import root_pose, root_qpos
+
+
+def test_press_targets_move_only_the_actuating_pad(shadow):
+    from dextog_dist.sim.lift import squeeze_targets
+
+    pose = shadow.named_pose("open", 1)
+    pose.qpos = pose.qpos + 0.2  # inside the limits, away from them
+    th = shadow.finger_roles.index("thumb")
+    dist = torch.full((len(shadow.finger_roles),), 0.005)
+    dist[th] = 0.02
+    q_sq = squeeze_targets(shadow, pose, 0.005)
+    q_pr = squeeze_targets(shadow, pose, dist)
+    moved = (q_pr - q_sq).abs()[0] > 1e-6
+    thumb_joints = torch.tensor([j.startswith("TH") for j in shadow.joint_names])
+    assert moved[thumb_joints].any() and not moved[~thumb_joints].any()
+    tips0, normals = shadow.fingertips(shadow.link_poses(pose))
+    p = pose.clone()
+    p.qpos = q_pr
+    tips1, _ = shadow.fingertips(shadow.link_poses(p))
+    along = ((tips1 - tips0) * normals).sum(-1)[0]
+    assert abs(float(along[th]) - 0.02) < 0.004  # the pad went ~2 cm along its normal
+
+
+def test_twist_path_turns_the_wrist_about_the_cap_axis():
+    from dextog_dist.sim.scripted import _twist_path
+
+    R0 = np.eye(3)
+    start = root_qpos(R0[None], np.array([[0.05, 0.0, 0.2]]))[0]
+    centre = np.array([0.01, 0.0, 0.19])
+    path = _twist_path(start, centre, np.pi / 2, 10)
+    R, t = root_pose(path)
+    assert path.shape == (11, 6)
+    r = np.linalg.norm(t[:, :2] - centre[:2], axis=1)
+    np.testing.assert_allclose(r, 0.04, atol=1e-9)  # stays on its circle about the axis
+    np.testing.assert_allclose(t[:, 2], 0.2, atol=1e-9)
+    np.testing.assert_allclose(t[-1], [0.01, 0.04, 0.2], atol=1e-9)  # a quarter turn anticlockwise
+    np.testing.assert_allclose(R[-1], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-9)
