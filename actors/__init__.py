@@ -55,7 +55,7 @@ def sampler_actors(cfg, text_dim: int, run: str):
 def verifier_actors(cfg, run: str):
     from dextog_dist.loop.roles import Verifier
 
-    return [_remote(Verifier, cfg.loop.verifiers, 2, f"{run}/verifier-{i}").remote(cfg)
+    return [_remote(Verifier, cfg.loop.verifiers, 2, f"{run}/verifier-{i}").remote(cfg, dict(cfg.loop.policies))
             for i in range(cfg.loop.verifiers.count)]
 
 

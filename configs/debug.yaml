@@ -30,3 +30,4 @@ loop:
   rounds: 1
   samples_per_task: 4
   train_epochs: 2
+  train_min_steps: 10

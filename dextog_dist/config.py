@@ -266,9 +266,13 @@ class LoopConfig:
     # soft rule (grasp.rules.rule_energy). 0 = the paper's path only (rule filter on analytic
     # grasps, ~0.1% pass); a few dozen give the bootstrapping its first seeds on a laptop.
     guided_per_task: int = 0
+    # PPO policies of the verifiers, task id -> policy folder (dextog rl train); tasks without
+    # one are verified by the scripted verifier.
+    policies: dict[str, str] = field(default_factory=dict)
     rounds: int = 2  # learner fit -> sample -> verify rounds
     samples_per_task: int = 64  # DexDiffu samples per (object, task) per round
-    train_epochs: int = 20  # learner epochs per round
+    train_epochs: int = 20  # learner epochs per round ...
+    train_min_steps: int = 300  # ... and at least this many optimiser steps (small data sets)
     max_pending: int = 512  # candidates awaiting verification before samplers wait
     export_per_object: int = 500  # per object: up to this many task-oriented and task-agnostic
     ray_address: str = "local"  # "local": a private loopback cluster; "auto" or host:port to join one
@@ -288,6 +292,8 @@ class LoopConfig:
                   "export_per_object", "local_cpus"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"loop.{k} must be positive, got {getattr(self, k)}")
+        if self.train_min_steps < 0:
+            raise ConfigError(f"loop.train_min_steps must be >= 0, got {self.train_min_steps}")
         if self.guided_per_task < 0:
             raise ConfigError(f"loop.guided_per_task must be >= 0, got {self.guided_per_task}")
         if self.store.count != 1 or self.learner.count != 1:
@@ -302,14 +308,15 @@ class EvalConfig:
     unseen_per_family: int = 1  # unseen benchmark objects per family (never in any training set)
     n: int = 64  # grasps sampled per object, condition and seed
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])  # spread over seeds (sampled rows)
-    train_epochs: int = 50  # the CVAE baseline and the two Emb_H-ablation models (same budget)
+    train_epochs: int = 50  # the CVAE baseline and the two Emb_H-ablation models (same budget) ...
+    train_min_steps: int = 500  # ... and at least this many optimiser steps (small data sets)
     analytic_per_object: int = 32  # analytic grasps synthesised for objects the dataset lacks
     verify_max: int = 32  # grasps per (object, task, method) sent to the verifier
     ppo_frames: int = 0  # Table IV: PPO frames per (task, data); 0 = the scripted verifier
     sheet_grasps: int = 2  # grasps per task and split in the report's picture sheet
 
     def __post_init__(self):
-        for k in ("n", "train_epochs", "analytic_per_object", "verify_max"):
+        for k in ("n", "train_epochs", "analytic_per_object", "verify_max", "train_min_steps"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"eval.{k} must be positive, got {getattr(self, k)}")
         for k in ("seen_per_family", "unseen_per_family", "ppo_frames", "sheet_grasps"):
@@ -363,6 +370,11 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         (inner, *_) = typing.get_args(tp) or (Any,)
         out = [_coerce(v, inner, f"{where}[{i}]") for i, v in enumerate(value)]
         return tuple(out) if origin is tuple else out
+    if origin is dict:
+        if not isinstance(value, dict):
+            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
+        kt, vt = typing.get_args(tp) or (Any, Any)
+        return {_coerce(k, kt, f"{where} key"): _coerce(v, vt, f"{where}.{k}") for k, v in value.items()}
     if tp is bool:
         if isinstance(value, bool):
             return value

@@ -104,6 +104,14 @@ def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
     return model.eval(), meta
 
 
+def epochs_for(n_grasps: int, batch: int, epochs: int, min_steps: int = 0) -> int:
+    """``epochs``, raised so that training takes at least ``min_steps`` optimiser steps: with a
+    handful of grasps an epoch is a single step, and a few dozen steps leave DexDiffu's samples
+    nowhere near the objects."""
+    per_epoch = max(1, n_grasps // max(1, min(batch, n_grasps)))
+    return max(epochs, -(-min_steps // per_epoch))
+
+
 def train(model, data, cfg: DiffusionConfig, out: str | Path, *, kind: str, text_encoder: str, resume: bool = False,
           seed: int = 0, progress: bool = True, epochs: int | None = None, log_every: int = 10,
           checkpoint_seconds: float = 60.0) -> dict:

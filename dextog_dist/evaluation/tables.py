@@ -90,26 +90,26 @@ def _train_models(cfg: Config, ds_root: Path, out: Path, hand, encoder, progress
     from dextog_dist.diffusion.data import load_training_set
     from dextog_dist.diffusion.train import (
         build_model,
+        epochs_for,
         load_checkpoint,
         read_meta,
         train,
     )
 
     models = {}
-    data = None
+    d = cfg.diffusion
+    data = load_training_set([ds_root], hand, encoder, d.object_points, d.object_clouds)
+    epochs = epochs_for(len(data), d.batch, cfg.eval.train_epochs, cfg.eval.train_min_steps)
     for name, kind, hand_encoder in (("cvae", "cvae", True), ("dexdiffu_hand", "dexdiffu", True),
                                      ("dexdiffu_nohand", "dexdiffu", False)):
         folder = out / name
-        if (folder / "meta.json").is_file() and int(read_meta(folder)["epoch"]) >= cfg.eval.train_epochs:
+        if (folder / "meta.json").is_file() and int(read_meta(folder)["epoch"]) >= epochs:
             models[name] = load_checkpoint(folder, hand)[0]
             continue
-        if data is None:
-            d = cfg.diffusion
-            data = load_training_set([ds_root], hand, encoder, d.object_points, d.object_clouds)
-        dcfg = dataclasses.replace(cfg.diffusion, hand_encoder=hand_encoder)
+        dcfg = dataclasses.replace(d, hand_encoder=hand_encoder)
         model = build_model(kind, hand, dcfg, encoder.dim)
         train(model, data, dcfg, folder, kind=kind, text_encoder=cfg.text.encoder, seed=cfg.seed, progress=progress,
-              epochs=cfg.eval.train_epochs)
+              epochs=epochs)
         models[name] = load_checkpoint(folder, hand)[0]
     return models
 

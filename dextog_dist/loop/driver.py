@@ -34,6 +34,10 @@ def plan(cfg: Config) -> list[tuple[object, str]]:
     for t in cfg.loop.tasks:
         if not get_task(t).task_oriented:
             raise LoopError(f"loop.tasks: {t!r} is task-agnostic; its grasps come from synthesis")
+    for t, folder in cfg.loop.policies.items():
+        get_task(t)  # an unknown task id fails here with the list of tasks
+        if not (Path(folder) / "policy.json").is_file():
+            raise LoopError(f"loop.policies.{t}: {folder} holds no PPO policy (policy.json; see dextog rl train)")
     entries = benchmark_set(tuple(cfg.loop.families), cfg.loop.per_family)
     out = []
     for e in entries:

@@ -153,13 +153,13 @@ class Learner:
     def fit(self, cols_by_object: dict[str, dict], epochs: int, seed: int = 0) -> tuple[int, dict, dict]:
         """Continue training on these grasps for ``epochs``; returns (version, weights, stats)."""
         from dextog_dist.diffusion.data import training_set_from_columns
-        from dextog_dist.diffusion.train import train
+        from dextog_dist.diffusion.train import epochs_for, train
 
         d = self.cfg.diffusion
         objects = {oid: self.objects(oid) for oid in cols_by_object}
         data = training_set_from_columns(cols_by_object, objects, self.encoder, d.object_points, d.object_clouds)
         resume = (self.out / "meta.json").is_file()
-        self.epochs_done += epochs
+        self.epochs_done += epochs_for(len(data), d.batch, epochs, self.cfg.loop.train_min_steps)
         stats = train(self.model, data, d, self.out, kind="dexdiffu", text_encoder=self.cfg.text.encoder,
                       resume=resume, seed=seed, progress=False, epochs=self.epochs_done)
         self.version = self.epochs_done  # weights version = epochs trained (monotonic across resumes)

@@ -185,3 +185,12 @@ def test_train_and_generate_commands(shadow, objects, tmp_path):
     assert main(["train", str(ds), "--out", str(tmp_path / "x"), "--tasks", "juggle"]) == 2
     assert main(["generate", "--checkpoint", str(tmp_path / "none"), "--object", "bottle_000", "--out",
                  str(tmp_path / "y")]) == 2
+
+
+def test_epochs_for_small_sets_reach_the_minimum_steps():
+    from dextog_dist.diffusion.train import epochs_for
+
+    assert epochs_for(8, 256, 20, 300) == 300  # one step per epoch
+    assert epochs_for(1000, 256, 20, 300) == 100  # 3 steps per epoch
+    assert epochs_for(100000, 256, 20, 300) == 20  # the epochs already give more steps
+    assert epochs_for(8, 256, 20, 0) == 20

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-SMALL = ["eval.n=3", "eval.seeds=[0,1]", "eval.train_epochs=2", "eval.analytic_per_object=4", "eval.verify_max=2",
+SMALL = ["eval.n=3", "eval.seeds=[0,1]", "eval.train_epochs=2", "eval.train_min_steps=10", "eval.analytic_per_object=4", "eval.verify_max=2",
          "eval.sheet_grasps=1"]
 
 
@@ -58,8 +58,7 @@ def tiny_run(tmp_path_factory):
 def _finite_cells(table: dict):
     for row in table["rows"].values():
         for v in row.values():
-            for c in (v.values() if "mean" not in v else [v]):
-                yield c
+            yield from (v.values() if "mean" not in v else [v])
 
 
 def test_eval_produces_every_table_and_the_report_renders(tiny_run):

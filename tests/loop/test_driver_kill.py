@@ -41,7 +41,7 @@ def test_driver_sigkill_then_resume_loses_and_duplicates_nothing(tmp_path):
     # The cluster's core (GCS, raylet, workers) dies with the driver; Ray's dashboard and
     # runtime-env agents notice their raylet is gone only after a timeout (~60-90 s here), so
     # they are checked once more after the resumed run.
-    gone, alive = psutil.wait_procs(children, timeout=30)
+    _, alive = psutil.wait_procs(children, timeout=30)
     agents = {"ray::DashboardAgent", "ray::RuntimeEnvAgent"}
     core = [p for p in alive if _name(p) not in agents]
     assert not core, f"Ray processes outlived their killed driver: {[(p.pid, _name(p)) for p in core]}"
