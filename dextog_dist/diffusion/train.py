@@ -52,9 +52,21 @@ def build_model(kind: str, hand, cfg: DiffusionConfig, text_dim: int):
 
 
 def _ema(model, decay: float):
-    from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
+    """EMA of the weights with a warm-up: the decay is min(decay, (1 + n) / (10 + n)) after n
+    updates, so a short run's average follows its weights instead of staying near the random
+    initialisation (with a flat 0.999, 600 steps leave 55% of the initial weights in the EMA)."""
+    from torch.optim.swa_utils import AveragedModel
 
-    return AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(decay), use_buffers=True)
+    def update(ema_params, params, num_averaged):
+        n = float(num_averaged)
+        w = 1.0 - min(decay, (1.0 + n) / (10.0 + n))
+        for e, p in zip(ema_params, params):
+            if e.is_floating_point():
+                e.lerp_(p, w)
+            else:  # integer buffers (indices) are copied, not averaged
+                e.copy_(p)
+
+    return AveragedModel(model, multi_avg_fn=update, use_buffers=True)
 
 
 def save_checkpoint(folder: Path, model, ema, opt, meta: dict) -> Path:

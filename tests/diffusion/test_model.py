@@ -194,3 +194,17 @@ def test_epochs_for_small_sets_reach_the_minimum_steps():
     assert epochs_for(1000, 256, 20, 300) == 100  # 3 steps per epoch
     assert epochs_for(100000, 256, 20, 300) == 20  # the epochs already give more steps
     assert epochs_for(8, 256, 20, 0) == 20
+
+
+def test_ema_warm_up_follows_a_short_run():
+    from dextog_dist.diffusion.train import _ema
+
+    net = torch.nn.Linear(3, 1)
+    ema = _ema(net, 0.999)
+    for k in range(50):  # the weights walk from their start to start + 1
+        with torch.no_grad():
+            net.weight += 1.0 / 50
+        ema.update_parameters(net)
+    start = net.weight - 1.0
+    lag = (net.weight - ema.module.weight).abs().max()
+    assert lag < 0.35 * (net.weight - start).abs().max()  # a flat 0.999 would leave it near the start
