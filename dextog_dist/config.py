@@ -259,6 +259,9 @@ class LoopConfig:
 
     families: list[str] = field(default_factory=lambda: ["stapler", "spray_press", "spray_trigger", "bottle", "pen"])
     per_family: int = 1  # objects per family from the benchmark set (seed order)
+    # External object folders (the layout of `dextog objects import`), validated and imported
+    # before any actor starts; they join as seen objects of the family their parts.json names.
+    objects: list[str] = field(default_factory=list)
     tasks: list[str] = field(default_factory=lambda: ["stapler_click", "spray_press", "spray_trigger", "cap_twist",
                                                       "pen_press"])
     analytic_per_object: int = 32  # grasps attempted by the analytic synthesiser per object

@@ -44,6 +44,15 @@ def plan(cfg: Config) -> list[tuple[object, str]]:
         obj = resolve_object(f"{e.family}_{e.seed:03d}")
         obj.sdf_grids()
         out.append((obj, e.split))
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.objects.validate import import_object
+
+    for folder in cfg.loop.objects:  # a malformed folder fails here, naming the problem
+        obj = ObjectModel.load(import_object(folder))
+        if obj.id in {o.id for o, _ in out}:
+            raise LoopError(f"loop.objects: {folder} has the id {obj.id!r} of another object of the run")
+        obj.sdf_grids()
+        out.append((obj, "seen"))
     return out
 
 

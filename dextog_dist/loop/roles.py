@@ -25,8 +25,17 @@ def _columns(rec) -> dict[str, np.ndarray]:
 
 
 class _Objects:
-    def __init__(self):
+    """Object models by id: generated ids (bottle_003) resolve through the generator cache;
+    imported ones (``loop.objects`` folders, already validated by the driver) by their id."""
+
+    def __init__(self, folders=()):
+        from dextog_dist.objects.model import ObjectModel
+        from dextog_dist.objects.validate import import_object
+
         self._cache: dict = {}
+        for f in folders:  # import_object is idempotent: the cached copy is found by content hash
+            obj = ObjectModel.load(import_object(f))
+            self._cache[obj.id] = obj
 
     def __call__(self, object_id: str):
         from dextog_dist.objects.library import resolve_object
@@ -42,7 +51,7 @@ class Synthesiser:
 
         self.cfg = cfg
         self.hand = HandModel.from_config(cfg.hand)
-        self.objects = _Objects()
+        self.objects = _Objects(cfg.loop.objects)
 
     def synthesize(self, object_id: str, n: int, seed: int = 0, task: str | None = None) -> tuple[dict, dict]:
         """Analytic task-agnostic grasps, or task-guided seeds of ``task`` (source rule)."""
@@ -64,7 +73,7 @@ class Sampler:
         self.hand = HandModel.from_config(cfg.hand)
         self.model = DexDiffu(self.hand, cfg.diffusion, text_dim).eval()
         self.encoder = TextEncoder.from_config(cfg.text)
-        self.objects = _Objects()
+        self.objects = _Objects(cfg.loop.objects)
         self.version = -1
 
     def set_weights(self, version: int, state: dict) -> int:
@@ -106,7 +115,7 @@ class Verifier:
     def __init__(self, cfg: Config, policies: dict[str, str] | None = None):
         self.cfg = cfg
         self.policies = policies or {}
-        self.objects = _Objects()
+        self.objects = _Objects(cfg.loop.objects)
 
     def verify(self, object_id: str, task_id: str, cols: dict) -> np.ndarray:
         """Success (int8 per grasp) of the task from each grasp: PPO policy of the task when
@@ -140,7 +149,7 @@ class Learner:
         self.hand = HandModel.from_config(cfg.hand)
         self.model = DexDiffu(self.hand, cfg.diffusion, text_dim)
         self.encoder = TextEncoder.from_config(cfg.text)
-        self.objects = _Objects()
+        self.objects = _Objects(cfg.loop.objects)
         self.out = Path(out)
         self.version = 0
         self.epochs_done = 0

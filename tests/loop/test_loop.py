@@ -102,6 +102,11 @@ def test_bad_input_fails_before_any_actor(tmp_path):
                  "loop.tasks=[lift_and_hold]"]) == 2
     assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
                  f"loop.policies={{cap_twist: {tmp_path / 'no-policy'}}}"]) == 2  # a missing checkpoint
+    from tests.objects.test_sim_and_import import _broken_copy
+
+    broken = _broken_copy(tmp_path / "src", "concave")
+    assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
+                 f"loop.objects=[{broken}]"]) == 2  # an object that fails import validation
     with pytest.raises(ConfigError, match="loop.policies"):
         _cfg(tmp_path, "loop.policies=[1, 2]")
     assert not (tmp_path / "store").exists()  # nothing was started or written
