@@ -125,3 +125,19 @@ def tensorboard_writer(folder: Path):
     except ImportError:
         return None
     return SummaryWriter(str(folder))
+
+
+def read_csv(path: Path) -> list[dict]:
+    """Rows of a CSV log (as ``atomic_write_csv`` writes them), integers and floats parsed."""
+    import csv
+
+    def parse(v):
+        for kind in (int, float):
+            try:
+                return kind(v)
+            except (TypeError, ValueError):
+                pass
+        return v
+
+    with Path(path).open() as f:
+        return [{k: parse(v) for k, v in row.items()} for row in csv.DictReader(f)]

@@ -20,10 +20,9 @@ def test_failed_write_keeps_the_old_file(tmp_path: Path):
 
 def test_atomic_directory_publishes_only_on_success(tmp_path: Path):
     target = tmp_path / "assets"
-    with pytest.raises(RuntimeError):
-        with atomic_directory(target) as d:
-            (d / "half.txt").write_text("x")
-            raise RuntimeError("crash while building")
+    with pytest.raises(RuntimeError), atomic_directory(target) as d:
+        (d / "half.txt").write_text("x")
+        raise RuntimeError("crash while building")
     assert not target.exists() and list(tmp_path.iterdir()) == []
     with atomic_directory(target) as d:
         (d / "done.txt").write_text("x")
@@ -45,3 +44,11 @@ def test_atomic_write_csv_takes_every_key_and_skips_no_rows(tmp_path):
     assert atomic_write_csv(tmp_path / "none.csv", []) is None and not (tmp_path / "none.csv").exists()
     atomic_write_csv(tmp_path / "log.csv", [{"step": 0, "loss": 1.5}, {"step": 1, "loss": 1.0, "lr": 0.1}])
     assert (tmp_path / "log.csv").read_text().splitlines() == ["step,loss,lr", "0,1.5,", "1,1.0,0.1"]
+
+
+def test_read_csv_parses_what_atomic_write_csv_wrote(tmp_path):
+    from dextog_dist.io import atomic_write_csv, read_csv
+
+    atomic_write_csv(tmp_path / "log.csv", [{"round": 0, "loss": 0.25, "task": "cap_twist"}, {"round": 1}])
+    assert read_csv(tmp_path / "log.csv") == [{"round": 0, "loss": 0.25, "task": "cap_twist"},
+                                              {"round": 1, "loss": "", "task": ""}]

@@ -8,13 +8,13 @@ training logs of the checkpoints, and the benchmark figures saved by ``bench/*.p
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
 
 from dextog_dist.evaluation import paper
 from dextog_dist.evaluation.tables import read_tables
+from dextog_dist.io import read_csv
 
 
 def fmt(c: dict | None, digits: int = 3, percent: bool = False) -> str:
@@ -115,11 +115,6 @@ def _speed(bench_dir: Path) -> list[str]:
 
 
 # ------------------------------------------------------------------------------------ plots
-def _read_csv(path: Path) -> list[dict]:
-    with path.open() as f:
-        return list(csv.DictReader(f))
-
-
 def _plot_training(run_dir: Path, out: Path) -> Path | None:
     import matplotlib.pyplot as plt
 
@@ -130,7 +125,7 @@ def _plot_training(run_dir: Path, out: Path) -> Path | None:
         return None
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for name, p in logs:
-        rows = _read_csv(p)
+        rows = read_csv(p)
         ax.plot([float(r["step"]) for r in rows], [float(r["loss"]) for r in rows], label=name)
     ax.set_xlabel("step"), ax.set_ylabel("loss"), ax.set_yscale("log"), ax.legend(fontsize=7)
     ax.set_title("training loss")

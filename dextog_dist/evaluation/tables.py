@@ -30,7 +30,6 @@ the standard deviation of the per-seed figures):
 
 from __future__ import annotations
 
-import csv
 import json
 import platform
 import time
@@ -42,6 +41,7 @@ import torch
 
 from dextog_dist.config import Config
 from dextog_dist.errors import AssetError
+from dextog_dist.io import read_csv
 
 EVAL_FORMAT, EVAL_VERSION = "dextog-eval", 1
 
@@ -385,29 +385,13 @@ def _table_loop_effect(cfg, hand, objects, ds_cols, verify, tasks, progress) -> 
     return {"title": f"Success by the data the verifier starts from ({how})", "rows": rows}
 
 
-def _read_csv(path: Path) -> list[dict]:
-    with path.open() as f:
-        return [{k: _num(v) for k, v in row.items()} for row in csv.DictReader(f)]
-
-
-def _num(v):
-    try:
-        return int(v)
-    except (TypeError, ValueError):
-        pass
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return v
-
-
 def _diversity(run_dir: Path) -> dict:
     out = {}
     if (run_dir / "loop_log.csv").is_file():
         out["loop"] = [{k: r.get(k) for k in ("round", "valid", "mean_variance", "mean_range") if k in r}
-                       for r in _read_csv(run_dir / "loop_log.csv")]
+                       for r in read_csv(run_dir / "loop_log.csv")]
     for path in sorted(run_dir.glob("**/amplify_log.csv")):
-        out[str(path.parent.relative_to(run_dir))] = _read_csv(path)
+        out[str(path.parent.relative_to(run_dir))] = read_csv(path)
     return out
 
 

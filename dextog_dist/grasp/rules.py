@@ -44,6 +44,12 @@ def surface_distance(p: torch.Tensor, surf: Surface) -> torch.Tensor:
     return torch.sqrt(h ** 2 + torch.relu(lateral - surf.radius) ** 2).min(-1).values
 
 
+def label_surface(obj, name: str, q: torch.Tensor) -> Surface:
+    """An object's labelled surface at joint states q (B), read as surfels."""
+    pts, nrm = obj.label_points(name, q)
+    return Surface(pts, nrm, surfel_radius(obj.labels[name][1]))
+
+
 def _on(tip, pad, surf: Surface, thr: float) -> torch.Tensor:
     """tip, pad: B,3 -> B: within thr of the surface with the pad facing it (normals opposed)."""
     return (surface_distance(tip[:, None], surf)[:, 0] <= thr) & ((pad * surf.mean_normal).sum(-1) < 0)
@@ -91,8 +97,7 @@ def rule_pass(task_id: str, hand, obj, pose, object_q=0.0, cfg: RuleConfig | Non
     roles = hand.finger_roles
 
     def surface(name: str) -> Surface:
-        pts, nrm = obj.label_points(name, q)
-        return Surface(pts, nrm, surfel_radius(obj.labels[name][1]))
+        return label_surface(obj, name, q)
 
     mm = 1e-3
     if task_id == "stapler_click":
@@ -118,9 +123,7 @@ def actuating_fingers(task_id: str, hand, obj, pose, object_q=0.0) -> torch.Tens
     roles = hand.finger_roles
     out = torch.zeros(B, len(roles), dtype=torch.bool)
     if task_id in ("spray_press", "pen_press"):
-        q = obj._q(object_q, B)
-        pts, nrm = obj.label_points("button_top_surface", q)
-        surf = Surface(pts, nrm, surfel_radius(obj.labels["button_top_surface"][1]))
+        surf = label_surface(obj, "button_top_surface", obj._q(object_q, B))
         tips, _ = hand.fingertips(hand.link_poses(pose))
         idx = torch.tensor([roles.index(r) for r in ("thumb", "index")])
         d = surface_distance(tips[:, idx], surf)
@@ -152,8 +155,7 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
     relu = torch.relu
 
     def surface(name: str) -> Surface:
-        pts, nrm = obj.label_points(name, q)
-        return Surface(pts, nrm, surfel_radius(obj.labels[name][1]))
+        return label_surface(obj, name, q)
 
     def near(finger: str, surf: Surface, thr: float) -> torch.Tensor:
         i = roles.index(finger)
