@@ -21,8 +21,6 @@ diffusion:
   object_clouds: 2
   sample_steps: 3
   refine_steps: 3
-ppo:
-  sim_freq: 100
 loop:
   families: [bottle]
   tasks: [cap_twist]

@@ -228,7 +228,7 @@ class PPOConfig:
     critic_coeff: float = 1.0
     hidden: int = 256
     grad_clip: float = 1.0
-    sim_freq: int = 500  # physics Hz of DexTOG-v1 (sim.envs.SIM_FREQ)
+    sim_freq: int = 100  # physics Hz of DexTOG-v1 (sim.envs.SIM_FREQ)
 
     def __post_init__(self):
         for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq"):

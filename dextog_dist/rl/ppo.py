@@ -71,7 +71,7 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
                           auto_register_policy_transforms=False)  # an MLP policy: no recurrent state to track
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
     loss_fn = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
-                          critic_coeff=cfg.critic_coeff, normalize_advantage=False)
+                          critic_coeff=cfg.critic_coeff, normalize_advantage=True)
     opt = torch.optim.Adam(loss_fn.parameters(), lr=cfg.lr)
     buffer = ReplayBuffer(storage=LazyTensorStorage(cfg.frames_per_batch), sampler=SamplerWithoutReplacement(),
                           batch_size=cfg.minibatch)

@@ -23,10 +23,17 @@ import torch
 ENV_ID = "DexTOG-v1"
 HORIZON = 100
 CONTROL_FREQ = 20
-# Physics rate. The side-wrap bottle grasp of the tests holds and lifts at 500 Hz and slips
-# at 100 and 200 Hz with the same drives (the raw SAPIEN lift test holds it at 240 Hz, with
-# SAPIEN's default solver settings rather than ManiSkill's): grasp contact needs small steps.
-SIM_FREQ = 500
+# Physics. A grasp holds when the contact solve is precise enough: in a sweep over 57 analytic
+# grasps of five objects (35 pass the raw SAPIEN lift test), the scripted lift-and-hold passed
+# 58% at 500 Hz with ManiSkill's defaults (15 position iterations, contact offset 2 cm), 61% at
+# 500 Hz with a 5 mm contact offset, 19% at 100 Hz with the defaults, 47% at 100 Hz with 30
+# iterations and 61% at 100 Hz with 50 iterations. 100 Hz with 50 iterations and the 5 mm
+# offset costs 3.5 ms of physics per control step against 7.9 ms at 500 Hz with the defaults
+# (the offset only widens the band where PhysX generates contacts; the hand moves < 1 cm per
+# substep at the drive limits).
+SIM_FREQ = 100
+SOLVER_POSITION_ITERATIONS = 50
+CONTACT_OFFSET_M = 0.005
 
 _registered = False
 
@@ -40,7 +47,7 @@ def register_env() -> str:
     from mani_skill.envs.sapien_env import BaseEnv
     from mani_skill.utils.registration import register_env as ms_register
     from mani_skill.utils.structs.pose import Pose
-    from mani_skill.utils.structs.types import SimConfig
+    from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
     from dextog_dist.grasp.pose import rot6d_to_matrix
     from dextog_dist.hand.model import HandModel
@@ -72,7 +79,9 @@ def register_env() -> str:
 
         @property
         def _default_sim_config(self):
-            return SimConfig(sim_freq=self._physics_hz, control_freq=CONTROL_FREQ)
+            return SimConfig(sim_freq=self._physics_hz, control_freq=CONTROL_FREQ,
+                             scene_config=SceneConfig(solver_position_iterations=SOLVER_POSITION_ITERATIONS,
+                                                      contact_offset=CONTACT_OFFSET_M))
 
         @property
         def _default_sensor_configs(self):
@@ -132,11 +141,9 @@ def register_env() -> str:
         # ------------------------------------------------------------------ task state
         def _state(self):
             pose = self.obj.pose
-            R = pose.to_transformation_matrix()[:, :3, :3]
-            centre = pose.p + (R @ self._centre_local.to(R)[:, None])[..., 0]
+            centre = pose.p + _rotate(pose.q, self._centre_local.to(pose.p))
             palm_link = self._palm.pose
-            Rp = palm_link.to_transformation_matrix()[:, :3, :3]
-            palm = palm_link.p + (Rp @ self.hand_model.palm_centre_local.to(Rp)[:, None])[..., 0]
+            palm = palm_link.p + _rotate(palm_link.q, self.hand_model.palm_centre_local.to(pose.p))
             theta = self.object_model.theta(self.obj.qpos[:, 0].cpu()).to(pose.p)
             return {"centre": centre, "palm": palm, "theta": theta, "h": pose.p[:, 2]}
 
@@ -144,13 +151,17 @@ def register_env() -> str:
             s = self._state()
             terms = task_reward(self.task, s["theta"], self.theta0.to(s["h"]), s["h"], self.h0.to(s["h"]),
                                 (s["palm"] - s["centre"]).norm(dim=-1))
-            return {**terms, "theta": s["theta"], "rise": s["h"] - self.h0.to(s["h"])}
+            return {**terms, "theta": s["theta"], "rise": s["h"] - self.h0.to(s["h"]),
+                    "palm_to_object": s["centre"] - s["palm"]}
 
         def _get_obs_extra(self, info: dict):
-            s = self._state()
-            return dict(object_pose=self.obj.pose.raw_pose, object_qpos=self.obj.qpos, theta=s["theta"][:, None],
-                        palm_to_object=s["centre"] - s["palm"], rise=(s["h"] - self.h0.to(s["h"]))[:, None],
-                        goal=self.goal.to(s["h"]))
+            # ManiSkill always hands the observation the info of the same state (step and reset
+            # call get_info first), so the task state is read from it rather than recomputed.
+            if "palm_to_object" not in info:
+                info = self.evaluate()
+            h = info["rise"]
+            return dict(object_pose=self.obj.pose.raw_pose, object_qpos=self.obj.qpos, theta=info["theta"][:, None],
+                        palm_to_object=info["palm_to_object"], rise=h[:, None], goal=self.goal.to(h))
 
         def compute_dense_reward(self, obs, action, info: dict):
             return info["reward"]
@@ -161,6 +172,14 @@ def register_env() -> str:
 
     _registered = True
     return ENV_ID
+
+
+def _rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """B,4 unit quaternions (w, x, y, z) applied to 3-vectors v (3 or B,3): v + 2w(u x v) + 2u x (u x v)."""
+    w, u = q[:, :1], q[:, 1:]
+    v = v.expand_as(u)
+    c = torch.linalg.cross(u, v, dim=-1)
+    return v + 2 * (w * c + torch.linalg.cross(u, c, dim=-1))
 
 
 def _grasp_table(hand, grasps, rot6d_to_matrix, root_qpos) -> torch.Tensor:

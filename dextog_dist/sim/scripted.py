@@ -12,6 +12,11 @@ agent's controllers):
    a further ``press_m`` along their normals; for cap twisting the wrist turns ``twist_rad``
    about the object's vertical axis through the cap centre, fingers holding;
 4. hold until the horizon (or success: ManiSkill ends the episode on it).
+
+The squeeze sets the grip force (the finger drives' stiffness times the joint offset it asks
+for). On 57 analytic grasps of five objects (35 pass the raw lift test), the lift-and-hold
+passed 61% with a 1 cm squeeze, 65% with 1.5 cm and 74% with 2 cm (100 Hz physics, 50 solver
+iterations): 2 cm is the default; the open hand still fails.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ def _twist_path(start6: np.ndarray, centre: np.ndarray, angle: float, steps: int
     return np.array(out)
 
 
-def scripted_episode(env, grasp_index: int, seed: int = 0, squeeze_m: float = 0.01, close: int = 10,
+def scripted_episode(env, grasp_index: int, seed: int = 0, squeeze_m: float = 0.02, close: int = 10,
                      lift: int = 40, lift_m: float = 0.12, act: int = 20, press_m: float = 0.02,
                      twist_rad: float = 2.2) -> dict:
     """Run one episode from grasp ``grasp_index``; returns success and the last reward terms."""
