@@ -276,7 +276,7 @@ def _task_grasps(ds, task_id: str, object_id: str | None):
 def _rl_train(args) -> int:
     from dextog_dist.config import load_config
     from dextog_dist.dataset import read_dataset
-    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.rl.env import ppo_env
     from dextog_dist.rl.ppo import train_ppo
 
     cfg = load_config(args.config, args.set)
@@ -284,8 +284,7 @@ def _rl_train(args) -> int:
     (entry, cols), *_ = _task_grasps(ds, args.task, args.object)
     folder = ds.object_folder(entry["id"])
     print(f"PPO on {args.task} from {len(cols['trans'])} grasps of {entry['id']}")
-    log = train_ppo(lambda: DexTogEnv(args.task, folder, cols, hand=ds.hand["name"], sim_freq=cfg.ppo.sim_freq),
-                    cfg.ppo, args.out, seed=cfg.seed)
+    log = train_ppo(lambda: ppo_env(args.task, folder, cols, ds.hand["name"], cfg.ppo), cfg.ppo, args.out, seed=cfg.seed)
     last = log[-1]
     print(f"{last['frames']} frames in {last['seconds']:.0f} s; last batch: mean reward {last['mean_reward']:.3f}, "
           f"success {last['success_rate']:.2f}; wrote {args.out}")
@@ -299,19 +298,20 @@ def _verify(args) -> int:
     from dextog_dist.dataset import read_dataset, write_dataset
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.model import ObjectModel
-    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.rl.env import ppo_env
 
     cfg = load_config(args.config, args.set)
     ds = read_dataset(args.dataset)
+    pcfg = cfg.ppo
     if args.policy is not None:
         from dextog_dist.rl.ppo import load_policy, verify
 
-        actor, _, _ = load_policy(args.policy)
+        actor, _, pcfg = load_policy(args.policy)  # the policy's own physics and action base
     hand = HandModel.from_name(ds.hand["name"])
     objects, grasps, total, passed = [], {}, 0, 0
     for entry, cols in _task_grasps(ds, args.task, None):
         folder = ds.object_folder(entry["id"])
-        env = DexTogEnv(args.task, folder, cols, hand=hand.spec.name, sim_freq=cfg.ppo.sim_freq)
+        env = ppo_env(args.task, folder, cols, hand.spec.name, pcfg)
         if args.policy is None:
             from dextog_dist.sim.scripted import scripted_verify
 

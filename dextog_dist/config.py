@@ -229,13 +229,21 @@ class PPOConfig:
     hidden: int = 256
     grad_clip: float = 1.0
     sim_freq: int = 100  # physics Hz of DexTOG-v1 (sim.envs.SIM_FREQ)
+    # "scripted": the policy's action is a residual on the scripted verifier's controller
+    # (rl.env.DexTogEnv); "none": the policy acts alone, as in the paper.
+    base: str = "scripted"
+    # Initial action scale of the Gaussian policy (normalised units: 0.1 = 1 mm of wrist, 0.01
+    # rad of finger per step). 0.3 shook half the held grasps loose on the scripted base.
+    init_std: float = 0.1
 
     def __post_init__(self):
-        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq"):
+        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")
         if self.minibatch > self.frames_per_batch:
             raise ConfigError("ppo.minibatch cannot exceed ppo.frames_per_batch")
+        if self.base not in ("none", "scripted"):
+            raise ConfigError(f"ppo.base must be 'none' or 'scripted', got {self.base!r}")
         if not 0 < self.gamma <= 1 or not 0 <= self.lmbda <= 1:
             raise ConfigError("ppo.gamma must be in (0, 1] and ppo.lmbda in [0, 1]")
 

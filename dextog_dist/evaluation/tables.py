@@ -200,15 +200,15 @@ class _Verify:
             return None
         import dataclasses
 
-        from dextog_dist.rl.env import DexTogEnv
+        from dextog_dist.rl.env import ppo_env
         from dextog_dist.rl.ppo import train_ppo
 
         pcfg = dataclasses.replace(self.cfg.ppo, total_frames=self.cfg.eval.ppo_frames,
                                    frames_per_batch=min(self.cfg.ppo.frames_per_batch, self.cfg.eval.ppo_frames),
                                    minibatch=min(self.cfg.ppo.minibatch, self.cfg.eval.ppo_frames))
         folder = self.out / "policies" / f"{name}_{task_id}_{obj.id}"
-        train_ppo(lambda: DexTogEnv(task_id, obj.folder, cols, hand=self.hand.spec.name, sim_freq=pcfg.sim_freq),
-                  pcfg, folder, seed=self.cfg.seed, progress=False)
+        train_ppo(lambda: ppo_env(task_id, obj.folder, cols, self.hand.spec.name, pcfg), pcfg, folder,
+                  seed=self.cfg.seed, progress=False)
         return str(folder)
 
 

@@ -120,15 +120,19 @@ class Verifier:
     def verify(self, object_id: str, task_id: str, cols: dict) -> np.ndarray:
         """Success (int8 per grasp) of the task from each grasp: PPO policy of the task when
         one is configured, otherwise the scripted verifier."""
-        from dextog_dist.rl.env import DexTogEnv
+        from dextog_dist.rl.env import ppo_env
 
         obj = self.objects(object_id)
-        env = DexTogEnv(task_id, obj.folder, cols, hand=self.cfg.hand.name, sim_freq=self.cfg.ppo.sim_freq)
-        try:
-            if task_id in self.policies:
-                from dextog_dist.rl.ppo import load_policy, verify
+        actor, pcfg = None, self.cfg.ppo
+        if task_id in self.policies:
+            from dextog_dist.rl.ppo import load_policy
 
-                actor, _, _ = load_policy(self.policies[task_id])
+            actor, _, pcfg = load_policy(self.policies[task_id])  # the policy's own physics and action base
+        env = ppo_env(task_id, obj.folder, cols, self.cfg.hand.name, pcfg)
+        try:
+            if actor is not None:
+                from dextog_dist.rl.ppo import verify
+
                 res = verify(actor, env)
             else:
                 from dextog_dist.sim.scripted import scripted_verify

@@ -6,6 +6,13 @@ ParallelEnv runs several processes; thousands in one process on physx_cuda). Key
 [B, 1], ``done`` / ``terminated`` / ``truncated`` [B, 1], and ``success`` [B, 1] (the task's
 completion condition, for logging). ManiSkill does not auto-reset; TorchRL's resets (with a
 ``_reset`` mask for partial resets) go to ``env.reset(options={"env_idx": ...})``.
+
+``base="scripted"``: the action is a residual on the scripted verifier's controller
+(``sim.scripted.ScriptedPlan``, planned from each env's grasp at reset): the env steps with
+clamp(scripted + action, -1, 1), and the observation gains the episode phase (step / horizon)
+so the policy can tell the phases apart. A zero action then replays the scripted verifier, and
+PPO learns the corrections that make a grasp complete its task (residual policy learning);
+``base="none"`` leaves the policy the whole action.
 """
 
 from __future__ import annotations
@@ -16,16 +23,26 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 
+BASES = ("none", "scripted")
+
+
 class DexTogEnv(EnvBase):
     def __init__(self, task_id: str, object_folder, grasps, hand: str = "shadow", sim_backend: str = "physx_cpu",
-                 num_envs: int = 1, device: str | torch.device = "cpu", **kwargs):
+                 num_envs: int = 1, device: str | torch.device = "cpu", base: str = "none", **kwargs):
         from dextog_dist.sim.envs import make_env
 
+        if base not in BASES:
+            raise ValueError(f"unknown action base {base!r}; bases: {list(BASES)}")
         self._env = make_env(task_id, object_folder, grasps, hand=hand, sim_backend=sim_backend, num_envs=num_envs,
                              **kwargs)
+        self._plan = None
+        if base == "scripted":
+            from dextog_dist.sim.scripted import ScriptedPlan
+
+            self._plan = ScriptedPlan(self._env)
         n = num_envs
         super().__init__(device=device, batch_size=torch.Size([n]))
-        obs_dim = self._env.observation_space.shape[-1]
+        obs_dim = self._env.observation_space.shape[-1] + (self._plan is not None)
         act_dim = self._env.action_space.shape[-1]
         self.observation_spec = Composite(
             observation=Unbounded(shape=(n, obs_dim), dtype=torch.float32, device=self.device),
@@ -45,7 +62,12 @@ class DexTogEnv(EnvBase):
     def _out(self, obs, success, terminated, truncated, reward=None) -> TensorDict:
         n = self.batch_size[0]
         col = lambda x: torch.as_tensor(x, device=self.device).reshape(n, 1)  # noqa: E731
-        td = {"observation": torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(n, -1),
+        obs = torch.as_tensor(obs, dtype=torch.float32, device=self.device).reshape(n, -1)
+        if self._plan is not None:
+            from dextog_dist.sim.envs import HORIZON
+
+            obs = torch.cat([obs, col(self.unwrapped.elapsed_steps).float() / HORIZON], dim=-1)
+        td = {"observation": obs,
               "success": col(success).bool(), "terminated": col(terminated).bool(), "truncated": col(truncated).bool()}
         td["done"] = td["terminated"] | td["truncated"]
         if reward is not None:
@@ -61,12 +83,18 @@ class DexTogEnv(EnvBase):
         if self.next_grasp_index is not None:
             options["grasp_index"] = self.next_grasp_index
         obs, info = self._env.reset(seed=self._seed, options=options)
+        if self._plan is not None:
+            self._plan.plan(options.get("env_idx"))
         self._seed = None  # later resets continue the episode RNG
         false = torch.zeros(self.batch_size[0], dtype=torch.bool)
         return self._out(obs, info.get("success", false), false, false)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs, reward, terminated, truncated, info = self._env.step(tensordict["action"].to(torch.float32))
+        action = tensordict["action"].to(torch.float32)
+        if self._plan is not None:
+            base = self._plan.action(self.unwrapped.elapsed_steps).to(action)
+            action = (base + action).clamp(-1.0, 1.0)
+        obs, reward, terminated, truncated, info = self._env.step(action)
         return self._out(obs, info["success"], terminated, truncated, reward)
 
     def _set_seed(self, seed: int | None):
@@ -77,3 +105,9 @@ class DexTogEnv(EnvBase):
         if not self.is_closed:
             self._env.close()
         super().close(raise_if_closed=raise_if_closed)
+
+
+def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> DexTogEnv:
+    """The env a PPO policy trained with config ``ppo`` (a PPOConfig) acts in: its physics rate
+    and action base. Verification must use the policy's own config, not the current one."""
+    return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq, base=ppo.base)

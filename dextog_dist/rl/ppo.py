@@ -29,9 +29,13 @@ def build_policy(obs_dim: int, act_dim: int, hidden: int = 256, init_scale: floa
     the default unit scale shakes a held object loose before anything is learnt)."""
     from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
-    net = nn.Sequential(MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[hidden, hidden],
-                            activation_class=nn.Tanh),
-                        NormalParamExtractor(scale_mapping=f"biased_softplus_{init_scale}"))
+    mlp = MLP(in_features=obs_dim, out_features=2 * act_dim, num_cells=[hidden, hidden], activation_class=nn.Tanh)
+    # A near-zero last layer: the mean action starts at ~0 (on the scripted base: the scripted
+    # verifier itself) and the scale at ``init_scale``, rather than a random offset per state.
+    with torch.no_grad():
+        mlp[-1].weight.mul_(0.01)
+        mlp[-1].bias.zero_()
+    net = nn.Sequential(mlp, NormalParamExtractor(scale_mapping=f"biased_softplus_{init_scale}"))
     actor = ProbabilisticActor(TensorDictModule(net, in_keys=["observation"], out_keys=["loc", "scale"]),
                                in_keys=["loc", "scale"], distribution_class=TanhNormal,
                                distribution_kwargs={"low": -1.0, "high": 1.0}, return_log_prob=True)
@@ -66,7 +70,7 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
     env.set_seed(seed)
     obs_dim = env.observation_spec["observation"].shape[-1]
     act_dim = env.action_spec.shape[-1]
-    actor, critic = build_policy(obs_dim, act_dim, cfg.hidden)
+    actor, critic = build_policy(obs_dim, act_dim, cfg.hidden, cfg.init_std)
     collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=cfg.total_frames,
                           auto_register_policy_transforms=False)  # an MLP policy: no recurrent state to track
     gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
@@ -115,7 +119,7 @@ def save_policy(out: Path, actor, critic, cfg: PPOConfig, obs_dim: int, act_dim:
     tensors = {f"actor.{k}": v.contiguous() for k, v in actor.state_dict().items()}
     tensors.update({f"critic.{k}": v.contiguous() for k, v in critic.state_dict().items()})
     atomic_write_bytes(Path(out) / "policy.safetensors", save(tensors))
-    atomic_write_text(Path(out) / "policy.json", json.dumps({"format": "dextog-policy", "version": 1, "obs_dim": obs_dim,
+    atomic_write_text(Path(out) / "policy.json", json.dumps({"format": "dextog-policy", "version": 2, "obs_dim": obs_dim,
                                                              "act_dim": act_dim, "config": dataclasses.asdict(cfg)}))
 
 
@@ -129,9 +133,13 @@ def load_policy(folder: str | Path):
     folder = Path(folder)
     if not (folder / "policy.json").is_file():
         raise CheckpointError(f"{folder}: not a policy folder (no policy.json)")
-    meta = read_document(folder / "policy.json", CheckpointError, "dextog-policy", 1, ("obs_dim", "act_dim", "config"))
-    cfg = _build(PPOConfig, meta["config"], "ppo")
-    actor, critic = build_policy(meta["obs_dim"], meta["act_dim"], cfg.hidden)
+    meta = read_document(folder / "policy.json", CheckpointError, "dextog-policy", None, ("obs_dim", "act_dim", "config"))
+    if meta.get("version") not in (1, 2):
+        raise CheckpointError(f"{folder / 'policy.json'}: version {meta.get('version')!r}; this reader reads 1 and 2")
+    # Version 1 policies predate the action base (they acted alone) and the init_std setting.
+    conf = {**meta["config"], "base": "none", "init_std": 0.3} if meta["version"] == 1 else meta["config"]
+    cfg = _build(PPOConfig, conf, "ppo")
+    actor, critic = build_policy(meta["obs_dim"], meta["act_dim"], cfg.hidden, cfg.init_std)
     t = load_file(str(folder / "policy.safetensors"))
     actor.load_state_dict({k[6:]: v for k, v in t.items() if k.startswith("actor.")})
     critic.load_state_dict({k[7:]: v for k, v in t.items() if k.startswith("critic.")})

@@ -21,6 +21,8 @@ iterations): 2 cm is the default; the open hand still fails.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 
@@ -43,51 +45,91 @@ def _twist_path(start6: np.ndarray, centre: np.ndarray, angle: float, steps: int
     return np.array(out)
 
 
-def scripted_episode(env, grasp_index: int, seed: int = 0, squeeze_m: float = 0.02, close: int = 10,
-                     lift: int = 40, lift_m: float = 0.12, act: int = 20, press_m: float = 0.02,
-                     twist_rad: float = 2.2) -> dict:
-    """Run one episode from grasp ``grasp_index``; returns success and the last reward terms."""
-    from dextog_dist.grasp.rules import actuating_fingers
+@dataclass(frozen=True)
+class ScriptParams:
+    """The phases of the scripted verifier (control steps, metres, radians)."""
 
+    squeeze_m: float = 0.02
+    close: int = 10
+    lift: int = 40
+    lift_m: float = 0.12
+    act: int = 20
+    press_m: float = 0.02
+    twist_rad: float = 2.2
+
+
+class ScriptedPlan:
+    """The scripted actions of every env of a DexTOG-v1 env, planned from each env's starting
+    grasp at reset (``plan``) and read per control step (``action``): the scripted verifier's
+    controller, and the base a residual PPO policy corrects (``rl.env.DexTogEnv(base=...)``).
+    Each phase moves the drive targets along a straight line at a constant rate, so the action
+    depends only on the env's step count, not on the state."""
+
+    def __init__(self, env, params: ScriptParams | None = None):
+        u = env.unwrapped
+        self.u, self.p = u, params or ScriptParams()
+        self.n_lift = 0 if u.task.fixed_base else self.p.lift
+        n, J = u.num_envs, u.hand_model.num_joints
+        self.close_step = torch.zeros(n, J)
+        self.press_step = torch.zeros(n, J)
+        self.twist_step = torch.zeros(n, max(self.p.act, 1), 6)
+
+    def plan(self, env_idx: torch.Tensor | None = None) -> None:
+        """Plan the envs ``env_idx`` (all by default) from their current starting grasps."""
+        from dextog_dist.grasp.rules import actuating_fingers
+
+        u, p = self.u, self.p
+        idx = torch.arange(u.num_envs) if env_idx is None else torch.as_tensor(env_idx).reshape(-1).cpu()
+        start = u.goal[idx].detach().cpu().double()
+        R, t = root_pose(start[:, :6].numpy())
+        hand, task = u.hand_model, u.task
+        pose = GraspPose(trans=torch.as_tensor(t, dtype=torch.float32),
+                         rot6d=matrix_to_rot6d(torch.as_tensor(R, dtype=torch.float32)),
+                         qpos=start[:, 6:].float(), batch_size=[len(idx)])
+        q_goal = squeeze_targets(hand, pose, p.squeeze_m) if p.squeeze_m > 0 else pose.qpos
+        self.close_step[idx] = (q_goal - pose.qpos) / p.close / FINGER_DELTA_RAD
+        if not task.task_oriented or p.act <= 0:
+            return
+        if task.id == "cap_twist":
+            centre = u.object_model.label_point("cap_centre", 0.0)[0].double().numpy()
+            scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
+            for row, s6 in zip(idx.tolist(), start[:, :6].numpy()):
+                d = np.diff(_twist_path(s6, centre, p.twist_rad, p.act), axis=0)
+                d[:, 3:] = (d[:, 3:] + np.pi) % (2 * np.pi) - np.pi  # Euler angles wrap
+                self.twist_step[row] = torch.as_tensor(d / scale, dtype=torch.float32)
+        else:
+            fingers = actuating_fingers(task.id, hand, u.object_model, pose)
+            q_press = squeeze_targets(hand, pose, torch.where(fingers, p.squeeze_m + p.press_m, p.squeeze_m))
+            self.press_step[idx] = (q_press - q_goal) / p.act / FINGER_DELTA_RAD
+
+    def action(self, k: torch.Tensor) -> torch.Tensor:
+        """n,28 normalised actions for the envs at control steps ``k`` (n)."""
+        p, n_lift = self.p, self.n_lift
+        k = torch.as_tensor(k).reshape(-1).cpu().long()
+        a = torch.zeros(len(k), 6 + self.close_step.shape[1])
+        closing = k < p.close
+        a[closing, 6:] = self.close_step[closing]
+        lifting = (k >= p.close) & (k < p.close + n_lift)
+        a[lifting, 2] = p.lift_m / max(p.lift, 1) / ROOT_DELTA_M
+        j = k - p.close - n_lift
+        acting = (j >= 0) & (j < p.act)
+        if self.u.task.task_oriented and acting.any():
+            if self.u.task.id == "cap_twist":
+                a[acting, :6] = self.twist_step[acting, j[acting]]
+            else:
+                a[acting, 6:] = self.press_step[acting]
+        return a.clamp(-1, 1)
+
+
+def scripted_episode(env, grasp_index: int, seed: int = 0, params: ScriptParams | None = None) -> dict:
+    """Run one episode from grasp ``grasp_index``; returns success and the last reward terms."""
     u = env.unwrapped
     obs, info = env.reset(seed=seed, options={"grasp_index": grasp_index})
-    start = u.goal[0].double()
-    R, t = root_pose(start[:6].numpy()[None])
-    hand, task = u.hand_model, u.task
-    pose = GraspPose(trans=torch.as_tensor(t, dtype=torch.float32), rot6d=matrix_to_rot6d(torch.as_tensor(R, dtype=torch.float32)),
-                     qpos=start[6:].float()[None], batch_size=[1])
-    q_goal = squeeze_targets(hand, pose, squeeze_m)[0] if squeeze_m > 0 else pose.qpos[0]
-    q_now = pose.qpos[0].clone()
-    n_lift = 0 if task.fixed_base else lift
-    q_press, twist = None, None
-    if task.task_oriented and task.id == "cap_twist":
-        centre = u.object_model.label_point("cap_centre", 0.0)[0].double().numpy()
-        twist = _twist_path(start[:6].numpy(), centre, twist_rad, act)
-    elif task.task_oriented:
-        fingers = actuating_fingers(task.id, hand, u.object_model, pose)[0]
-        q_press = squeeze_targets(hand, pose, torch.where(fingers, squeeze_m + press_m, squeeze_m))[0]
+    plan = ScriptedPlan(env, params)
+    plan.plan()
     total, last = 0.0, info
-    k = -1
     while True:  # until the time limit (truncation) or success (ManiSkill terminates on it)
-        k += 1
-        a = torch.zeros(env.action_space.shape)
-        if k < close:
-            step = (q_goal - q_now) / (close - k)
-            q_now = q_now + step
-            a[..., 6:] = (step / FINGER_DELTA_RAD).clamp(-1, 1)
-        elif k < close + n_lift:
-            a[..., 2] = lift_m / lift / ROOT_DELTA_M
-        elif k < close + n_lift + act:
-            j = k - close - n_lift
-            if q_press is not None:
-                step = (q_press - q_now) / (act - j)
-                q_now = q_now + step
-                a[..., 6:] = (step / FINGER_DELTA_RAD).clamp(-1, 1)
-            elif twist is not None:
-                d = twist[j + 1] - twist[j]
-                d[3:] = (d[3:] + np.pi) % (2 * np.pi) - np.pi  # Euler angles wrap
-                scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
-                a[..., :6] = torch.as_tensor(d / scale, dtype=torch.float32).clamp(-1, 1)
+        a = plan.action(u.elapsed_steps).reshape(env.action_space.shape)
         obs, r, term, trunc, last = env.step(a)
         total += float(r.reshape(-1)[0])
         if bool(term.reshape(-1)[0]) or bool(trunc.reshape(-1)[0]):

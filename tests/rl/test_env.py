@@ -36,3 +36,36 @@ def test_rollout_shapes_and_seeded_determinism(env):
     env.set_seed(3)
     c = env.rollout(5, policy=lambda td: td.set("action", torch.zeros(1, 28)))
     assert torch.equal(b["next", "observation"], c["next", "observation"])
+
+
+def test_the_scripted_base_replays_the_scripted_verifier(objects):
+    """base="scripted": a zero residual is the scripted verifier (the wrap lifts the bottle, an
+    open hand beside it does not), the observation carries the phase, and specs still hold."""
+    from torchrl.envs.utils import check_env_specs
+
+    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.rl.env import DexTogEnv
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
+    beside = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([[_WRAP_T[0] + 0.03, *_WRAP_T[1:]]]),
+                                   torch.zeros(1, 22))
+    e = DexTogEnv("lift_and_hold", objects("bottle", 0).folder, torch.cat([wrap, beside]), base="scripted")
+    plain = DexTogEnv("lift_and_hold", objects("bottle", 0).folder, wrap)
+    try:
+        check_env_specs(e)
+        assert e.observation_spec["observation"].shape[-1] == plain.observation_spec["observation"].shape[-1] + 1
+        zero = lambda td: td.set("action", torch.zeros(1, 28))  # noqa: E731
+        out = {}
+        for g in (0, 1):
+            e.next_grasp_index = g
+            td = e.rollout(100, policy=zero, break_when_any_done=True)
+            out[g] = td
+        phase = out[0]["observation"][0, :, -1]
+        assert torch.allclose(phase, torch.arange(len(phase)) / 100.0)
+        assert bool(out[0]["next", "success"].any()) and not bool(out[1]["next", "success"].any())
+        with pytest.raises(ValueError, match="unknown action base"):
+            DexTogEnv("lift_and_hold", objects("bottle", 0).folder, wrap, base="arm")
+    finally:
+        e.close()
+        plain.close()

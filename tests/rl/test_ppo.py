@@ -11,27 +11,35 @@ pytest.importorskip("mani_skill")
 def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     from dextog_dist.config import PPOConfig
     from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.rl.env import ppo_env
     from dextog_dist.rl.ppo import load_policy, train_ppo, verify
     from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     folder = objects("bottle", 0).folder
-
-    def make():  # 100 Hz physics keeps the test short; the policy need not hold the grasp here
-        return DexTogEnv("lift_and_hold", folder, wrap, sim_freq=100)
-
-    cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=6000, minibatch=100, epochs=10, hidden=64, sim_freq=100)
-    log = train_ppo(make, cfg, tmp_path, seed=0, progress=False)
-    assert [r["frames"] for r in log] == list(range(500, 6001, 500))
-    first = sum(r["mean_reward"] for r in log[:2]) / 2
-    last = sum(r["mean_reward"] for r in log[-3:]) / 3
-    # Untrained, the wrist drifts away from the bottle (drop penalty); trained, it stays closer.
-    assert last > first + 0.15, (first, last)
+    # A residual on the scripted base (the default): exploration noise makes some early episodes
+    # drop the bottle; training learns to keep the grasp through the lift.
+    cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=3000, minibatch=100, epochs=10, hidden=64)
+    assert cfg.base == "scripted"
+    log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg), cfg, tmp_path, seed=0,
+                    progress=False)
+    assert [r["frames"] for r in log] == list(range(500, 3001, 500))
+    first = log[0]["mean_reward"]
+    last = sum(r["mean_reward"] for r in log[-2:]) / 2
+    assert last > first + 0.3, [r["mean_reward"] for r in log]
     assert (tmp_path / "ppo_log.csv").read_text().startswith("frames,mean_reward")
     actor, critic, loaded_cfg = load_policy(tmp_path)
-    assert loaded_cfg.hidden == 64
-    env = make()
-    out = verify(actor, env, seeds=1, max_steps=10)
-    assert out["success"].shape == (1,) and torch.isfinite(out["return"]).all()
+    assert loaded_cfg.hidden == 64 and loaded_cfg.base == "scripted"
+    env = ppo_env("lift_and_hold", folder, wrap, "shadow", loaded_cfg)
+    out = verify(actor, env, seeds=1)
+    assert out["success"].tolist() == [1.0] and torch.isfinite(out["return"]).all()
     env.close()
+    # A version-1 policy (before the action base) loads as acting alone.
+    import json
+
+    meta = json.loads((tmp_path / "policy.json").read_text())
+    meta["version"] = 1
+    meta["config"].pop("base")
+    meta["config"].pop("init_std")
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    assert load_policy(tmp_path)[2].base == "none"
