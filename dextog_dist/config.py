@@ -103,7 +103,10 @@ class SynthesisConfig:
     # Chosen on the lift test (192 grasps, 3 families): E_fc <= 0.5 and spen <= 1 mm accepted 7%
     # (64% of them lift); <= 1.0 and <= 2 mm accept 17% (62% lift), so 2.3x the lifting grasps.
     # Most lifting grasps have E_fc 0.8-1.4: four selected contacts summarise a grasp poorly.
-    accept_fc: float = 1.0
+    # With the lift test after it (lift_filter, the default) E_fc only prunes: on 64 grasps each
+    # of bottle / stapler / spray_press, E_fc <= 1.0 then the lift keeps 10 / 4 / 6, E_fc <= 2.0
+    # keeps 19 / 7 / 9 (mean Q1 0.19 / 0.10 / 0.16). Without a lift test, use 1.0.
+    accept_fc: float = 2.0
     accept_contact_mm: float = 5.0
     accept_pen_sum_mm: float = 5.0
     accept_spen_mm: float = 2.0
@@ -235,9 +238,10 @@ class PPOConfig:
     # Initial action scale of the Gaussian policy (normalised units: 0.1 = 1 mm of wrist, 0.01
     # rad of finger per step). 0.3 shook half the held grasps loose on the scripted base.
     init_std: float = 0.1
+    reward_scale: float = 0.01  # the critic's targets: returns of ~500 become ~5
 
     def __post_init__(self):
-        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std"):
+        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std", "reward_scale"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")
         if self.minibatch > self.frames_per_batch:

@@ -84,6 +84,10 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
     try:
         for batch in collector:
             frames += batch.numel()
+            mean_reward = float(batch["next", "reward"].mean())
+            # The paper's reward gives returns of hundreds; the critic learns them scaled down
+            # (its loss and gradients would otherwise swamp the actor's).
+            batch["next", "reward"] = batch["next", "reward"] * cfg.reward_scale
             with torch.no_grad():
                 gae(batch)
             buffer.extend(batch.reshape(-1))
@@ -95,12 +99,13 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
                     loss = ld["loss_objective"] + ld["loss_critic"] + ld["loss_entropy"]
                     opt.zero_grad(set_to_none=True)
                     loss.backward()
-                    nn.utils.clip_grad_norm_(loss_fn.parameters(), cfg.grad_clip)
+                    for part in (loss_fn.actor_network_params, loss_fn.critic_network_params):  # apart
+                        nn.utils.clip_grad_norm_(list(part.values(True, True)), cfg.grad_clip)
                     opt.step()
                     losses = {k: float(ld[k].detach()) for k in ("loss_objective", "loss_critic", "loss_entropy")}
             collector.update_policy_weights_()
             ret, succ, n_ep = _episode_stats(batch)
-            row = {"frames": frames, "mean_reward": float(batch["next", "reward"].mean()), "episodes": n_ep,
+            row = {"frames": frames, "mean_reward": mean_reward, "episodes": n_ep,
                    "mean_return": ret, "success_rate": succ, **losses, "seconds": round(time.perf_counter() - t0, 2)}
             log.append(row)
             atomic_write_csv(out / "ppo_log.csv", log)

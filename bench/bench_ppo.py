@@ -1,0 +1,117 @@
+"""PPO success per task against the paper's DexTOG-80K row (issue 7), with the budget used.
+
+    python bench/bench_ppo.py [--tasks ...] [--n 64] [--frames 20000] [--seeds 1] [--out DIR]
+
+Per task, on the benchmark object of its family (seed 0): candidates are the final poses of
+task-guided synthesis (``n`` attempts, ``Synthesiser(task=T)``) that pass the task's rule (the
+energy thresholds are not applied: on two cores they leave a handful per task). Then
+* the scripted verifier's success share over the candidates;
+* PPO (TorchRL, ``ppo`` config defaults: a residual on the scripted base) trained ``frames``
+  frames over all candidates (goal-conditioned: one policy per task), then the deterministic
+  policy's success share over the same candidates (``seeds`` episodes each), as the closed
+  loop's verifier uses it.
+Paper (DexTOG-80K, RL success): stapler 85%, spray press 57%, trigger 70%, bottle 81%, pen 26%.
+Lift-and-hold runs on analytic task-agnostic grasps of the bottle instead (no rule).
+Logs, policies and the candidates (reused by reruns) go under ``--out`` (default runs/bench_ppo);
+figures to bench/results/ppo.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from pathlib import Path
+
+import torch
+from _timing import Results
+
+PAPER = {"stapler_click": 0.85, "spray_press": 0.57, "spray_trigger": 0.70, "cap_twist": 0.81, "pen_press": 0.26}
+FAMILY = {"stapler_click": "stapler", "spray_press": "spray_press", "spray_trigger": "spray_trigger",
+          "cap_twist": "bottle", "pen_press": "pen", "lift_and_hold": "bottle"}
+
+
+def candidates(hand, obj, task: str, n: int, seed: int):
+    from dextog_dist.config import SynthesisConfig
+    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.grasp.synthesis import Synthesiser
+
+    if task == "lift_and_hold":
+        synth = Synthesiser(hand, obj, SynthesisConfig())
+        res = synth.run(n, seed=seed, progress=True)
+        return res.pose[res.accepted]
+    res = Synthesiser(hand, obj, SynthesisConfig(), task=task).run(n, seed=seed, progress=True)
+    with torch.no_grad():
+        ok = rule_pass(task, hand, obj, res.pose)
+    return res.pose[ok]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--tasks", nargs="+", default=list(FAMILY))
+    ap.add_argument("--n", type=int, default=64)
+    ap.add_argument("--frames", type=int, default=20000)
+    ap.add_argument("--seeds", type=int, default=1)
+    ap.add_argument("--out", default="runs/bench_ppo")
+    args = ap.parse_args()
+    from dextog_dist.config import PPOConfig
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.rl.env import ppo_env
+    from dextog_dist.rl.ppo import train_ppo, verify
+    from dextog_dist.sim.scripted import scripted_verify
+
+    hand = HandModel.from_name("shadow")
+    res = Results("ppo")
+    cfg = dataclasses.replace(PPOConfig(), total_frames=args.frames)
+    print(f"PPO: {args.frames} frames per task, lr {cfg.lr}, batch {cfg.frames_per_batch}, base {cfg.base}, "
+          f"physics {cfg.sim_freq} Hz")
+    rows = []
+    for task in args.tasks:
+        obj = ObjectModel.generated(FAMILY[task], 0)
+        t0 = time.perf_counter()
+        cache = Path(args.out) / f"candidates_{task}_{args.n}.pt"  # reruns reuse the synthesis
+        if cache.is_file():
+            pose = torch.load(cache, weights_only=False)
+        else:
+            pose = candidates(hand, obj, task, args.n, seed=0)
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            torch.save(pose, cache)
+        t_syn = time.perf_counter() - t0
+        m = pose.batch_size[0]
+        if m == 0:
+            print(f"{task}: no candidates from {args.n} attempts")
+            rows.append((task, 0, float("nan"), float("nan"), 0.0))
+            continue
+        env = ppo_env(task, obj.folder, pose, hand.spec.name, dataclasses.replace(cfg, base="none"))
+        t0 = time.perf_counter()
+        scripted = float(scripted_verify(env._env, seeds=args.seeds, progress=True)["success"].mean())
+        t_scr = time.perf_counter() - t0
+        env.close()
+        folder = Path(args.out) / task
+        t0 = time.perf_counter()
+        log = train_ppo(lambda: ppo_env(task, obj.folder, pose, hand.spec.name, cfg), cfg, folder, seed=0)
+        t_ppo = time.perf_counter() - t0
+        env = ppo_env(task, obj.folder, pose, hand.spec.name, cfg)
+        from dextog_dist.rl.ppo import load_policy
+
+        actor, _, _ = load_policy(folder)
+        ppo = float(verify(actor, env, seeds=args.seeds)["success"].mean())
+        env.close()
+        print(f"{task}: {m} candidates ({t_syn:.0f} s synthesis); scripted {scripted:.2f} ({t_scr:.0f} s); "
+              f"PPO {ppo:.2f} after {log[-1]['frames']} frames ({t_ppo:.0f} s, "
+              f"{log[-1]['frames'] / t_ppo:.0f} frames/s); paper {PAPER.get(task, float('nan')):.2f}")
+        rows.append((task, m, scripted, ppo, log[-1]["frames"] / t_ppo))
+        res.add(f"{task}: scripted success ({m} candidates)", scripted, "share")
+        res.add(f"{task}: PPO success after {args.frames} frames", ppo, "share",
+                f">= {PAPER[task]:.2f} (paper)" if task in PAPER else "")
+    print("\n| task | candidates | scripted | PPO | paper |\n|---|---|---|---|---|")
+    for task, m, s, p, _ in rows:
+        print(f"| {task} | {m} | {s:.2f} | {p:.2f} | {PAPER.get(task, float('nan')):.2f} |")
+    if rows:
+        res.add("PPO training speed (collect + update)", sum(r[4] for r in rows) / len(rows), "frames/s")
+    res.save()
+
+
+if __name__ == "__main__":
+    main()
