@@ -274,6 +274,8 @@ def _task_grasps(ds, task_id: str, object_id: str | None):
 
 
 def _rl_train(args) -> int:
+    import functools
+
     from dextog_dist.config import load_config
     from dextog_dist.dataset import read_dataset
     from dextog_dist.rl.env import ppo_env
@@ -281,10 +283,13 @@ def _rl_train(args) -> int:
 
     cfg = load_config(args.config, args.set)
     ds = read_dataset(args.dataset)
-    (entry, cols), *_ = _task_grasps(ds, args.task, args.object)
-    folder = ds.object_folder(entry["id"])
-    print(f"PPO on {args.task} from {len(cols['trans'])} grasps of {entry['id']}")
-    log = train_ppo(lambda: ppo_env(args.task, folder, cols, ds.hand["name"], cfg.ppo), cfg.ppo, args.out, seed=cfg.seed)
+    # One env per object with grasps for the task (multi-object PPO: one policy for the task).
+    groups = _task_grasps(ds, args.task, args.object)
+    makers = [functools.partial(ppo_env, args.task, ds.object_folder(e["id"]), cols, ds.hand["name"], cfg.ppo)
+              for e, cols in groups]
+    print(f"PPO on {args.task} from {sum(len(c['trans']) for _, c in groups)} grasps of "
+          f"{', '.join(e['id'] for e, _ in groups)} ({cfg.ppo.workers} env process(es))")
+    log = train_ppo(makers, cfg.ppo, args.out, seed=cfg.seed)
     last = log[-1]
     print(f"{last['frames']} frames in {last['seconds']:.0f} s; last batch: mean reward {last['mean_reward']:.3f}, "
           f"success {last['success_rate']:.2f}; wrote {args.out}")
@@ -497,7 +502,7 @@ def build_parser() -> argparse.ArgumentParser:
     rt = rsub.add_parser("train", help="train a goal-conditioned PPO policy on a task's grasps")
     rt.add_argument("--task", required=True, choices=sorted(TASKS))
     rt.add_argument("--dataset", type=Path, required=True, help="grasps to start episodes from")
-    rt.add_argument("--object", default=None, help="one object id of the dataset (default: the first with grasps)")
+    rt.add_argument("--object", default=None, help="one object id of the dataset (default: every object with grasps for the task, one env each)")
     rt.add_argument("--out", type=Path, required=True)
     rt.add_argument("--config", type=Path, default=None)
     rt.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. ppo.total_frames=50000")

@@ -239,9 +239,11 @@ class PPOConfig:
     # rad of finger per step). 0.3 shook half the held grasps loose on the scripted base.
     init_std: float = 0.1
     reward_scale: float = 0.01  # the critic's targets: returns of ~500 become ~5
+    # Env processes for collection (rl.ppo.training_env): 1 = every env in this process.
+    workers: int = 1
 
     def __post_init__(self):
-        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std", "reward_scale"):
+        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std", "reward_scale", "workers"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")
         if self.minibatch > self.frames_per_batch:

@@ -54,8 +54,28 @@ def _episode_stats(batch) -> tuple[float, float, int]:
     return (float(ret.mean()) if ret is not None else float("nan")), float(succ.mean()), int(done.sum())
 
 
+def training_env(make_env, workers: int = 1):
+    """The env PPO collects from. ``make_env``: one callable building a TorchRL env, or a list
+    of them (one per object: multi-object PPO, one policy for the task over all of them). One
+    env with ``workers`` 1 is built here; several are batched by TorchRL, in this process
+    (SerialEnv, ``workers`` 1) or one process each (ParallelEnv, ``workers`` > 1: the CPU
+    backend runs one ManiSkill env per process). A single callable with ``workers`` > 1 is
+    replicated ``workers`` times."""
+    from torchrl.envs import ParallelEnv, SerialEnv
+
+    makers = list(make_env) if isinstance(make_env, (list, tuple)) else [make_env]
+    if not makers:
+        raise ValueError("training_env needs at least one env constructor")
+    if len(makers) == 1 and workers <= 1:
+        return makers[0]()
+    if len(makers) == 1:
+        makers = makers * workers
+    return (ParallelEnv if workers > 1 else SerialEnv)(len(makers), makers)
+
+
 def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress: bool = True) -> list[dict]:
-    """Train on the env ``make_env()`` builds (a TorchRL env); returns the per-batch log."""
+    """Train on the env(s) ``make_env`` builds (see ``training_env``; ``cfg.workers``
+    processes); returns the per-batch log."""
     from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
     from torchrl.envs import RewardSum, TransformedEnv
@@ -66,7 +86,7 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
     torch.manual_seed(seed)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    env = TransformedEnv(make_env(), RewardSum())
+    env = TransformedEnv(training_env(make_env, cfg.workers), RewardSum())
     env.set_seed(seed)
     obs_dim = env.observation_spec["observation"].shape[-1]
     act_dim = env.action_spec.shape[-1]

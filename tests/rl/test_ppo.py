@@ -43,3 +43,34 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     meta["config"].pop("init_std")
     (tmp_path / "policy.json").write_text(json.dumps(meta))
     assert load_policy(tmp_path)[2].base == "none"
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_multi_object_ppo_collects_from_one_env_per_object(objects, tmp_path, workers):
+    """Two bottles, one env each: batched in this process (SerialEnv) or in two processes
+    (ParallelEnv); PPO runs over both and its log counts the frames of both."""
+    import functools
+
+    from torchrl.envs import ParallelEnv, SerialEnv
+    from torchrl.envs.utils import check_env_specs
+
+    from dextog_dist.config import PPOConfig
+    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.rl.env import ppo_env
+    from dextog_dist.rl.ppo import train_ppo, training_env
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
+    cfg = PPOConfig(frames_per_batch=100, total_frames=200, minibatch=50, epochs=1, hidden=32, workers=workers)
+    makers = [functools.partial(ppo_env, "lift_and_hold", objects("bottle", k).folder, wrap, "shadow", cfg)
+              for k in (0, 1)]
+    env = training_env(makers, workers)
+    try:
+        assert isinstance(env, ParallelEnv if workers > 1 else SerialEnv) and env.batch_size == torch.Size([2, 1])
+        check_env_specs(env)
+    finally:
+        env.close()
+    log = train_ppo(makers, cfg, tmp_path, seed=0, progress=False)
+    assert [r["frames"] for r in log] == [100, 200]
+    with pytest.raises(ValueError, match="at least one"):
+        training_env([], 1)
