@@ -99,6 +99,8 @@ class SynthesisConfig:
     # Joints named init_preshape_prefix* start at the named pose init_preshape ("" = none).
     init_preshape: str = ""
     init_preshape_prefix: str = "TH"
+    # Links whose contact candidates the optimiser may select (empty = every candidate).
+    contact_links: tuple[str, ...] = ()
     # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
     # Chosen on the lift test (192 grasps, 3 families): E_fc <= 0.5 and spen <= 1 mm accepted 7%
     # (64% of them lift); <= 1.0 and <= 2 mm accept 17% (62% lift), so 2.3x the lifting grasps.

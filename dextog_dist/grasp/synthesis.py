@@ -110,7 +110,21 @@ class Synthesiser:
         centre, radius = object_frame_info(obj)
         self.centre = torch.tensor(centre, dtype=torch.float32)
         self.radius = radius
-        self.n_candidates = hand.contact_local.shape[0]
+        # The contact candidates the optimiser may select (config ``contact_links``; all by default).
+        allowed = torch.ones(hand.contact_local.shape[0], dtype=torch.bool)
+        if self.cfg.contact_links:
+            unknown = sorted(set(self.cfg.contact_links) - set(hand.link_names))
+            if unknown:
+                raise ValueError(f"synthesis.contact_links: {unknown} are not links of hand {hand.spec.name!r}")
+            ids = torch.tensor([hand.link_names.index(n) for n in self.cfg.contact_links])
+            allowed = torch.isin(hand.contact_link.cpu(), ids)
+            if not allowed.any():
+                raise ValueError(f"synthesis.contact_links {list(self.cfg.contact_links)} carry no contact candidates")
+        self.candidates = torch.nonzero(allowed).squeeze(1)
+
+    def draw_contacts(self, shape, generator: torch.Generator) -> torch.Tensor:
+        """Random contact candidate indices (into the hand's candidates) of the given shape."""
+        return self.candidates[torch.randint(len(self.candidates), shape, generator=generator)]
 
     def energy(self, trans, rot6d, qpos, contact_idx) -> dict[str, torch.Tensor]:
         """All terms (B each) and the weighted total, differentiable in the pose."""
@@ -157,7 +171,7 @@ class Synthesiser:
             near = task_region(self.task, self.obj)
         pose = initial_poses(self.hand, self.obj, n, cfg, g, near=near)
         x = [pose.trans.clone(), pose.rot6d.clone(), pose.qpos.clone()]
-        contacts = torch.randint(self.n_candidates, (n, cfg.n_contacts), generator=g)
+        contacts = self.draw_contacts((n, cfg.n_contacts), g)
         ema = [torch.zeros_like(v) for v in x]
         history = []
 
@@ -178,7 +192,7 @@ class Synthesiser:
             # Joints are projected into their limits (E_joints then only measures the rest).
             new_x[2] = torch.maximum(torch.minimum(new_x[2], self.hand.joint_upper), self.hand.joint_lower)
             switch = torch.rand(contacts.shape, generator=g) < cfg.switch_prob
-            new_contacts = torch.where(switch, torch.randint(self.n_candidates, contacts.shape, generator=g), contacts)
+            new_contacts = torch.where(switch, self.draw_contacts(contacts.shape, g), contacts)
             new_terms, new_grads = evaluate(new_x, new_contacts)
             accept = torch.rand(n, generator=g) < torch.exp((terms["total"] - new_terms["total"]) / T).clamp(max=1)
             a = accept[:, None]

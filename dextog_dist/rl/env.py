@@ -4,7 +4,8 @@ Batch size = the ManiSkill env's num_envs (1 per process on the CPU backend, whe
 ParallelEnv runs several processes; thousands in one process on physx_cuda). Keys:
 ``observation`` [B, obs], ``action`` [B, 28] in [-1, 1] (normalised delta targets), ``reward``
 [B, 1], ``done`` / ``terminated`` / ``truncated`` [B, 1], and ``success`` [B, 1] (the task's
-completion condition, for logging). ManiSkill does not auto-reset; TorchRL's resets (with a
+completion condition held at some step of the episode; by default episodes are not terminated
+at success, see ``ignore_terminations``). ManiSkill does not auto-reset; TorchRL's resets (with a
 ``_reset`` mask for partial resets) go to ``env.reset(options={"env_idx": ...})``.
 
 ``base="scripted"``: the action is a residual on the scripted verifier's controller
@@ -36,6 +37,12 @@ class DexTogEnv(EnvBase):
         self._env = make_env(task_id, object_folder, grasps, hand=hand, sim_backend=sim_backend, num_envs=num_envs,
                              **kwargs)
         self._plan = None
+        # ManiSkill ends an episode at success. With the paper's per-step rewards (lift and
+        # joint progress every step) that cuts off future reward, so PPO learns to stop just
+        # short of success: training runs whole horizons and ``success`` reports whether the
+        # completion condition held at any step so far. Verification sets this False again
+        # (an episode may end at success).
+        self.ignore_terminations = True
         if base == "scripted":
             from dextog_dist.sim.scripted import ScriptedPlan
 
@@ -50,6 +57,7 @@ class DexTogEnv(EnvBase):
         self.action_spec = Bounded(low=-1.0, high=1.0, shape=(n, act_dim), dtype=torch.float32, device=self.device)
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
         flag = lambda: Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device)  # noqa: E731
+        self._ever = torch.zeros(n, dtype=torch.bool)
         self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(n,), device=self.device)
         self._seed: int | None = None
         # Set to start the next reset from this grasp (verification walks the grasps in order).
@@ -87,7 +95,9 @@ class DexTogEnv(EnvBase):
             self._plan.plan(options.get("env_idx"))
         self._seed = None  # later resets continue the episode RNG
         false = torch.zeros(self.batch_size[0], dtype=torch.bool)
-        return self._out(obs, info.get("success", false), false, false)
+        self._ever[options.get("env_idx", slice(None))] = False
+        self._ever |= torch.as_tensor(info.get("success", false)).reshape(-1).cpu().bool()
+        return self._out(obs, self._ever.clone(), false, false)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict["action"].to(torch.float32)
@@ -95,7 +105,10 @@ class DexTogEnv(EnvBase):
             base = self._plan.action(self.unwrapped.elapsed_steps).to(action)
             action = (base + action).clamp(-1.0, 1.0)
         obs, reward, terminated, truncated, info = self._env.step(action)
-        return self._out(obs, info["success"], terminated, truncated, reward)
+        self._ever |= torch.as_tensor(info["success"]).reshape(-1).cpu().bool()
+        if self.ignore_terminations:
+            terminated = torch.zeros_like(torch.as_tensor(terminated))
+        return self._out(obs, self._ever.clone(), terminated, truncated, reward)
 
     def _set_seed(self, seed: int | None):
         self._seed = seed

@@ -179,6 +179,7 @@ def verify(actor, env, seeds: int = 1, max_steps: int = 100) -> dict:
 
     n = len(env.unwrapped.grasp_table)
     success, returns = torch.zeros(n), torch.zeros(n)
+    env.ignore_terminations = False  # an episode may end at success here
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         for g in range(n):
             for s in range(seeds):
@@ -188,4 +189,5 @@ def verify(actor, env, seeds: int = 1, max_steps: int = 100) -> dict:
                 success[g] += float(td["next", "success"].any()) / seeds
                 returns[g] += float(td["next", "reward"].sum()) / seeds
     env.next_grasp_index = None
+    env.ignore_terminations = True
     return {"success": success, "return": returns}

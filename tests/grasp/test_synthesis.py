@@ -83,3 +83,15 @@ def test_task_guided_synthesis_grows_rule_passing_grasps(shadow, objects):
     assert p_guided >= 0.25 and p_guided > p_plain + 0.2
     assert "task" in guided.terms and "task" not in plain.terms
     assert rule_pass("spray_press", shadow, obj, guided.pose[guided.accepted]).all()
+
+
+def test_contact_links_restrict_the_selected_contacts(shadow, objects):
+    import pytest
+
+    links = ("thdistal", "ffdistal", "mfdistal")
+    cfg = SynthesisConfig(batch=4, steps=20, n_contacts=3, contact_links=links, switch_prob=0.5)
+    res = Synthesiser(shadow, objects("pen", 0), cfg).run(4, seed=0, progress=False)
+    on = {shadow.link_names[int(k)] for k in shadow.contact_link[res.contacts.reshape(-1)]}
+    assert on and on <= set(links)
+    with pytest.raises(ValueError, match="not links"):
+        Synthesiser(shadow, objects("pen", 0), SynthesisConfig(contact_links=("nolink",)))

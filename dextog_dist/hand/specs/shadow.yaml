@@ -50,3 +50,8 @@ named_poses:
   fist: {FFJ2: 0.8, FFJ1: 0.8, FFJ0: 0.8, MFJ2: 0.8, MFJ1: 0.8, MFJ0: 0.8,
          RFJ2: 0.8, RFJ1: 0.8, RFJ0: 0.8, LFJ2: 0.8, LFJ1: 0.8, LFJ0: 0.8,
          THJ4: 0.7, THJ3: 0.07, THJ2: -0.15, THJ1: -0.46, THJ0: -1.55}
+  # A pinch for thin objects: index and middle half flexed, ring and little curled away,
+  # thumb opposed to the index and middle pads.
+  pinch: {FFJ2: 0.6, FFJ1: 0.4, FFJ0: 0.2, MFJ2: 0.6, MFJ1: 0.4, MFJ0: 0.2,
+          RFJ2: 1.4, RFJ1: 1.2, RFJ0: 0.8, LFJ2: 1.4, LFJ1: 1.2, LFJ0: 0.8,
+          THJ4: 0.9, THJ3: 0.2, THJ2: -0.1, THJ1: -0.3, THJ0: -0.5}
