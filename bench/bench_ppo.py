@@ -1,6 +1,6 @@
 """PPO success per task against the paper's DexTOG-80K row (issue 7), with the budget used.
 
-    python bench/bench_ppo.py [--tasks ...] [--n 64] [--frames 20000] [--seeds 1] [--out DIR]
+    python bench/bench_ppo.py [--tasks ...] [--n 64] [--frames 20000] [--seeds 1] [--workers 1] [--out DIR]
 
 Per task, on the benchmark object of its family (seed 0): candidates are the final poses of
 task-guided synthesis (``n`` attempts, ``Synthesiser(task=T)``) that pass the task's rule (the
@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import time
 from pathlib import Path
 
@@ -53,6 +54,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20000)
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--out", default="runs/bench_ppo")
+    ap.add_argument("--workers", type=int, default=1, help="ppo.workers: env processes (TorchRL ParallelEnv)")
+    ap.add_argument("--no-save", action="store_true", help="study runs: leave bench/results alone")
     args = ap.parse_args()
     from dextog_dist.config import PPOConfig
     from dextog_dist.hand.model import HandModel
@@ -63,9 +66,9 @@ def main() -> None:
 
     hand = HandModel.from_name("shadow")
     res = Results("ppo")
-    cfg = dataclasses.replace(PPOConfig(), total_frames=args.frames)
+    cfg = dataclasses.replace(PPOConfig(), total_frames=args.frames, workers=args.workers)
     print(f"PPO: {args.frames} frames per task, lr {cfg.lr}, batch {cfg.frames_per_batch}, base {cfg.base}, "
-          f"physics {cfg.sim_freq} Hz")
+          f"physics {cfg.sim_freq} Hz, {cfg.workers} env process(es)")
     rows = []
     for task in args.tasks:
         obj = ObjectModel.generated(FAMILY[task], 0)
@@ -90,7 +93,7 @@ def main() -> None:
         env.close()
         folder = Path(args.out) / task
         t0 = time.perf_counter()
-        log = train_ppo(lambda: ppo_env(task, obj.folder, pose, hand.spec.name, cfg), cfg, folder, seed=0)
+        log = train_ppo(functools.partial(ppo_env, task, obj.folder, pose, hand.spec.name, cfg), cfg, folder, seed=0)
         t_ppo = time.perf_counter() - t0
         env = ppo_env(task, obj.folder, pose, hand.spec.name, cfg)
         from dextog_dist.rl.ppo import load_policy
@@ -110,7 +113,8 @@ def main() -> None:
         print(f"| {task} | {m} | {s:.2f} | {p:.2f} | {PAPER.get(task, float('nan')):.2f} |")
     if rows:
         res.add("PPO training speed (collect + update)", sum(r[4] for r in rows) / len(rows), "frames/s")
-    res.save()
+    if not args.no_save:
+        res.save()
 
 
 if __name__ == "__main__":
