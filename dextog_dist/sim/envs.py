@@ -35,6 +35,10 @@ SIM_FREQ = 100
 SOLVER_POSITION_ITERATIONS = 50
 CONTACT_OFFSET_M = 0.005
 
+# Return springs of the objects' joints (N/m for buttons and stapler arms, N m/rad for caps).
+PRISMATIC_SPRING = 3000.0
+REVOLUTE_SPRING = 0.5
+
 _registered = False
 
 
@@ -106,7 +110,7 @@ def register_env() -> str:
             builder.initial_pose = sapien.Pose()
             self.obj = builder.build(name="object")
             for j in self.obj.active_joints:  # sprung to rest (a stapler's spring, a pen's button)
-                stiff = 3000.0 if j.type[0] == "prismatic" else 0.5
+                stiff = PRISMATIC_SPRING if j.type[0] == "prismatic" else REVOLUTE_SPRING
                 j.set_drive_properties(stiff, 20.0 if j.type[0] == "prismatic" else 0.02)
                 j.set_drive_target(0.0)
             names = [j.name for j in self.agent.robot.active_joints]
