@@ -217,6 +217,10 @@ class DiffusionConfig:
             raise ConfigError("diffusion.lr and trans_scale must be positive, lambda_r and refine_steps >= 0")
 
 
+# Action bases of a PPO policy (rl.env.DexTogEnv): alone, or a residual on the scripted verifier.
+PPO_BASES = ("none", "scripted")
+
+
 @dataclass
 class PPOConfig:
     """PPO per task (paper: learning rate 1e-4, horizon 100), TorchRL's parts."""
@@ -250,8 +254,8 @@ class PPOConfig:
                 raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")
         if self.minibatch > self.frames_per_batch:
             raise ConfigError("ppo.minibatch cannot exceed ppo.frames_per_batch")
-        if self.base not in ("none", "scripted"):
-            raise ConfigError(f"ppo.base must be 'none' or 'scripted', got {self.base!r}")
+        if self.base not in PPO_BASES:
+            raise ConfigError(f"ppo.base must be one of {list(PPO_BASES)}, got {self.base!r}")
         if not 0 < self.gamma <= 1 or not 0 <= self.lmbda <= 1:
             raise ConfigError("ppo.gamma must be in (0, 1] and ppo.lmbda in [0, 1]")
 

@@ -23,8 +23,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-
-BASES = ("none", "scripted")
+from dextog_dist.config import PPO_BASES
 
 
 class DexTogEnv(EnvBase):
@@ -32,8 +31,8 @@ class DexTogEnv(EnvBase):
                  num_envs: int = 1, device: str | torch.device = "cpu", base: str = "none", **kwargs):
         from dextog_dist.sim.envs import make_env
 
-        if base not in BASES:
-            raise ValueError(f"unknown action base {base!r}; bases: {list(BASES)}")
+        if base not in PPO_BASES:
+            raise ValueError(f"unknown action base {base!r}; bases: {list(PPO_BASES)}")
         self._env = make_env(task_id, object_folder, grasps, hand=hand, sim_backend=sim_backend, num_envs=num_envs,
                              **kwargs)
         self._plan = None

@@ -179,15 +179,18 @@ def verify(actor, env, seeds: int = 1, max_steps: int = 100) -> dict:
 
     n = len(env.unwrapped.grasp_table)
     success, returns = torch.zeros(n), torch.zeros(n)
+    ignore = env.ignore_terminations
     env.ignore_terminations = False  # an episode may end at success here
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
-        for g in range(n):
-            for s in range(seeds):
-                env.next_grasp_index = g
-                env.set_seed(s)
-                td = env.rollout(max_steps, policy=actor, break_when_any_done=True)
-                success[g] += float(td["next", "success"].any()) / seeds
-                returns[g] += float(td["next", "reward"].sum()) / seeds
-    env.next_grasp_index = None
-    env.ignore_terminations = True
+    try:
+        with set_exploration_type(ExplorationType.DETERMINISTIC):
+            for g in range(n):
+                for s in range(seeds):
+                    env.next_grasp_index = g
+                    env.set_seed(s)
+                    td = env.rollout(max_steps, policy=actor, break_when_any_done=True)
+                    success[g] += float(td["next", "success"].any()) / seeds
+                    returns[g] += float(td["next", "reward"].sum()) / seeds
+    finally:
+        env.next_grasp_index = None
+        env.ignore_terminations = ignore
     return {"success": success, "return": returns}

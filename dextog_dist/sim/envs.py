@@ -51,6 +51,7 @@ def register_env() -> str:
     from mani_skill.envs.sapien_env import BaseEnv
     from mani_skill.utils.registration import register_env as ms_register
     from mani_skill.utils.structs.pose import Pose
+    from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
     from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
     from dextog_dist.grasp.pose import rot6d_to_matrix
@@ -145,9 +146,9 @@ def register_env() -> str:
         # ------------------------------------------------------------------ task state
         def _state(self):
             pose = self.obj.pose
-            centre = pose.p + _rotate(pose.q, self._centre_local.to(pose.p))
+            centre = pose.p + quaternion_apply(pose.q, self._centre_local.to(pose.p))
             palm_link = self._palm.pose
-            palm = palm_link.p + _rotate(palm_link.q, self.hand_model.palm_centre_local.to(pose.p))
+            palm = palm_link.p + quaternion_apply(palm_link.q, self.hand_model.palm_centre_local.to(pose.p))
             theta = self.object_model.theta(self.obj.qpos[:, 0].cpu()).to(pose.p)
             return {"centre": centre, "palm": palm, "theta": theta, "h": pose.p[:, 2]}
 
@@ -176,14 +177,6 @@ def register_env() -> str:
 
     _registered = True
     return ENV_ID
-
-
-def _rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-    """B,4 unit quaternions (w, x, y, z) applied to 3-vectors v (3 or B,3): v + 2w(u x v) + 2u x (u x v)."""
-    w, u = q[:, :1], q[:, 1:]
-    v = v.expand_as(u)
-    c = torch.linalg.cross(u, v, dim=-1)
-    return v + 2 * (w * c + torch.linalg.cross(u, c, dim=-1))
 
 
 def _grasp_table(hand, grasps, rot6d_to_matrix, root_qpos) -> torch.Tensor:
