@@ -61,7 +61,7 @@ def main() -> None:
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.rl.env import ppo_env
-    from dextog_dist.rl.ppo import train_ppo, verify
+    from dextog_dist.rl.ppo import load_policy, train_ppo, verify
     from dextog_dist.sim.scripted import scripted_verify
 
     hand = HandModel.from_name("shadow")
@@ -96,8 +96,6 @@ def main() -> None:
         log = train_ppo(functools.partial(ppo_env, task, obj.folder, pose, hand.spec.name, cfg), cfg, folder, seed=0)
         t_ppo = time.perf_counter() - t0
         env = ppo_env(task, obj.folder, pose, hand.spec.name, cfg)
-        from dextog_dist.rl.ppo import load_policy
-
         actor, _, _ = load_policy(folder)
         ppo = float(verify(actor, env, seeds=args.seeds)["success"].mean())
         env.close()
@@ -111,8 +109,9 @@ def main() -> None:
     print("\n| task | candidates | scripted | PPO | paper |\n|---|---|---|---|---|")
     for task, m, s, p, _ in rows:
         print(f"| {task} | {m} | {s:.2f} | {p:.2f} | {PAPER.get(task, float('nan')):.2f} |")
-    if rows:
-        res.add("PPO training speed (collect + update)", sum(r[4] for r in rows) / len(rows), "frames/s")
+    speeds = [r[4] for r in rows if r[1] > 0]  # tasks without candidates trained nothing
+    if speeds:
+        res.add("PPO training speed (collect + update)", sum(speeds) / len(speeds), "frames/s")
     if not args.no_save:
         res.save()
 
