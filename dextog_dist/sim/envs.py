@@ -49,9 +49,9 @@ def register_env() -> str:
         return ENV_ID
     import sapien
     from mani_skill.envs.sapien_env import BaseEnv
+    from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
     from mani_skill.utils.registration import register_env as ms_register
     from mani_skill.utils.structs.pose import Pose
-    from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
     from mani_skill.utils.structs.types import SceneConfig, SimConfig
 
     from dextog_dist.grasp.pose import rot6d_to_matrix

@@ -124,13 +124,13 @@ class ScriptedPlan:
 def scripted_episode(env, grasp_index: int, seed: int = 0, params: ScriptParams | None = None) -> dict:
     """Run one episode from grasp ``grasp_index``; returns success and the last reward terms."""
     u = env.unwrapped
-    obs, info = env.reset(seed=seed, options={"grasp_index": grasp_index})
+    _, info = env.reset(seed=seed, options={"grasp_index": grasp_index})
     plan = ScriptedPlan(env, params)
     plan.plan()
     total, last = 0.0, info
     while True:  # until the time limit (truncation) or success (ManiSkill terminates on it)
         a = plan.action(u.elapsed_steps).reshape(env.action_space.shape)
-        obs, r, term, trunc, last = env.step(a)
+        _, r, term, trunc, last = env.step(a)
         total += float(r.reshape(-1)[0])
         if bool(term.reshape(-1)[0]) or bool(trunc.reshape(-1)[0]):
             break
