@@ -366,8 +366,7 @@ def _generate(args) -> int:
     pose = model.sample(cloud[0], args.n, text, sampler=cfg.diffusion.sampler, steps=cfg.diffusion.sample_steps,
                         guidance=cfg.diffusion.guidance, generator=g)
     steps = 0 if args.no_refine else cfg.diffusion.refine_steps
-    pose, rep = refine(hand, obj, pose, steps=steps, lr=cfg.diffusion.refine_lr,
-                       n_object_points=cfg.diffusion.refine_object_points)
+    pose, rep = refine(hand, obj, pose, cfg.diffusion, steps=steps)
     q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
     print(f"{args.n} grasps; penetration {float(rep.pen_before_cm.mean()):.3f} -> {float(rep.pen_after_cm.mean()):.3f} cm, "
           f"eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}; mean Q1 {float(q1.mean()):.4f}")

@@ -157,6 +157,9 @@ class LiftConfig:
             raise ConfigError("lift.batch must be positive and lift.friction, lift.squeeze_m non-negative")
 
 
+SAMPLE_PRECISIONS = ("auto", "fp32", "bf16")
+
+
 @dataclass
 class DiffusionConfig:
     """DexDiffu: the network, the noise schedule, training and sampling (paper section III)."""
@@ -168,6 +171,10 @@ class DiffusionConfig:
     object_points: int = 1024  # N1 (paper: 2048; fewer on CPU)
     hand_points: int = 256  # N2 points of the hand cloud fed to the hand encoder per step
     point_feature: int = 128  # PointNet output width (paper: 128)
+    # Per-point activation of both PointNets: "relu" (PointNet's; its max pool then runs before
+    # the last activation, see diffusion.networks) or "silu" (checkpoints written before this
+    # field existed, which load_checkpoint reads as "silu").
+    point_activation: str = "relu"
     text_feature: int = 256  # the text MLP output (paper: 256)
     time_feature: int = 128
     hidden: int = 512  # width of the Diffu Units
@@ -188,10 +195,16 @@ class DiffusionConfig:
     bf16: bool = False  # autocast the network to bfloat16 on CPU (fast with AMX)
     # Sampling and refinement.
     sampler: str = "ddim"  # "ddpm" (all steps) or "ddim" (deterministic, sample_steps)
+    # Precision of the networks while sampling: "bf16" autocasts the encoders and the denoiser
+    # (3x faster on CPUs with AMX tiles), "fp32", or "auto" = bf16 on a CPU with AMX, else fp32
+    # (without AMX, bf16 matmuls on CPU are emulated and slower). Training follows ``bf16``.
+    sample_precision: str = "auto"
     sample_steps: int = 10
     guidance: float = 1.0  # classifier-free guidance weight (1 = plain conditional)
     refine_steps: int = 200  # test-time penetration descent (paper's E_pen)
-    refine_lr: float = 2e-3
+    refine_method: str = "polyak"  # step rule of the descent: "polyak" or "adam" (diffusion.refine)
+    refine_overshoot: float = 1.5  # polyak: steps go this far past the linearised zero of E_pen
+    refine_lr: float = 2e-3  # adam only
     refine_object_points: int = 256
     # The CVAE baseline (GraspTTA-TOG) trained through the same commands (--kind cvae).
     cvae_latent: int = 64
@@ -205,6 +218,14 @@ class DiffusionConfig:
                 raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
         if self.schedule not in ("cosine", "linear"):
             raise ConfigError(f"diffusion.schedule must be 'cosine' or 'linear', got {self.schedule!r}")
+        if self.point_activation not in ("relu", "silu"):
+            raise ConfigError(f"diffusion.point_activation must be 'relu' or 'silu', got {self.point_activation!r}")
+        if self.sample_precision not in SAMPLE_PRECISIONS:
+            raise ConfigError(f"diffusion.sample_precision must be one of {SAMPLE_PRECISIONS}, got {self.sample_precision!r}")
+        if self.refine_method not in ("polyak", "adam"):
+            raise ConfigError(f"diffusion.refine_method must be 'polyak' or 'adam', got {self.refine_method!r}")
+        if self.refine_overshoot <= 0:
+            raise ConfigError(f"diffusion.refine_overshoot must be positive, got {self.refine_overshoot}")
         if self.sampler not in ("ddpm", "ddim"):
             raise ConfigError(f"diffusion.sampler must be 'ddpm' or 'ddim', got {self.sampler!r}")
         if not 0 < self.beta_start < self.beta_end < 1:

@@ -91,8 +91,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
                 if n == 0:
                     continue
                 pose = model.sample(cloud, n, enc.encode([text])[0], generator=g)
-                pose, _ = refine(hand, obj, pose, steps=d.refine_steps, lr=d.refine_lr,
-                                 n_object_points=d.refine_object_points, measure=False)
+                pose, _ = refine(hand, obj, pose, d, measure=False)
                 with torch.no_grad():
                     ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)
                     ok &= penetration_depth_cm(hand, hand.link_poses(pose), obj, 0.0) < 0.5

@@ -41,6 +41,14 @@ def check_cloud(points: torch.Tensor, what: str = "object point cloud") -> torch
     return points
 
 
+def sample_bf16(precision: str, device: torch.device) -> bool:
+    """Whether sampling runs the networks in bfloat16 (DiffusionConfig.sample_precision)."""
+    if precision == "auto":
+        amx = getattr(torch.cpu, "_is_amx_tile_supported", None)  # private: absent in some builds
+        return device.type == "cpu" and amx is not None and bool(amx())
+    return precision == "bf16" and device.type == "cpu"
+
+
 class GraspGenerator(nn.Module):
     """What DexDiffu and the CVAE baseline share: the pose normaliser, the object encoder, the
     text MLP with its learned null embedding, and FK of network-space poses to hand clouds."""
@@ -50,7 +58,7 @@ class GraspGenerator(nn.Module):
         self.hand, self.cfg, self.text_dim = hand, cfg, text_dim
         self.normalizer = hand.normalizer(cfg.trans_scale)
         self.D = pose_dim(hand.num_joints)
-        self.object_encoder = PointNet(4, cfg.point_feature)
+        self.object_encoder = PointNet(4, cfg.point_feature, activation=cfg.point_activation)
         self.text_mlp = TextMLP(text_dim, cfg.text_feature)
         self.null_text = nn.Parameter(torch.zeros(text_dim))
         # A fixed, spread subset of the hand's surface cloud (N2 points) for encoders and L_R.
@@ -116,19 +124,27 @@ class DexDiffu(GraspGenerator):
     def __init__(self, hand, cfg: DiffusionConfig, text_dim: int):
         super().__init__(hand, cfg, text_dim)
         pf = cfg.point_feature
-        self.hand_encoder = PointNet(4, pf) if cfg.hand_encoder else None
+        self.hand_encoder = PointNet(4, pf, activation=cfg.point_activation) if cfg.hand_encoder else None
         cond = pf + (pf if cfg.hand_encoder else 0) + cfg.text_feature
         self.denoiser = Denoiser(self.D, cond, cfg.hidden, cfg.units, cfg.time_feature)
         self.schedule = S.make_schedule(cfg.steps, cfg.schedule, cfg.beta_start, cfg.beta_end)
 
-    def eps(self, xt: torch.Tensor, t: torch.Tensor, obj_feat: torch.Tensor, text_feat: torch.Tensor) -> torch.Tensor:
-        feats = [obj_feat]
+    def eps(self, xt: torch.Tensor, t: torch.Tensor, obj_feat: torch.Tensor, text_feat: torch.Tensor,
+            bf16: bool | None = None) -> torch.Tensor:
+        """Predicted noise; ``bf16`` (default: the training flag cfg.bf16) autocasts the hand
+        encoder and the denoiser to bfloat16 on CPU."""
+        bf16 = self.cfg.bf16 if bf16 is None else bf16
+        cloud = None
         if self.hand_encoder is not None:
-            with torch.no_grad():  # the cloud of the *input* pose: a condition, not a path for gradients
+            # The cloud of the *input* pose: a condition, not a path for gradients. FK stays in
+            # float32 (outside the autocast): millimetres matter there.
+            with torch.no_grad():
                 cloud = self.hand_cloud(xt)
-            feats.append(self.hand_encoder(with_flag(cloud / self.cfg.trans_scale, 1.0)))
-        feats.append(text_feat)
-        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.cfg.bf16 and xt.device.type == "cpu"):
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16 and xt.device.type == "cpu"):
+            feats = [obj_feat]
+            if cloud is not None:
+                feats.append(self.hand_encoder(with_flag(cloud / self.cfg.trans_scale, 1.0)))
+            feats.append(text_feat)
             out = self.denoiser(xt, t, torch.cat(feats, -1))
         return out.float()
 
@@ -166,6 +182,7 @@ class DexDiffu(GraspGenerator):
         sampler = sampler or cfg.sampler
         guidance = cfg.guidance if guidance is None else guidance
         dev, obj_feat, cond = self._conditions(object_points, n, text_emb)
+        bf16 = sample_bf16(cfg.sample_precision, dev)
         guided = text_emb is not None and guidance != 1.0
         null = self.text_feature(None, n) if guided else None
         x = torch.randn(n, self.D, generator=generator).to(dev)
@@ -173,8 +190,8 @@ class DexDiffu(GraspGenerator):
         def eps_at(x, t):
             tt = torch.full((n,), t, dtype=torch.long, device=dev)
             if not guided:
-                return self.eps(x, tt, obj_feat, cond)
-            e = self.eps(torch.cat((x, x)), torch.cat((tt, tt)), torch.cat((obj_feat, obj_feat)), torch.cat((cond, null)))
+                return self.eps(x, tt, obj_feat, cond, bf16)
+            e = self.eps(torch.cat((x, x)), torch.cat((tt, tt)), torch.cat((obj_feat, obj_feat)), torch.cat((cond, null)), bf16)
             e_c, e_u = e.chunk(2)
             return e_u + guidance * (e_c - e_u)
 

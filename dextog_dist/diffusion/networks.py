@@ -14,22 +14,48 @@ import torch
 from torch import nn
 
 
+POINT_ACTIVATIONS = ("relu", "silu")
+_POINT_CHUNK = 32768  # points per PointNet chunk (128 clouds of 256)
+
+
 class PointNet(nn.Module):
     """Shared per-point MLP + max pool + a linear head: B,N,C -> B,out. The per-point layers are
     Linear on the last axis (one GEMM over B*N points), several times faster on CPU than the
-    equivalent Conv1d(k=1)."""
+    equivalent Conv1d(k=1).
 
-    def __init__(self, in_dim: int = 4, out_dim: int = 128, widths: tuple[int, ...] = (64, 128, 256)):
+    ``activation`` "relu" (PointNet's own, the default) is monotone, so the last per-point
+    activation commutes with the max pool and runs on B,C instead of B,N,C: the widest layer's
+    activation is the largest elementwise cost of the encoder (the hand encoder runs it on
+    B x 256 points at every denoising step). "silu" is kept for checkpoints trained with it.
+    """
+
+    def __init__(self, in_dim: int = 4, out_dim: int = 128, widths: tuple[int, ...] = (64, 128, 256),
+                 activation: str = "relu"):
         super().__init__()
+        if activation not in POINT_ACTIVATIONS:
+            raise ValueError(f"unknown PointNet activation {activation!r}: use one of {POINT_ACTIVATIONS}")
+        self.activation = activation
+        act = (lambda: nn.ReLU(inplace=True)) if activation == "relu" else nn.SiLU
         layers, c = [], in_dim
-        for w in widths:
-            layers += [nn.Linear(c, w), nn.SiLU()]
+        for i, w in enumerate(widths):
+            layers.append(nn.Linear(c, w))
+            if i + 1 < len(widths) or activation != "relu":
+                layers.append(act())
             c = w
         self.mlp = nn.Sequential(*layers)
         self.head = nn.Sequential(nn.LayerNorm(c), nn.Linear(c, out_dim), nn.SiLU(), nn.Linear(out_dim, out_dim))
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
-        return self.head(self.mlp(points).amax(-2))
+        # Clouds go through in chunks of about _POINT_CHUNK points: the per-point activations
+        # of a whole batch (1024 x 256 x 256 floats for the hand encoder) stream through memory
+        # several times (bias, activation, pool), a chunk of them stays in cache (2.4x faster).
+        B, N = points.shape[0], points.shape[-2]
+        step = max(1, _POINT_CHUNK // max(N, 1))
+        pooled = torch.cat([self.mlp(points[s:s + step]).amax(-2) for s in range(0, B, step)]) if B > step \
+            else self.mlp(points).amax(-2)
+        if self.activation == "relu":  # max(relu(z)) == relu(max(z))
+            pooled = torch.relu(pooled)
+        return self.head(pooled)
 
 
 def with_flag(points: torch.Tensor, flag: float) -> torch.Tensor:

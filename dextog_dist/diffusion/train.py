@@ -105,7 +105,10 @@ def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
     meta = read_meta(folder)
     if meta["hand"] != hand.spec.name:
         raise CheckpointError(f"{folder}: trained for hand {meta['hand']!r}, not {hand.spec.name!r}")
-    cfg = _build(DiffusionConfig, meta["config"], "diffusion")
+    saved = dict(meta["config"])
+    # Checkpoints written before diffusion.point_activation existed trained SiLU PointNets.
+    saved.setdefault("point_activation", "silu")
+    cfg = _build(DiffusionConfig, saved, "diffusion")
     model = build_model(meta["kind"], hand, cfg, int(meta["text_dim"]))
     tensors = load_file(str(Path(folder) / "model.safetensors"))
     prefix = "ema." if use_ema else "model."

@@ -137,8 +137,7 @@ class _Draws:
         emb = None if text is None else self.encoder.encode([text])[0]
         with torch.no_grad():
             raw = model.sample(cloud, n, emb, sampler=d.sampler, steps=d.sample_steps, guidance=d.guidance, generator=g)
-        ref, rep = refine(self.hand, obj, raw, steps=d.refine_steps, lr=d.refine_lr,
-                          n_object_points=d.refine_object_points)
+        ref, rep = refine(self.hand, obj, raw, d)
         out = {"raw": raw, "refined": ref, "pen_raw": rep.pen_before_cm, "pen": rep.pen_after_cm}
         with torch.no_grad():
             out["q1_raw"] = grasp_q1(self.hand, self.hand.link_poses(raw), obj, 0.0, penetration_cm=rep.pen_before_cm)

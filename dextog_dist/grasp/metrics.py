@@ -88,9 +88,14 @@ def penetration_depth_cm(hand, lp, obj, object_q, object_points: torch.Tensor | 
     q = obj._q(object_q, B)
     with torch.no_grad():
         if object_points is None:
-            object_points, _ = obj.surface_points(q, n_object_points)
+            # One cloud for the whole batch when every grasp sees the same articulation (the
+            # usual case): B copies of it cost more to place than the distances that follow.
+            same = bool((q == q[:1]).all())
+            object_points, _ = obj.surface_points(q[:1] if same else q, n_object_points)
+            if same:
+                object_points = object_points[0]
         obj_in_hand = torch.relu(-hand.signed_distance(object_points, lp)).amax(-1)
-        hand_pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp)
+        hand_pts = hand.collision_points(lp)
         hand_in_obj = torch.relu(-obj.signed_distance(hand_pts, q)).amax(-1)
     return 100 * torch.maximum(obj_in_hand, hand_in_obj)
 
@@ -100,7 +105,7 @@ def contacts(hand, lp, obj, object_q, contact_cm: float = 1.0):
     B = lp.batch_size[0]
     q = obj._q(object_q, B)
     with torch.enable_grad():  # the normals are SDF gradients, also when the caller is in no_grad
-        pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp).detach().requires_grad_(True)
+        pts = hand.collision_points(lp).detach().requires_grad_(True)
         d = obj.signed_distance(pts, q)
         (grad,) = torch.autograd.grad(d.sum(), pts)
     grad = torch.nn.functional.normalize(grad, dim=-1)

@@ -138,13 +138,13 @@ class Synthesiser:
             probe = cp.detach().requires_grad_(True)
             (g,) = torch.autograd.grad(obj.signed_distance(probe).sum(), probe)
         inward = -torch.nn.functional.normalize(g, dim=-1)
-        hand_pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp)
+        hand_pts = hand.collision_points(lp)
         terms = {
             "fc": energies.force_closure(cp, inward, self.centre, cfg.fc_torque_length),
             "dis": energies.contact_distance(d_c),
             "pen": energies.object_in_hand(hand.signed_distance(self.object_points, lp))
             + energies.hand_in_object(obj.signed_distance(hand_pts)),
-            "spen": hand.self_penetration(lp),
+            "spen": hand.self_penetration(lp, hand_pts),
             "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
         }
         if cfg.table:

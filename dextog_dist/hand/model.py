@@ -27,7 +27,7 @@ from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
 from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
 from dextog_dist.hand.kinematics import LevelFK
-from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, hand_sdf, masked_penetration,
+from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, hand_sdf, pair_penetration,
                                          primitive_sdf, primitives_from_collisions)
 from dextog_dist.hand.spec import HandSpec, load_spec
 from dextog_dist.urdf import read_urdf
@@ -144,6 +144,16 @@ class HandModel:
         self.selfcol_local = t(sp)
         self.selfcol_link = self.prim_link[torch.as_tensor(sprim, device=self.device)]
         self.selfcol_mask = self._self_collision_mask()
+        # The same test as (primitive a's samples, primitive k) pairs for the sparse pass
+        # (primitives.pair_penetration): the mask is a property of the two links, so it is
+        # constant over a primitive's samples.
+        K, n = len(self.primitives), self_collision_points
+        by_prim = self.selfcol_mask.reshape(K, n, K)
+        if not (by_prim == by_prim[:, :1]).all():
+            raise AssertionError("self-collision mask differs between samples of one primitive")
+        self.selfcol_pairs = torch.nonzero(by_prim[:, 0])  # Np,2: (a, k)
+        self._selfcol_by_prim = self.selfcol_local.reshape(K, n, 3)
+        self.selfcol_reach = (self._selfcol_by_prim - self.prim_t[:, None]).norm(dim=-1).amax(-1)  # K
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod
@@ -270,11 +280,23 @@ class HandModel:
             points = points.expand(lp.batch_size[0], -1, -1)
         return hand_sdf(points, *self.primitive_frames(lp), self.prim_table, tail=self._sdf_tail)
 
-    def self_penetration(self, lp: LinkPoses) -> torch.Tensor:
+    def collision_points(self, lp: LinkPoses) -> torch.Tensor:
+        """B,Q,3: the collision-surface samples (``selfcol_local``, grouped by primitive) placed
+        by FK. Same values as points_on_links(selfcol_local, selfcol_link, lp), as one small
+        matmul per (hand, primitive) instead of one 3x3 product per point: its backward
+        accumulates into B x K rotations, not B x Q (several times faster)."""
+        R = lp.R.index_select(1, self.prim_link)  # B,K,3,3
+        t = lp.t.index_select(1, self.prim_link)  # B,K,3
+        return (self._selfcol_by_prim @ R.transpose(-1, -2) + t[:, :, None]).flatten(1, 2)
+
+    def self_penetration(self, lp: LinkPoses, points: torch.Tensor | None = None) -> torch.Tensor:
         """B: summed depth (m) of each link's collision-surface samples inside other links'
-        primitives, over non-adjacent pairs that do not overlap at the reference pose."""
-        pts = self.points_on_links(self.selfcol_local, self.selfcol_link, lp)
-        return masked_penetration(pts, *self.primitive_frames(lp), self.prim_table, self.selfcol_mask)
+        primitives, over non-adjacent pairs that do not overlap at the reference pose.
+        ``points``: collision_points(lp) when the caller has them already."""
+        pts = self.collision_points(lp) if points is None else points
+        K = len(self.primitives)
+        return pair_penetration(pts.unflatten(1, (K, -1)), *self.primitive_frames(lp), self.prim_table,
+                                self.selfcol_pairs, self.selfcol_reach)
 
 
 def _runs(idx: np.ndarray):

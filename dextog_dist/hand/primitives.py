@@ -299,6 +299,52 @@ def masked_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, t
     return _MaskedPenetration.apply(points, R, t, table, mask)
 
 
+def bounding_radii(table: PrimitiveTable) -> torch.Tensor:
+    """K: the radius about each primitive's centre of a sphere holding the whole primitive."""
+    prm, A = table.params, table.n_axial
+    r, h = prm[:A, 0], prm[:A, 1]
+    axial = torch.where(torch.arange(A, device=prm.device) < table.n_capsule, r + h, torch.sqrt(r * r + h * h))
+    return torch.cat((axial, prm[A:].norm(dim=-1)))
+
+
+def _primitive_sdf_sparse(local: torch.Tensor, prm: torch.Tensor, kind: torch.Tensor) -> torch.Tensor:
+    """local: M,n,3 points in the frame of their own primitive (params M,3, kind M) -> M,n."""
+    d = local.new_zeros(local.shape[:2])
+    for code, fn in ((0, lambda p, q: capsule_sdf(p, q[:, None, 0], q[:, None, 1])),
+                     (1, lambda p, q: cylinder_sdf(p, q[:, None, 0], q[:, None, 1])),
+                     (2, lambda p, q: box_sdf(p, q[:, None, :]))):
+        sel = torch.nonzero(kind == code).squeeze(1)
+        if sel.numel():
+            d = d.index_copy(0, sel, fn(local.index_select(0, sel), prm.index_select(0, sel)))
+    return d
+
+
+def pair_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
+                     pairs: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
+    """B: summed depth of each primitive's surface samples inside the primitives it is paired with.
+
+    points: B,K,n,3 (n samples on each of the K primitives, world frame); R B,K,3,3 and t B,K,3
+    the primitive frames; pairs: Np,2 (sample primitive a, tested primitive k); reach: K, the
+    largest distance of a's samples from a's centre.
+
+    The same sum as ``masked_penetration`` over the pairs' points, computed sparsely: a sample
+    of a can only be inside k when the spheres about the two centres (reach[a], the bounding
+    radius of k) overlap, and in a hand pose only a few percent of the pairs do (fingertips next
+    to each other, the thumb over the palm). The broad phase is conservative, so the sum is
+    exact; the candidates' narrow phase runs through autograd (they are few).
+    """
+    B, K, n, _ = points.shape
+    a, k = pairs.unbind(1)
+    with torch.no_grad():
+        gap = (t[:, a] - t[:, k]).norm(dim=-1) - (reach[a] + bounding_radii(table)[k])[None]
+        b, j = torch.nonzero(gap < 1e-6, as_tuple=True)
+    ia, ik = b * K + a[j], b * K + k[j]
+    pts = points.reshape(B * K, n, 3).index_select(0, ia)
+    local = (pts - t.reshape(B * K, 3).index_select(0, ik)[:, None]) @ R.reshape(B * K, 3, 3).index_select(0, ik)
+    d = _primitive_sdf_sparse(local, table.params[k[j]], table.kind[k[j]])
+    return points.new_zeros(B).index_add(0, b, torch.relu(-d).sum(-1))
+
+
 def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
              tail=_dense_tail) -> torch.Tensor:
     """Signed distance from points (B,P,3) to the union of primitives (R B,K,3,3, t B,K,3) -> B,P.

@@ -97,8 +97,7 @@ class Sampler:
         g = torch.Generator().manual_seed(seed)
         cloud = obj.surface_points(0.0, d.object_points, seed=seed)[0][0]
         pose = self.model.sample(cloud, n, self.encoder.encode([text])[0], generator=g)
-        pose, _ = refine(self.hand, obj, pose, steps=d.refine_steps, lr=d.refine_lr,
-                         n_object_points=d.refine_object_points, measure=False)
+        pose, _ = refine(self.hand, obj, pose, d, measure=False)
         with torch.no_grad():
             ok = rule_pass(task_id, self.hand, obj, pose, 0.0, self.cfg.rules)
             pen = penetration_depth_cm(self.hand, self.hand.link_poses(pose), obj, 0.0)

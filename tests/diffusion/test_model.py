@@ -140,7 +140,7 @@ def test_refinement_lowers_penetration(shadow, objects):
     # The wrapping grasp pushed 1.2 cm towards the bottle's axis: palm and fingers inside it.
     t = [_WRAP_T[0] - 0.012, _WRAP_T[1], _WRAP_T[2]]
     pose = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([t]), torch.tensor([_WRAP_Q]))
-    out, rep = refine(shadow, bottle, pose, steps=60, lr=2e-3)
+    out, rep = refine(shadow, bottle, pose, steps=60)
     assert rep.pen_before_cm[0] > 0.8
     assert rep.pen_after_cm[0] < 0.5 * rep.pen_before_cm[0]
     assert rep.eta_f_after >= rep.eta_f_before

@@ -106,16 +106,20 @@ def test_self_collision_pairs_exclude_adjacent_links(shadow):
     assert ("thdistal", "ffdistal") in link_pairs
 
 
-def test_self_penetration_gradient_equals_autograd_of_the_definition(hand_models):
+@pytest.mark.parametrize("name", HANDS)
+def test_self_penetration_gradient_equals_autograd_of_the_definition(hand_models, name):
+    """The sparse pair pass (broad phase on bounding spheres, then only the candidate pairs)
+    against the dense definition: every sample against every primitive, masked."""
     from dextog_dist.hand.primitives import primitive_sdf
 
-    hand = hand_models("shadow", torch.float64)
+    hand = hand_models(name, torch.float64)
     pose = random_pose(hand, 16, seed=12)
     q = pose.qpos.clone().requires_grad_(True)
     pose.qpos = q
     lp = hand.link_poses(pose)
     fast = hand.self_penetration(lp)
     pts = hand.points_on_links(hand.selfcol_local, hand.selfcol_link, lp)
+    torch.testing.assert_close(hand.collision_points(lp), pts)
     d = primitive_sdf(pts, *hand.primitive_frames(lp), hand.prim_table)
     ref = (torch.relu(-d) * hand.selfcol_mask).sum(dim=(1, 2))
     assert (ref > 0).sum() >= 4  # random poses do collide

@@ -1,0 +1,114 @@
+"""The encoders' fast paths against their plain definitions, and precision and step-rule
+options of sampling and refinement."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from dextog_dist.config import ConfigError, DiffusionConfig
+from dextog_dist.diffusion import networks
+from dextog_dist.diffusion.networks import PointNet
+
+
+def _plain(net: PointNet, x: torch.Tensor) -> torch.Tensor:
+    """The textbook PointNet: the activation after every per-point layer, then the max pool."""
+    h = x
+    for m in net.mlp:
+        h = m(h)
+    if net.activation == "relu":
+        h = torch.relu(h)
+    return net.head(h.amax(-2))
+
+
+@pytest.mark.parametrize("activation", ["relu", "silu"])
+def test_pointnet_pools_before_the_last_relu_and_chunks_without_changing_the_result(activation, monkeypatch):
+    torch.manual_seed(0)
+    net = PointNet(4, 32, activation=activation)
+    x = torch.randn(37, 50, 4)
+    ref = _plain(net, x)
+    monkeypatch.setattr(networks, "_POINT_CHUNK", 200)  # 4 clouds a chunk: 10 chunks, the last partial
+    torch.testing.assert_close(net(x), ref)
+    # Gradients flow through the chunks as through the single pass.
+    xa, xb = x.clone().requires_grad_(True), x.clone().requires_grad_(True)
+    (ga,) = torch.autograd.grad(net(xa).sum(), xa)
+    (gb,) = torch.autograd.grad(_plain(net, xb).sum(), xb)
+    torch.testing.assert_close(ga, gb)
+    with pytest.raises(ValueError, match="activation"):
+        PointNet(4, 32, activation="tanh")
+
+
+def test_checkpoint_without_point_activation_loads_as_silu(shadow, tmp_path):
+    """A checkpoint written before diffusion.point_activation existed trained SiLU encoders."""
+    from dextog_dist.diffusion.train import _ema, build_model, load_checkpoint, save_checkpoint
+
+    cfg = DiffusionConfig(object_points=32, hand_points=16, hidden=32, units=1, point_feature=16,
+                          text_feature=16, time_feature=16, point_activation="silu")
+    model = build_model("dexdiffu", shadow, cfg, 8)
+    save_checkpoint(tmp_path, model, _ema(model, 0.9), torch.optim.Adam(model.parameters()),
+                    {"kind": "dexdiffu", "hand": "shadow", "text_encoder": "test", "text_dim": 8,
+                     "config": cfg.__dict__, "epoch": 0, "step": 1})
+    meta = json.loads((tmp_path / "meta.json").read_text())
+    del meta["config"]["point_activation"]
+    (tmp_path / "meta.json").write_text(json.dumps(meta))
+    loaded, _ = load_checkpoint(tmp_path, shadow, use_ema=False)
+    assert loaded.cfg.point_activation == "silu" and loaded.hand_encoder.activation == "silu"
+    x = torch.randn(3, 16, 4)
+    torch.testing.assert_close(loaded.hand_encoder(x), model.hand_encoder(x))
+
+
+def test_bf16_sampling_stays_near_fp32(shadow, objects):
+    """The same seed through a random-weight model in both precisions: bf16 rounding moves the
+    samples by much less than the spread between seeds."""
+    from dextog_dist.diffusion.model import DexDiffu, sample_bf16
+
+    assert sample_bf16("fp32", torch.device("cpu")) is False and sample_bf16("bf16", torch.device("cpu")) is True
+    torch.manual_seed(0)
+    cfg = DiffusionConfig(object_points=64, hand_points=32, hidden=64, units=2, point_feature=32,
+                          text_feature=32, time_feature=16, sample_precision="fp32")
+    model = DexDiffu(shadow, cfg, 8).eval()
+    for p in model.denoiser.out.parameters():  # the zero-initialised output layer: give it weights
+        torch.nn.init.normal_(p, std=0.05)
+    cloud = objects("bottle", 0).surface_points(0.0, 64, seed=0)[0][0]
+    text = torch.nn.functional.normalize(torch.ones(8), dim=0)
+
+    def draw(precision, seed):
+        model.cfg.sample_precision = precision
+        return model.encode_pose(model.sample(cloud, 16, text, steps=5, generator=torch.Generator().manual_seed(seed)))
+
+    a, b, other = draw("fp32", 1), draw("bf16", 1), draw("fp32", 2)
+    assert (a - b).abs().mean() < 0.1 * (a - other).abs().mean()
+    with pytest.raises(ConfigError, match="sample_precision"):
+        DiffusionConfig(sample_precision="fp16")
+
+
+def test_polyak_step_reaches_the_linearised_zero_and_respects_its_caps():
+    from dextog_dist.diffusion.refine import REFINE_MAX_STEP_M, polyak_step
+
+    # E = 3 mm of depth with gradient -1 along x in translation only: the step is 3 mm times the
+    # overshoot along +x; a 2 cm depth is capped at the translation limit; E = 0 does not move.
+    g = [torch.tensor([[-1.0, 0, 0], [-1.0, 0, 0], [-1.0, 0, 0]]), torch.zeros(3, 6), torch.zeros(3, 22)]
+    d = polyak_step(torch.tensor([0.003, 0.02, 0.0]), g, overshoot=1.5)
+    torch.testing.assert_close(d[0][0], torch.tensor([0.0045, 0, 0]))
+    torch.testing.assert_close(d[0][1], torch.tensor([REFINE_MAX_STEP_M, 0, 0]))
+    assert d[0][2].abs().sum() == 0 and d[1].abs().sum() == 0 and d[2].abs().sum() == 0
+
+
+@pytest.mark.parametrize("method", ["polyak", "adam"])
+def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
+    from dextog_dist.diffusion.refine import refine
+    from dextog_dist.grasp.pose import GraspPose
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    t = [_WRAP_T[0] - 0.012, _WRAP_T[1], _WRAP_T[2]]  # 1.2 cm into the bottle
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R] * 2), torch.tensor([t, _WRAP_T]), torch.tensor([_WRAP_Q] * 2))
+    out, rep = refine(shadow, bottle, pose, DiffusionConfig(refine_method=method, refine_steps=150))
+    assert rep.pen_before_cm[0] > 0.8 and rep.pen_after_cm[0] < 0.3
+    assert rep.grasp_steps > 0
+    # The hand moved out by about the depth, not far away from the bottle.
+    assert 0.005 < float((out.trans[0] - pose.trans[0]).norm()) < 0.04
+    with pytest.raises(ConfigError, match="refine_method"):
+        DiffusionConfig(refine_method="lbfgs")
