@@ -203,7 +203,7 @@ class DiffusionConfig:
     guidance: float = 1.0  # classifier-free guidance weight (1 = plain conditional)
     refine_steps: int = 200  # test-time penetration descent (paper's E_pen)
     refine_method: str = "polyak"  # step rule of the descent: "polyak" or "adam" (diffusion.refine)
-    refine_overshoot: float = 1.5  # polyak: steps go this far past the linearised zero of E_pen
+    refine_overshoot: float = 2.0  # polyak: steps go this far past the linearised zero of E_pen
     refine_lr: float = 2e-3  # adam only
     refine_object_points: int = 256
     # The CVAE baseline (GraspTTA-TOG) trained through the same commands (--kind cvae).

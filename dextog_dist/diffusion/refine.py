@@ -16,9 +16,11 @@ Two step rules (``DiffusionConfig.refine_method``):
 - "adam": Adam at ``refine_lr`` on every coordinate (the first implementation: every coordinate
   moves ~lr per step whatever its depth, so deep grasps need many steps and shallow ones move
   far; kept for comparison).
-Measured on 1024 jittered bottle wraps (bench/bench_diffusion.py): polyak clears every grasp in
-91 steps (7.7k grasp-steps, 4 s), adam at 2e-3 needs 25k grasp-steps (12 s); after either eta_f
-is 1.0, and the mean Q1 of the first 128 is 0.056 (polyak) vs 0.038 (adam: the hands drift further).
+Measured on 1024 jittered bottle wraps (bench/bench_diffusion.py and a study script): polyak
+with overshoot 2 clears every grasp in 6.9k grasp-steps (3.4 s with the before/after
+measurement; overshoot 1.5: 7.8k, 1.0: 18k), adam at 2e-3 takes 25k (11 s); after either eta_f is
+1.0, and the mean Q1 of the first 128 is 0.054 (polyak) against 0.039 (adam: its hands drift
+further, 22 mm on average against 17 mm).
 
 Joints are projected into their limits and the rotation back onto SO(3) after every step. A
 grasp whose energy reaches zero is frozen (collision-free: nothing to fix).
