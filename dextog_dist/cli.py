@@ -125,16 +125,23 @@ def _synthesize(args) -> int:
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.templates import TASK_AGNOSTIC
     from dextog_dist.objects.library import UNSEEN_SEEDS
+    from dextog_dist.tasks import get_task
 
     cfg = load_config(args.config, args.set)
     hand = HandModel.from_config(cfg.hand)
+    if args.task is not None:  # an object of another family has no part for the task's rule
+        for text in args.objects:
+            family = _object_from_arg(text).family
+            if family != get_task(args.task).family:
+                raise ValueError(f"--task {args.task} is a task of {get_task(args.task).family} objects, "
+                                 f"not of {text} ({family})")
     objects, grasps, histories = [], {}, {}
     t0 = time.perf_counter()
     for text in args.objects:
         obj = _object_from_arg(text)
         split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
         rec, hist, counts = synthesize_object(hand, obj, args.n, cfg.synthesis, seed=cfg.seed,
-                                              lift=cfg.lift if cfg.synthesis.lift_filter else None)
+                                              lift=cfg.lift if cfg.synthesis.lift_filter else None, task=args.task)
         objects.append((obj, split))
         histories[obj.id] = hist
         n_ok = 0 if rec is None else rec.batch_size[0]
@@ -143,7 +150,7 @@ def _synthesize(args) -> int:
         lifted = f", {counts['lifted']} of them lift the object" if counts["lifted"] >= 0 else ""
         print(f"{obj.id}: {counts['accepted']} of {args.n} accepted{lifted}; {n_ok} kept")
     elapsed = time.perf_counter() - t0
-    out = write_dataset(args.out, hand, objects, grasps, [TASK_AGNOSTIC], overwrite=args.overwrite)
+    out = write_dataset(args.out, hand, objects, grasps, [args.task or TASK_AGNOSTIC], overwrite=args.overwrite)
     for oid, hist in histories.items():
         write_history(hist, out / "logs" / f"{oid}_synthesis.csv")
     total = sum(len(g["trans"]) for g in grasps.values())
@@ -442,6 +449,9 @@ def build_parser() -> argparse.ArgumentParser:
     syn.add_argument("-n", type=int, default=128, help="grasps attempted per object")
     syn.add_argument("--out", type=Path, required=True)
     syn.add_argument("--overwrite", action="store_true")
+    syn.add_argument("--task", default=None, choices=[t for t in TASKS if TASKS[t].task_oriented],
+                     help="task-guided synthesis: hands start at the task's part, its soft rule joins the "
+                          "energy, and only rule-passing grasps are kept (source rule)")
     syn.add_argument("--config", type=Path, default=None)
     syn.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. synthesis.steps=500")
     syn.set_defaults(func=_synthesize)

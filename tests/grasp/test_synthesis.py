@@ -57,6 +57,26 @@ def test_synthesize_command_writes_a_dataset(tmp_path: Path):
     assert not any(map(lambda v: v != v, cols["pen_cm"]))  # measured
 
 
+def test_synthesize_command_with_a_task_writes_rule_records(tmp_path: Path, capsys):
+    from dextog_dist.cli import main
+    from dextog_dist.dataset import read_dataset
+
+    out = tmp_path / "guided"
+    loose = ["--set", "synthesis.steps=20", "--set", "synthesis.batch=6", "--set", "synthesis.accept_fc=100",
+             "--set", "synthesis.accept_contact_mm=1000", "--set", "synthesis.accept_pen_sum_mm=1000",
+             "--set", "synthesis.accept_spen_mm=1000", "--set", "synthesis.lift_filter=false"]
+    assert main(["synthesize", "--objects", "spray_press_000", "-n", "6", "--task", "spray_press", "--out", str(out),
+                 *loose]) == 0
+    # 20 steps rarely pass the rule: this checks the plumbing (the library test above checks
+    # that guided grasps pass it).
+    ds = read_dataset(out)
+    assert ds.manifest["tasks"] == ["spray_press"] and [o["id"] for o in ds.objects] == ["spray_press_000"]
+    # A task of another family is refused before any work, with one line naming both.
+    assert main(["synthesize", "--objects", "bottle_000", "-n", "2", "--task", "spray_press", "--out",
+                 str(tmp_path / "x")]) == 2
+    assert "spray_press" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
 def test_lift_filter_keeps_only_grasps_that_lift(shadow, objects):
     from dextog_dist.config import LiftConfig, SynthesisConfig
     from dextog_dist.grasp.synthesis import synthesize_object
