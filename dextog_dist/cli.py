@@ -219,14 +219,15 @@ def _evaluate(args) -> int:
             objects.append((obj, split))
     if not objects:
         raise ValueError(f"none of the objects is in the {args.split!r} split")
-    analytic = read_dataset(args.analytic) if args.analytic else None
+    analytic = [read_dataset(a) for a in args.analytic] if args.analytic else None
     rep = evaluate_model(model, objects, cfg, n=args.n, seed=cfg.seed, analytic=analytic)
     atomic_write_text(args.out, json.dumps(rep, indent=1) + "\n")
     for split, s in rep["summary"].items():
         print(f"{split}: {s['objects']} objects, {s['grasps']} grasps: Q1 {s['q1']:.4f}, penetration "
               f"{s['pen_cm_before']:.3f} -> {s['pen_cm']:.3f} cm, eta_f {s['eta_f_before']:.2f} -> {s['eta_f']:.2f}")
     for e in rep["language"]:
-        ref = f", analytic {e['rule_pass_analytic']:.3f} (x{e['ratio_train']:.1f})" if "rule_pass_analytic" in e else ""
+        ref = (f", analytic {e['rule_pass_analytic']:.3f} of {e['n_analytic']} ({e['analytic_ref']}; "
+               f"x{e['ratio_train']:.1f})" if "rule_pass_analytic" in e else "")
         print(f"{e['object']} {e['task']}: rule pass train phrasing {e['rule_pass_train']:.3f}, held-out "
               f"{e['rule_pass_heldout']:.3f}{ref}")
     print(f"wrote {args.out}")
@@ -491,7 +492,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--objects", nargs="+", required=True, help="object ids (bottle_008) or folders")
     ev.add_argument("--split", default="all", choices=["seen", "unseen", "all"])
     ev.add_argument("-n", type=int, default=64, help="samples per object and condition")
-    ev.add_argument("--analytic", type=Path, default=None, help="the analytic dataset: the rule-pass reference")
+    ev.add_argument("--analytic", type=Path, nargs="+", default=None,
+                    help="analytic datasets: the rule-pass reference (per object, else pooled over the family)")
     ev.add_argument("--out", type=Path, required=True, help="report JSON")
     ev.add_argument("--config", type=Path, default=None)
     ev.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")

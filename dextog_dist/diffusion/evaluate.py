@@ -4,8 +4,10 @@
   then mean Q1, mean penetration (cm) and eta_f, before and after refinement.
 * Language: for each task-oriented task with objects in the set, n samples per object
   conditioned on training phrasings and n on held-out phrasings, refined; the share passing the
-  task's rule. Given the analytic dataset, its task-agnostic grasps' rule pass rate on the same
-  objects is the reference (the issue's "20 times as often").
+  task's rule. Given analytic datasets, their task-agnostic grasps' rule pass rate on the same
+  object is the reference (the issue's "20 times as often"); for an object without analytic
+  grasps (an unseen one) the reference is the pooled rate over the datasets' objects of its
+  family (``analytic_ref`` says which).
 Every figure carries its sample count; seeds are fixed by ``seed``.
 """
 
@@ -22,7 +24,7 @@ def _mean(xs: list[float]) -> float:
 
 def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int = 64, seed: int = 0,
                    analytic=None, progress: bool = True) -> dict:
-    """``objects``: (ObjectModel, split) pairs; ``analytic``: a Dataset (or None)."""
+    """``objects``: (ObjectModel, split) pairs; ``analytic``: a Dataset, a list of them, or None."""
     from tqdm import tqdm
 
     from dextog_dist.diffusion.refine import refine
@@ -36,6 +38,26 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     enc = TextEncoder(cfg.text.encoder, use_cache=cfg.text.cache)
     g = torch.Generator().manual_seed(seed)
     rows, lang = [], []
+    datasets = [] if analytic is None else (analytic if isinstance(analytic, (list, tuple)) else [analytic])
+    from dextog_dist.objects.library import resolve_object
+
+    def analytic_rate(task_id: str, obj) -> tuple[float, int, str] | None:
+        """(rule pass rate, grasps, "object" | "family") of the analytic grasps for a task."""
+        for ds in datasets:
+            if obj.id in {o["id"] for o in ds.objects} and (rec := ds.records(obj.id)) is not None:
+                with torch.no_grad():
+                    ok = rule_pass(task_id, hand, obj, rec.pose, rec.object_qpos[:, 0], cfg.rules)
+                return float(ok.float().mean()), int(len(ok)), "object"
+        passed = total = 0
+        for ds in datasets:
+            for o in ds.objects:
+                if o["family"] != obj.family or (rec := ds.records(o["id"])) is None:
+                    continue
+                other = resolve_object(str(ds.object_folder(o["id"])))
+                with torch.no_grad():
+                    ok = rule_pass(task_id, hand, other, rec.pose, rec.object_qpos[:, 0], cfg.rules)
+                passed, total = passed + int(ok.sum()), total + int(len(ok))
+        return (passed / total, total, "family") if total else None
 
     def draw(obj, text):
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
@@ -57,12 +79,9 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
                 with torch.no_grad():
                     entry[f"rule_pass_{phr}"] = float(rule_pass(task.id, hand, obj, p, 0.0, cfg.rules).float().mean())
                 entry[f"text_{phr}"] = text
-            if analytic is not None and obj.id in {o["id"] for o in analytic.objects}:
-                rec = analytic.records(obj.id)
-                if rec is not None:
-                    with torch.no_grad():
-                        ok = rule_pass(task.id, hand, obj, rec.pose, rec.object_qpos[:, 0], cfg.rules)
-                    entry["rule_pass_analytic"], entry["n_analytic"] = float(ok.float().mean()), int(len(ok))
+            ref = analytic_rate(task.id, obj)
+            if ref is not None:
+                entry["rule_pass_analytic"], entry["n_analytic"], entry["analytic_ref"] = ref
             lang.append(entry)
     summary = {}
     for split in ("seen", "unseen"):
@@ -74,5 +93,14 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     for entry in lang:
         a = entry.get("rule_pass_analytic")
         entry["ratio_train"] = entry["rule_pass_train"] / a if a else float("nan")
+    for split in ("seen", "unseen"):
+        sel = [e for e in lang if e["split"] == split]
+        if sel and split in summary:
+            summary[split]["rule_pass_train"] = _mean([e["rule_pass_train"] for e in sel])
+            summary[split]["rule_pass_heldout"] = _mean([e["rule_pass_heldout"] for e in sel])
+            refs = [e for e in sel if "rule_pass_analytic" in e]
+            if refs:  # pooled: passes over grasps, so each entry weighs by its sample count
+                summary[split]["rule_pass_analytic"] = (sum(e["rule_pass_analytic"] * e["n_analytic"] for e in refs)
+                                                        / sum(e["n_analytic"] for e in refs))
     return {"n_per_object": n, "seed": seed, "objects": rows, "language": lang, "summary": summary,
             "sampler": d.sampler, "sample_steps": d.sample_steps, "refine_steps": d.refine_steps}

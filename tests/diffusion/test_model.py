@@ -178,8 +178,16 @@ def test_train_and_generate_commands(shadow, objects, tmp_path):
     rep = json.loads((tmp_path / "eval.json").read_text())
     assert rep["summary"]["seen"]["grasps"] == 2 and 0 <= rep["summary"]["seen"]["eta_f"] <= 1
     (lang,) = rep["language"]
-    assert lang["task"] == "cap_twist" and lang["n_analytic"] == 2
+    assert lang["task"] == "cap_twist" and lang["n_analytic"] == 2 and lang["analytic_ref"] == "object"
     assert all(0 <= lang[k] <= 1 for k in ("rule_pass_train", "rule_pass_heldout", "rule_pass_analytic"))
+    assert rep["summary"]["seen"]["rule_pass_analytic"] == lang["rule_pass_analytic"]
+    # An unseen bottle has no analytic grasps: its reference is the pool of the family's (bottle_000's 2).
+    assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_008", "-n", "2",
+                 "--analytic", str(ds), "--out", str(tmp_path / "eval_unseen.json"), "--set", "diffusion.refine_steps=2",
+                 "--set", "diffusion.sample_steps=3"]) == 0
+    (lang_u,) = json.loads((tmp_path / "eval_unseen.json").read_text())["language"]
+    assert lang_u["split"] == "unseen" and lang_u["analytic_ref"] == "family" and lang_u["n_analytic"] == 2
+    assert lang_u["rule_pass_analytic"] == lang["rule_pass_analytic"]  # the same two grasps, the same rule
     assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_000", "--split", "unseen",
                  "--out", str(tmp_path / "e2.json")]) == 2  # bottle_000 is a seen object
     assert main(["train", str(ds), "--out", str(tmp_path / "x"), "--tasks", "juggle"]) == 2
