@@ -56,7 +56,7 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
     hand_pts = hand.collision_points(lp)
     q = obj._q(object_q, pose.batch_size[0])
     return (energies.object_in_hand(hand.signed_distance(object_points, lp))
-            + energies.hand_in_object(obj.signed_distance(hand_pts, q)) + w_spen * hand.self_penetration(lp, hand_pts))
+            + energies.hand_in_object(obj.signed_distance(hand_pts, q, cutoff=0.0)) + w_spen * hand.self_penetration(lp, hand_pts))
 
 
 def polyak_step(e: torch.Tensor, grads: list[torch.Tensor], overshoot: float) -> list[torch.Tensor]:

@@ -96,7 +96,7 @@ def penetration_depth_cm(hand, lp, obj, object_q, object_points: torch.Tensor | 
                 object_points = object_points[0]
         obj_in_hand = torch.relu(-hand.signed_distance(object_points, lp)).amax(-1)
         hand_pts = hand.collision_points(lp)
-        hand_in_obj = torch.relu(-obj.signed_distance(hand_pts, q)).amax(-1)
+        hand_in_obj = torch.relu(-obj.signed_distance(hand_pts, q, cutoff=0.0)).amax(-1)
     return 100 * torch.maximum(obj_in_hand, hand_in_obj)
 
 

@@ -231,13 +231,25 @@ class ObjectModel:
             self._sdf = {l: link_sdf(self.pieces[l]).to(self.device, self.dtype) for l in self.links}
         return self._sdf
 
-    def signed_distance(self, points: torch.Tensor, q=0.0) -> torch.Tensor:
-        """points: B,P,3 (base frame) at joint states q (B or scalar) -> B,P signed distance (m)."""
+    def signed_distance(self, points: torch.Tensor, q=0.0, cutoff: float | None = None) -> torch.Tensor:
+        """points: B,P,3 (base frame) at joint states q (B or scalar) -> B,P signed distance (m).
+
+        ``cutoff`` (m): points farther than that from the base link's bounding box get that
+        box distance (a lower bound, constant: no gradient) instead of a grid lookup. Exact for
+        anything that only looks at distances below the cutoff, as penetration energies
+        (relu(-d)) do with cutoff 0; most of a hand's collision samples are outside the box.
+        """
         if points.dim() != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")
         R, t = self.link_poses(self._q(q, points.shape[0]))
         base, child = (self.sdf_grids()[l] for l in self.links)
-        d = base(points)  # the base frame is the object frame
+        if cutoff is None:
+            d = base(points)  # the base frame is the object frame
+        else:
+            with torch.no_grad():
+                bound = base.lower_bound(points)
+            look = (bound <= cutoff).flatten().nonzero().squeeze(1)
+            d = bound.flatten().index_put((look,), base(points.reshape(-1, 3)[look])).view_as(bound)
         # The moving link only matters where its bounding box is nearer than the base surface:
         # a small cap or button is looked up for a small share of the points.
         local = (points - t[:, 1, None]) @ R[:, 1]  # R^T (p - t) for row vectors

@@ -130,3 +130,24 @@ def test_bad_queries_are_refused(objects):
         obj.partial_points(0.0, view=(0, 0, 0))
     with pytest.raises(KeyError, match="button_top_surface"):
         obj.label_points("lid")
+
+
+@pytest.mark.parametrize("family", ["bottle", "stapler"])
+def test_sdf_cutoff_keeps_penetration_and_its_gradient(objects, family):
+    """With cutoff 0 the far points read their bounding-box distance, so the sum of depths
+    inside the object, and its gradient, are those of the full lookup; near points are exact."""
+    obj = objects(family, 0)
+    g = torch.Generator().manual_seed(3)
+    pts = (torch.rand(4, 3000, 3, generator=g) - 0.5) * 0.4 + torch.tensor([0, 0, 0.08])
+    q = torch.tensor([0.0, 0.3, 0.6, 1.0]) * obj.joint.upper  # the moving part at four states
+    a, b = pts.clone().requires_grad_(True), pts.clone().requires_grad_(True)
+    full, cut = obj.signed_distance(a, q), obj.signed_distance(b, q, cutoff=0.0)
+    assert (full < 0).sum() > 20 and (full > 0.05).sum() > 1000  # both kinds of point are there
+    pen_full, pen_cut = torch.relu(-full).sum(-1), torch.relu(-cut).sum(-1)
+    torch.testing.assert_close(pen_cut, pen_full)
+    (ga,) = torch.autograd.grad(pen_full.sum(), a)
+    (gb,) = torch.autograd.grad(pen_cut.sum(), b)
+    torch.testing.assert_close(gb, ga)
+    assert (cut <= full + 1e-6).all()  # a lower bound everywhere
+    near = cut <= 0.0
+    torch.testing.assert_close(cut[near], full[near])
