@@ -68,7 +68,9 @@ class TextConfig:
 class SynthesisConfig:
     """The analytic synthesiser (DexGraspNet's defaults where it has them)."""
 
-    batch: int = 128  # grasps optimised together per object
+    # Grasps optimised together per object. Per grasp-step on 2 cores (bottle, one process):
+    # 0.67 ms at 64, 0.58 at 128, 0.48 at 256, 0.47 at 512 (the per-call overheads amortise).
+    batch: int = 256
     steps: int = 1500  # DexGraspNet runs 6000; fewer suffice for the small objects here
     n_contacts: int = 4
     # Torques in E_fc are (point - centre) x normal / this length: 1 m as DexGraspNet (torque
