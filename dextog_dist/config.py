@@ -160,6 +160,7 @@ class LiftConfig:
 
 
 SAMPLE_PRECISIONS = ("auto", "fp32", "bf16")
+POINT_ACTIVATIONS = ("relu", "silu")  # diffusion.networks.PointNet
 
 
 @dataclass
@@ -220,8 +221,8 @@ class DiffusionConfig:
                 raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
         if self.schedule not in ("cosine", "linear"):
             raise ConfigError(f"diffusion.schedule must be 'cosine' or 'linear', got {self.schedule!r}")
-        if self.point_activation not in ("relu", "silu"):
-            raise ConfigError(f"diffusion.point_activation must be 'relu' or 'silu', got {self.point_activation!r}")
+        if self.point_activation not in POINT_ACTIVATIONS:
+            raise ConfigError(f"diffusion.point_activation must be one of {POINT_ACTIVATIONS}, got {self.point_activation!r}")
         if self.sample_precision not in SAMPLE_PRECISIONS:
             raise ConfigError(f"diffusion.sample_precision must be one of {SAMPLE_PRECISIONS}, got {self.sample_precision!r}")
         if self.refine_method not in ("polyak", "adam"):

@@ -13,8 +13,8 @@ import math
 import torch
 from torch import nn
 
+from dextog_dist.config import POINT_ACTIVATIONS
 
-POINT_ACTIVATIONS = ("relu", "silu")
 _POINT_CHUNK = 32768  # points per PointNet chunk (128 clouds of 256)
 
 
