@@ -274,31 +274,6 @@ class _HandSDF(torch.autograd.Function):
         return (*grads, None, None)
 
 
-class _MaskedPenetration(torch.autograd.Function):
-    """sum over (point, primitive) pairs allowed by ``mask`` of relu(-d), per hand -> B."""
-
-    @staticmethod
-    def forward(ctx, points, R, t, table, mask):
-        d = _dense(points, R, t, table, reduce=False, tail=_dense_tail)  # B,P,K
-        inside = (d < 0) & mask
-        ctx.save_for_backward(points, R, t, inside)
-        ctx.table = table
-        return torch.where(inside, -d, 0).sum(dim=(1, 2))
-
-    @staticmethod
-    def backward(ctx, grad_e):
-        points, R, t, inside = ctx.saved_tensors
-        b, p, k = torch.nonzero(inside, as_tuple=True)
-        grads = _sparse_backward(ctx.needs_input_grad, points, R, t, ctx.table, b, p, k, -grad_e[b])
-        return (*grads, None, None)
-
-
-def masked_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
-                       mask: torch.Tensor) -> torch.Tensor:
-    """B: summed depth of points (B,P,3) inside primitives, over pairs where mask (P,K) is True."""
-    return _MaskedPenetration.apply(points, R, t, table, mask)
-
-
 def bounding_radii(table: PrimitiveTable) -> torch.Tensor:
     """K: the radius about each primitive's centre of a sphere holding the whole primitive."""
     prm, A = table.params, table.n_axial
@@ -327,7 +302,8 @@ def pair_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, tab
     the primitive frames; pairs: Np,2 (sample primitive a, tested primitive k); reach: K, the
     largest distance of a's samples from a's centre.
 
-    The same sum as ``masked_penetration`` over the pairs' points, computed sparsely: a sample
+    The same sum as the dense pass over every (sample, primitive) pair allowed by the pairs
+    (``primitive_sdf`` then relu(-d), masked), computed sparsely: a sample
     of a can only be inside k when the spheres about the two centres (reach[a], the bounding
     radius of k) overlap, and in a hand pose only a few percent of the pairs do (fingertips next
     to each other, the thumb over the palm). The broad phase is conservative, so the sum is
