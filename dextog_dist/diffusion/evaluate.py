@@ -32,6 +32,7 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.language.templates import sample_descriptions
+    from dextog_dist.objects.library import resolve_object
     from dextog_dist.tasks import TASKS
 
     hand, d = model.hand, cfg.diffusion
@@ -39,7 +40,7 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     g = torch.Generator().manual_seed(seed)
     rows, lang = [], []
     datasets = [] if analytic is None else (analytic if isinstance(analytic, (list, tuple)) else [analytic])
-    from dextog_dist.objects.library import resolve_object
+    family_pool: dict[tuple[str, str], tuple[float, int, str] | None] = {}  # (task, family) -> rate
 
     def analytic_rate(task_id: str, obj) -> tuple[float, int, str] | None:
         """(rule pass rate, grasps, "object" | "family") of the analytic grasps for a task."""
@@ -48,16 +49,19 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
                 with torch.no_grad():
                     ok = rule_pass(task_id, hand, obj, rec.pose, rec.object_qpos[:, 0], cfg.rules)
                 return float(ok.float().mean()), int(len(ok)), "object"
-        passed = total = 0
-        for ds in datasets:
-            for o in ds.objects:
-                if o["family"] != obj.family or (rec := ds.records(o["id"])) is None:
-                    continue
-                other = resolve_object(str(ds.object_folder(o["id"])))
-                with torch.no_grad():
-                    ok = rule_pass(task_id, hand, other, rec.pose, rec.object_qpos[:, 0], cfg.rules)
-                passed, total = passed + int(ok.sum()), total + int(len(ok))
-        return (passed / total, total, "family") if total else None
+        key = (task_id, obj.family)
+        if key not in family_pool:  # every unseen object of a family shares it: loaded and ruled once
+            passed = total = 0
+            for ds in datasets:
+                for o in ds.objects:
+                    if o["family"] != obj.family or (rec := ds.records(o["id"])) is None:
+                        continue
+                    other = resolve_object(str(ds.object_folder(o["id"])))
+                    with torch.no_grad():
+                        ok = rule_pass(task_id, hand, other, rec.pose, rec.object_qpos[:, 0], cfg.rules)
+                    passed, total = passed + int(ok.sum()), total + int(len(ok))
+            family_pool[key] = (passed / total, total, "family") if total else None
+        return family_pool[key]
 
     def draw(obj, text):
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
