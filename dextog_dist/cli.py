@@ -129,16 +129,15 @@ def _synthesize(args) -> int:
 
     cfg = load_config(args.config, args.set)
     hand = HandModel.from_config(cfg.hand)
+    targets = [_object_from_arg(text) for text in args.objects]
     if args.task is not None:  # an object of another family has no part for the task's rule
-        for text in args.objects:
-            family = _object_from_arg(text).family
-            if family != get_task(args.task).family:
+        for text, obj in zip(args.objects, targets):
+            if obj.family != get_task(args.task).family:
                 raise ValueError(f"--task {args.task} is a task of {get_task(args.task).family} objects, "
-                                 f"not of {text} ({family})")
+                                 f"not of {text} ({obj.family})")
     objects, grasps, histories = [], {}, {}
     t0 = time.perf_counter()
-    for text in args.objects:
-        obj = _object_from_arg(text)
+    for obj in targets:
         split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
         rec, hist, counts = synthesize_object(hand, obj, args.n, cfg.synthesis, seed=cfg.seed,
                                               lift=cfg.lift if cfg.synthesis.lift_filter else None, task=args.task)
