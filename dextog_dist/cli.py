@@ -117,14 +117,9 @@ def _object_from_arg(text: str):
 
 
 def _synthesize(args) -> int:
-    import time
-
     from dextog_dist.config import load_config
-    from dextog_dist.dataset import records_to_arrays, write_dataset
-    from dextog_dist.grasp.synthesis import synthesize_object, write_history
+    from dextog_dist.grasp.synthesis import synthesize_dataset
     from dextog_dist.hand.model import HandModel
-    from dextog_dist.language.templates import TASK_AGNOSTIC
-    from dextog_dist.objects.library import UNSEEN_SEEDS
     from dextog_dist.tasks import get_task
 
     cfg = load_config(args.config, args.set)
@@ -135,25 +130,10 @@ def _synthesize(args) -> int:
             if obj.family != get_task(args.task).family:
                 raise ValueError(f"--task {args.task} is a task of {get_task(args.task).family} objects, "
                                  f"not of {text} ({obj.family})")
-    objects, grasps, histories = [], {}, {}
-    t0 = time.perf_counter()
-    for obj in targets:
-        split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
-        rec, hist, counts = synthesize_object(hand, obj, args.n, cfg.synthesis, seed=cfg.seed,
-                                              lift=cfg.lift if cfg.synthesis.lift_filter else None, task=args.task)
-        objects.append((obj, split))
-        histories[obj.id] = hist
-        n_ok = 0 if rec is None else rec.batch_size[0]
-        if rec is not None:
-            grasps[obj.id] = records_to_arrays(rec)
-        lifted = f", {counts['lifted']} of them lift the object" if counts["lifted"] >= 0 else ""
-        print(f"{obj.id}: {counts['accepted']} of {args.n} accepted{lifted}; {n_ok} kept")
-    elapsed = time.perf_counter() - t0
-    out = write_dataset(args.out, hand, objects, grasps, [args.task or TASK_AGNOSTIC], overwrite=args.overwrite)
-    for oid, hist in histories.items():
-        write_history(hist, out / "logs" / f"{oid}_synthesis.csv")
-    total = sum(len(g["trans"]) for g in grasps.values())
-    print(f"{total} accepted grasps in {elapsed:.1f} s ({total / elapsed:.3f} per s); wrote {out}")
+    r = synthesize_dataset(hand, targets, args.n, cfg, args.out, task=args.task, resume=args.resume,
+                           overwrite=args.overwrite)
+    rate = f" ({r['grasps'] / r['seconds']:.3f} per s of synthesis this run)" if r["seconds"] > 0 else ""
+    print(f"{r['grasps']} grasps over {r['objects']} objects in {args.out}{rate}")
     return 0
 
 
@@ -449,6 +429,8 @@ def build_parser() -> argparse.ArgumentParser:
     syn.add_argument("-n", type=int, default=128, help="grasps attempted per object")
     syn.add_argument("--out", type=Path, required=True)
     syn.add_argument("--overwrite", action="store_true")
+    syn.add_argument("--resume", action="store_true",
+                     help="continue a cut-off run: objects already in --out are kept, the rest synthesised")
     syn.add_argument("--task", default=None, choices=[t for t in TASKS if TASKS[t].task_oriented],
                      help="task-guided synthesis: hands start at the task's part, its soft rule joins the "
                           "energy, and only rule-passing grasps are kept (source rule)")

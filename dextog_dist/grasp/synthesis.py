@@ -272,3 +272,75 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
                              text=sample_descriptions(task_id, m, seed=seed),
                              source=Provenance.ANALYTIC if task is None else Provenance.RULE)
     return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history, counts
+
+
+
+def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: str | None = None,
+                       resume: bool = False, overwrite: bool = False, progress: bool = True,
+                       report=print) -> dict:
+    """Synthesise ``n`` grasps per object of ``targets`` (ObjectModels) into the dataset ``out``.
+
+    ``cfg``: the full Config (synthesis, lift, seed). The dataset is rewritten (atomically)
+    after every object, so a run cut off after k objects leaves a valid dataset of those k;
+    ``resume`` continues such a run: objects already in ``out`` keep their grasps and logs and
+    are not synthesised again. ``out`` existing without ``resume`` or ``overwrite`` fails before
+    any work. Returns {"objects", "grasps", "seconds" (this run's synthesis), "resumed"}.
+    """
+    import time
+
+    from dextog_dist.dataset import DatasetError, read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.io import atomic_write_bytes
+    from dextog_dist.language.templates import TASK_AGNOSTIC
+    from dextog_dist.objects.library import UNSEEN_SEEDS
+
+    out = Path(out)
+    task_id = task or TASK_AGNOSTIC
+    grasps: dict[str, dict[str, np.ndarray]] = {}
+    histories: dict[str, list[dict]] = {}  # this run's objects
+    old_logs: dict[str, bytes] = {}  # resumed objects: their history CSVs as written before
+    done: set[str] = set()  # object ids whose grasps are final (resumed or synthesised now)
+    if out.exists():
+        if not resume and not overwrite:
+            raise DatasetError(f"{out} exists; pass --overwrite to replace it or --resume to continue it")
+        if resume:
+            ds = read_dataset(out)
+            if ds.hand["name"] != hand.spec.name or ds.manifest["tasks"] != [task_id]:
+                raise DatasetError(f"{out}: written for hand {ds.hand['name']!r} and tasks {ds.manifest['tasks']}, "
+                                   f"cannot resume it for hand {hand.spec.name!r} and task {task_id!r}")
+            extra = sorted({o["id"] for o in ds.objects} - {o.id for o in targets})
+            if extra:
+                raise DatasetError(f"{out}: holds objects {extra} that are not among the objects asked for; "
+                                   "resume with the same object list")
+            for o in ds.objects:
+                done.add(o["id"])
+                if cols := ds.grasps(o["id"]):
+                    grasps[o["id"]] = cols
+                if (log := out / "logs" / f"{o['id']}_synthesis.csv").is_file():
+                    old_logs[o["id"]] = log.read_bytes()
+    objects = [(obj, "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen") for obj in targets]
+    resumed, seconds = len(done), 0.0
+    for obj in targets:
+        if obj.id in done:
+            report(f"{obj.id}: already in {out} ({len(grasps.get(obj.id, {}).get('trans', ()))} grasps), skipped")
+            continue
+        t = time.perf_counter()
+        rec, histories[obj.id], counts = synthesize_object(
+            hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=progress,
+            lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
+        seconds += time.perf_counter() - t
+        if rec is not None:
+            grasps[obj.id] = records_to_arrays(rec)
+        done.add(obj.id)
+        # The whole folder again, in the asked order: a crash from here on keeps this object.
+        have = [(o, s) for o, s in objects if o.id in done]
+        write_dataset(out, hand, have, {o.id: grasps[o.id] for o, _ in have if o.id in grasps}, [task_id],
+                      overwrite=True)
+        for oid, rows in histories.items():
+            write_history(rows, out / "logs" / f"{oid}_synthesis.csv")
+        for oid, data in old_logs.items():
+            atomic_write_bytes(out / "logs" / f"{oid}_synthesis.csv", data)
+        lifted = f", {counts['lifted']} of them lift the object" if counts["lifted"] >= 0 else ""
+        report(f"{obj.id}: {counts['accepted']} of {n} accepted{lifted}; "
+               f"{0 if rec is None else rec.batch_size[0]} kept ({len(have)}/{len(targets)} objects in {out})")
+    return {"objects": len(targets), "grasps": sum(len(g["trans"]) for g in grasps.values()),
+            "seconds": seconds, "resumed": resumed}

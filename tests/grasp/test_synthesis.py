@@ -115,3 +115,49 @@ def test_contact_links_restrict_the_selected_contacts(shadow, objects):
     assert on and on <= set(links)
     with pytest.raises(ValueError, match="not links"):
         Synthesiser(shadow, objects("pen", 0), SynthesisConfig(contact_links=("nolink",)))
+
+
+def test_synthesis_run_cut_off_keeps_finished_objects_and_resumes(shadow, objects, tmp_path: Path, monkeypatch):
+    """The dataset is rewritten after every object: a run that dies on its second object leaves
+    a valid dataset holding the first; --resume finishes it without synthesising the first again."""
+    import pytest
+
+    import dextog_dist.grasp.synthesis as synthesis
+    from dextog_dist.config import load_config
+    from dextog_dist.dataset import DatasetError, read_dataset
+
+    cfg = load_config(None, ["synthesis.steps=10", "synthesis.batch=3", "synthesis.accept_fc=100",
+                             "synthesis.accept_contact_mm=1000", "synthesis.accept_pen_sum_mm=1000",
+                             "synthesis.accept_spen_mm=1000", "synthesis.lift_filter=false"])
+    targets = [objects("bottle", 0), objects("pen", 0)]
+    real, calls = synthesis.synthesize_object, []
+
+    def dies_on_pen(hand, obj, *a, **kw):
+        calls.append(obj.id)
+        if obj.id == "pen_000":
+            raise KeyboardInterrupt  # the session cut off mid-object
+        return real(hand, obj, *a, **kw)
+
+    out = tmp_path / "ds"
+    monkeypatch.setattr(synthesis, "synthesize_object", dies_on_pen)
+    with pytest.raises(KeyboardInterrupt):
+        synthesis.synthesize_dataset(shadow, targets, 3, cfg, out, progress=False, report=lambda s: None)
+    ds = read_dataset(out)
+    assert [o["id"] for o in ds.objects] == ["bottle_000"]
+    first = ds.grasps("bottle_000")
+    assert (out / "logs" / "bottle_000_synthesis.csv").is_file()
+    # The folder exists now: neither --resume nor --overwrite is refused before any work.
+    calls.clear()
+    with pytest.raises(DatasetError, match="--resume"):
+        synthesis.synthesize_dataset(shadow, targets, 3, cfg, out, progress=False, report=lambda s: None)
+    assert calls == []
+    monkeypatch.setattr(synthesis, "synthesize_object", lambda hand, obj, *a, **kw: (calls.append(obj.id), real(hand, obj, *a, **kw))[1])
+    r = synthesis.synthesize_dataset(shadow, targets, 3, cfg, out, resume=True, progress=False, report=lambda s: None)
+    assert calls == ["pen_000"] and r["resumed"] == 1
+    ds = read_dataset(out)
+    assert [o["id"] for o in ds.objects] == ["bottle_000", "pen_000"]
+    assert (ds.grasps("bottle_000")["trans"] == first["trans"]).all()  # kept, not recomputed
+    assert (out / "logs" / "bottle_000_synthesis.csv").is_file() and (out / "logs" / "pen_000_synthesis.csv").is_file()
+    # A dataset of other objects is not silently merged into.
+    with pytest.raises(DatasetError, match="pen_000"):
+        synthesis.synthesize_dataset(shadow, targets[:1], 3, cfg, out, resume=True, progress=False, report=lambda s: None)
