@@ -67,6 +67,40 @@ class Blueprint:
     def object_id(self) -> str:
         return f"{self.family}_{self.seed:03d}"
 
+    def placed(self, R: np.ndarray) -> "Blueprint":
+        """The same object turned by the rotation R (3x3, about the base origin), then moved so
+        it rests on z = 0 with the origin under its footprint centre again: another natural
+        placement (a stapler on its side). Link frames keep the base's orientation, so every
+        piece, the joint axis, the label directions and point labels turn by R; the child's
+        origin turns and moves with the base."""
+        import dataclasses
+
+        R = np.asarray(R, dtype=float)
+        T = np.eye(4)
+        T[:3, :3] = R
+        j = self.joint
+        origin = R @ np.asarray(j.origin)
+        turned = {link: [Piece(p.part, p.mesh.copy().apply_transform(T)) for p in pieces]
+                  for link, pieces in self.links.items()}
+        verts = np.concatenate([p.mesh.vertices + (0.0 if link == BASE else origin)
+                                for link, pieces in turned.items() for p in pieces])
+        lo, hi = verts.min(0), verts.max(0)
+        shift = np.array([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+        S = np.eye(4)
+        S[:3, 3] = shift
+        turned[BASE] = [Piece(p.part, p.mesh.apply_transform(S)) for p in turned[BASE]]
+        base_shift = {BASE: shift, j.child: np.zeros(3)}
+        return dataclasses.replace(
+            self, links=turned,
+            joint=dataclasses.replace(j, origin=tuple(float(v) for v in origin + shift),
+                                      axis=tuple(float(v) for v in R @ np.asarray(j.axis))),
+            surfaces=[dataclasses.replace(s, direction=None if s.direction is None
+                                          else tuple(float(v) for v in R @ np.asarray(s.direction)))
+                      for s in self.surfaces],
+            points=[dataclasses.replace(pl, position=tuple(float(v) for v in R @ np.asarray(pl.position)
+                                                           + base_shift[pl.link]))
+                    for pl in self.points])
+
 
 class ParamSpace:
     """Named parameter ranges in millimetres (or unitless/degrees where a name says so)."""

@@ -25,7 +25,7 @@ from dextog_dist.objects.blueprint import BASE, Blueprint
 from dextog_dist.objects.sdf import convex_planes, inside_convex
 from dextog_dist.objects.validate import PARTS_FORMAT, PARTS_VERSION
 
-GENERATOR_VERSION = "3"  # bump when any family's output changes: cached objects are rebuilt
+GENERATOR_VERSION = "4"  # bump when any family's output changes: cached objects are rebuilt
 LABEL_POINTS = 256  # surface samples per labelled part
 _DIGITS = 6  # decimals in files (micrometres)
 EXPOSED_STEP = 2e-4  # m: how far outward a surface sample is probed to decide it is exposed

@@ -51,11 +51,21 @@ def stapler(seed: int) -> Blueprint:
     arm = shapes.extrude_y(arm_profile, -Wa / 2, Wa / 2)
     arm.apply_transform(_rot4(R))
     links = {BASE: base, "arm": [Piece("arm", arm)]}
-    return Blueprint(
+    upright = Blueprint(
         "stapler", seed, p, links,
         JointDef("revolute", "arm", hinge, (0.0, 1.0, 0.0), upper=a, q_one=a, stiffness=0.2),
         surfaces=[SurfaceLabel("top_surface", "arm", "arm", (0.0, 0.0, 1.0), 0.7),
                   SurfaceLabel("bottom_surface", BASE, "base", (0.0, 0.0, -1.0), 0.9)])
+    # Placed on its side (its -y face on the ground, the hinge axis vertical): upright, the
+    # bottom surface lies on the table and no grasp from above can put a finger on it, so the
+    # paper's clicking rule (thumb on the top, index or middle on the bottom) could never pass
+    # (guided synthesis kept 0 of 128 in session 5). The paper places its staplers "randomly on
+    # the ground"; on its side is one of a stapler's stable rests, the one this task needs.
+    return upright.placed(ON_SIDE)
+
+
+# A quarter turn about x: +y goes up, +z (the stapler's top) faces -y.
+ON_SIDE = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
 # ------------------------------------------------------------------------------------ spray_press
@@ -235,8 +245,8 @@ def _rot4(R: np.ndarray) -> np.ndarray:
 
 # Overall extents at rest (x, y, z) in millimetres that every generated object must respect:
 # the envelope of the real products named above each family.
-OVERALL_MM = {
-    "stapler": ((120, 180), (30, 45), (35, 75)),
+OVERALL_MM = {  # x, y, z extents as placed (the stapler lies on its side: its height is along y)
+    "stapler": ((120, 180), (35, 75), (30, 45)),
     "spray_press": ((30, 75), (20, 75), (100, 240)),
     "spray_trigger": ((80, 140), (40, 70), (220, 320)),
     "bottle": ((50, 90), (40, 90), (150, 300)),

@@ -80,3 +80,24 @@ def test_unknown_family_and_bad_seed():
         blueprint("teapot", 0)
     with pytest.raises(ValueError, match="non-negative"):
         blueprint("pen", -1)
+
+
+def test_stapler_lies_on_its_side_with_reachable_top_and_bottom():
+    """Turned a quarter about x: the hinge axis is vertical, the clicking surfaces face sideways
+    (a hand from above can reach both), it rests on z = 0, and the turn is rigid (the same
+    shape as the upright blueprint)."""
+    from dextog_dist.objects.families import ON_SIDE
+    from dextog_dist.objects.export import label_samples
+
+    bp = blueprint("stapler", 2)
+    np.testing.assert_allclose(bp.joint.axis, (0.0, 0.0, 1.0), atol=1e-12)
+    top, _ = label_samples(bp, next(s for s in bp.surfaces if s.name == "top_surface"))
+    bottom, _ = label_samples(bp, next(s for s in bp.surfaces if s.name == "bottom_surface"))
+    assert [s.direction for s in bp.surfaces] == [(0.0, -1.0, 0.0), (0.0, 1.0, 0.0)]
+    assert top[:, 1].mean() < bottom[:, 1].mean()  # the top faces -y, the bottom +y
+    lo, hi = _rest_bounds(bp)
+    assert abs(lo[2]) < 1e-9 and abs(lo[0] + hi[0]) < 1e-9 and abs(lo[1] + hi[1]) < 1e-9
+    # Rigid: turning the placed object back gives the upright one's extents (y and z swap).
+    up = bp.placed(ON_SIDE.T)
+    np.testing.assert_allclose(np.ptp(_rest_bounds(up), axis=0), np.ptp(_rest_bounds(bp), axis=0)[[0, 2, 1]], atol=1e-9)
+    assert abs(_rest_bounds(up)[0][2]) < 1e-9
