@@ -59,6 +59,7 @@ def main() -> None:
     args = ap.parse_args()
     from dextog_dist.config import PPOConfig
     from dextog_dist.hand.model import HandModel
+    from dextog_dist.objects.export import GENERATOR_VERSION
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.rl.env import ppo_env
     from dextog_dist.rl.ppo import load_policy, train_ppo, verify
@@ -73,7 +74,8 @@ def main() -> None:
     for task in args.tasks:
         obj = ObjectModel.generated(FAMILY[task], 0)
         t0 = time.perf_counter()
-        cache = Path(args.out) / f"candidates_{task}_{args.n}.pt"  # reruns reuse the synthesis
+        # Reruns reuse the synthesis; the generator version keys it (objects change with it).
+        cache = Path(args.out) / f"candidates_{task}_{args.n}_gen{GENERATOR_VERSION}.pt"
         if cache.is_file():
             pose = torch.load(cache, weights_only=False)
         else:
