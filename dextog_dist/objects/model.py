@@ -33,6 +33,7 @@ class JointInfo:
     lower: float
     upper: float
     q_one: float
+    stiffness: float | None = None  # the return spring parts.json states (None: not stated)
 
 
 def _axis_angle(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
@@ -54,7 +55,8 @@ class ObjectModel:
         self.mass_kg = float(asset.parts["mass_kg"])
         j = asset.parts["joint"]
         self.joint = JointInfo(j["name"], j["type"], j["child"], tuple(j["origin"]), tuple(j["axis"]),
-                               float(j["lower"]), float(j["upper"]), float(j["q_one"]))
+                               float(j["lower"]), float(j["upper"]), float(j["q_one"]),
+                               None if j.get("stiffness") is None else float(j["stiffness"]))
         self.device, self.dtype = torch.device(device), dtype
         self.links = (BASE, self.joint.child)
         self.urdf, self.urdf_novisual = asset.urdf, asset.urdf_novisual

@@ -35,9 +35,31 @@ SIM_FREQ = 100
 SOLVER_POSITION_ITERATIONS = 50
 CONTACT_OFFSET_M = 0.005
 
-# Return springs of the objects' joints (N/m for buttons and stapler arms, N m/rad for caps).
+# Return springs of the objects' joints. Buttons (prismatic, N/m): stiff enough that gravity
+# does not sag the part (~mm), whatever the object states: a pump's preload holds its head up,
+# the 5-20 N/m the generated parts state would let it sink under its own weight. Hinges and caps
+# (revolute, N m/rad): the spring the object's parts.json states (stapler arm 0.2, trigger 0.3,
+# cap 0: a cap is held by its thread's friction, not sprung back), REVOLUTE_SPRING when it
+# states none. Until session 6 every revolute joint had 0.5, which asks ~0.9 N m to turn a cap
+# to theta 0.6 (60 N of pad friction on a 15 mm cap).
 PRISMATIC_SPRING = 3000.0
+PRISMATIC_DAMPING = 20.0
 REVOLUTE_SPRING = 0.5
+REVOLUTE_DAMPING = 0.02
+
+
+def joint_drive(joint_type: str, stated_stiffness: float | None) -> tuple[float, float]:
+    """(stiffness, damping) of the drive that springs an object's joint back to rest."""
+    if joint_type == "prismatic":
+        return PRISMATIC_SPRING, PRISMATIC_DAMPING
+    return (REVOLUTE_SPRING if stated_stiffness is None else stated_stiffness), REVOLUTE_DAMPING
+
+
+def stated_stiffness(object_folder) -> float | None:
+    """The joint stiffness an object folder's parts.json states (None when it states none)."""
+    import json
+
+    return json.loads((Path(object_folder) / "parts.json").read_text())["joint"].get("stiffness")
 
 _registered = False
 
@@ -111,8 +133,7 @@ def register_env() -> str:
             builder.initial_pose = sapien.Pose()
             self.obj = builder.build(name="object")
             for j in self.obj.active_joints:  # sprung to rest (a stapler's spring, a pen's button)
-                stiff = PRISMATIC_SPRING if j.type[0] == "prismatic" else REVOLUTE_SPRING
-                j.set_drive_properties(stiff, 20.0 if j.type[0] == "prismatic" else 0.02)
+                j.set_drive_properties(*joint_drive(j.type[0], self.object_model.joint.stiffness))
                 j.set_drive_target(0.0)
             names = [j.name for j in self.agent.robot.active_joints]
             self._order = torch.tensor([names.index(n) for n in (*ROOT_JOINTS, *self.hand_model.joint_names)])

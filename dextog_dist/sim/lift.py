@@ -2,7 +2,7 @@
 
 Protocol, on SAPIEN's CPU backend without a render device:
 * the object stands at rest on the ground (its base frame on z = 0, as synthesis assumes), free,
-  with its joint held at rest by a soft spring (a stapler's arm spring, a pen's button spring);
+  with its joint held at rest by the springs of the task environments (``sim.envs.joint_drive``);
 * the floating hand (``sim.floating``) is set at the grasp pose, gravity off for the hand (an
   arm would carry it), self-collision off; finger drive targets are the grasp joints moved so
   that every fingertip pad goes ``squeeze_m`` further along its pad normal (damped least squares
@@ -61,12 +61,11 @@ def squeeze_targets(hand, pose: GraspPose, distance, iters: int = 3, damping: fl
     return q
 
 
-def _object_joint_drives(art) -> None:
-    for j in art.get_active_joints():
-        if j.type == "prismatic":  # stiff enough that gravity does not sag the part (~mm)
-            j.set_drive_properties(3000.0, 20.0)
-        else:
-            j.set_drive_properties(0.5, 0.02)
+def _object_joint_drives(art, stiffness: float | None) -> None:
+    from dextog_dist.sim.envs import joint_drive
+
+    for j in art.get_active_joints():  # the same springs as the task environments
+        j.set_drive_properties(*joint_drive(j.type, stiffness))
         j.set_drive_target(0.0)
 
 
@@ -96,6 +95,9 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     scene.add_ground(0.0, render=False)
     hand_urdf = str(floating_urdf(hand))
     obj_urdf = str(Path(obj_folder) / "object_novisual.urdf")
+    from dextog_dist.sim.envs import stated_stiffness
+
+    stiffness = stated_stiffness(obj_folder)
     side = int(np.ceil(np.sqrt(B)))
     offsets = np.array([[(i % side) * cfg.spacing_m, (i // side) * cfg.spacing_m, 0.0] for i in range(B)])
     R = pose.rotation().detach().double().numpy()
@@ -108,7 +110,7 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
         ol.set_material(cfg.friction, cfg.friction, 0.0)
         o = ol.load(obj_urdf)
         o.set_root_pose(sapien.Pose(offsets[i]))
-        _object_joint_drives(o)
+        _object_joint_drives(o, stiffness)
         for link in o.get_links():
             link.set_max_depenetration_velocity(0.2)  # a slightly penetrating grasp must not shoot it off
         hl = scene.create_urdf_loader()

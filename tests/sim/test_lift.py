@@ -83,3 +83,41 @@ def test_floating_urdf_places_the_hand_like_fk(shadow):
     for i, name in enumerate(shadow.link_names):
         link = art.find_link_by_name(name)
         assert np.allclose(link.get_pose().p, lp.t[0, i].double().numpy(), atol=1e-5), name
+
+
+def _turned_by(folder, torque: float, seconds: float = 0.5) -> float:
+    """The joint value after ``seconds`` of a constant joint torque on a fixed object, its joint
+    sprung as the lift test and the task environments spring it."""
+    import numpy as np
+    import sapien
+
+    from dextog_dist.sim.envs import stated_stiffness
+    from dextog_dist.sim.lift import _object_joint_drives
+
+    scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
+    scene.set_timestep(0.005)
+    loader = scene.create_urdf_loader()
+    loader.fix_root_link = True
+    art = loader.load(str(folder / "object_novisual.urdf"))
+    _object_joint_drives(art, stated_stiffness(folder))
+    for _ in range(int(seconds / 0.005)):
+        art.set_qf(np.array([torque]))
+        scene.step()
+    return float(art.get_qpos()[0])
+
+
+def test_object_springs_follow_the_object(objects):
+    """A cap is not sprung back (0.05 N m for 1 s turns it past theta 0.6, half a turn counting 1;
+    the 0.5 N m/rad it had before would hold it at 0.1 rad),
+    a stapler arm stays near rest against a small torque, a pump head holds up its weight."""
+    from dextog_dist.sim.envs import PRISMATIC_SPRING, joint_drive
+
+    bottle, stapler = objects("bottle", 0), objects("stapler", 0)
+    assert bottle.joint.stiffness == 0.0 and stapler.joint.stiffness == 0.2
+    assert joint_drive("revolute", None)[0] > 0 and joint_drive("prismatic", 5.0)[0] == PRISMATIC_SPRING
+    cap = _turned_by(bottle.folder, 0.05, seconds=1.0)  # damping-limited: ~2.5 rad/s
+    assert float(bottle.theta(torch.tensor(cap))) > 0.6
+    arm = _turned_by(stapler.folder, 0.01)  # 0.01 N m against 0.2 N m/rad: 0.05 rad at most
+    assert 0 < arm < 0.06
+    pump = _turned_by(objects("spray_press", 0).folder, 0.0)  # only gravity on the head
+    assert abs(pump) < 1e-3
