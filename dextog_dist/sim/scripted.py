@@ -10,7 +10,8 @@ agent's controllers):
 3. the task's action over ``act`` steps: the actuating fingers (``grasp.rules.actuating_fingers``:
    the finger on the button or trigger, thumb and index/middle on a stapler) press their pads
    a further ``press_m`` along their normals; for cap twisting the wrist turns ``twist_rad``
-   about the object's vertical axis through the cap centre, fingers holding;
+   about the object's vertical axis through the cap centre, fingers holding, over as many steps
+   as the root's rotation limit needs (``twist_actions``: 63 for 2.2 rad);
 4. hold until the horizon (or success: ManiSkill ends the episode on it).
 
 The squeeze sets the grip force (the finger drives' stiffness times the joint offset it asks
@@ -45,6 +46,28 @@ def _twist_path(start6: np.ndarray, centre: np.ndarray, angle: float, steps: int
     return np.array(out)
 
 
+# The twist turns the wrist at this share of the root's per-step rotation limit: the Euler-angle
+# steps of a turn about z through the cap are not all the turn's own size.
+TWIST_RATE = 0.7
+
+
+def twist_actions(start6: np.ndarray, centre: np.ndarray, angle: float, min_steps: int) -> np.ndarray:
+    """n,6 normalised root actions turning the wrist ``angle`` about world z through ``centre``,
+    in as many steps as the root's delta limits need (at least ``min_steps``): every entry is
+    within [-1, 1], so the controller's clamp leaves the path as planned. (Until session 6 the
+    turn took the press phase's 20 steps: 2.2 rad asked 0.11 rad a step of a 0.05 rad limit, and
+    the clamped wrist turned ~1 rad, short of the 1.9 rad a cap needs for theta 0.6.)"""
+    steps = max(min_steps, int(np.ceil(abs(angle) / (TWIST_RATE * ROOT_DELTA_RAD))))
+    scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
+    while True:
+        d = np.diff(_twist_path(start6, centre, angle, steps), axis=0)
+        d[:, 3:] = (d[:, 3:] + np.pi) % (2 * np.pi) - np.pi  # Euler angles wrap
+        a = d / scale
+        if np.abs(a).max() <= 1.0:
+            return a
+        steps = int(np.ceil(steps * np.abs(a).max() * 1.05))
+
+
 @dataclass(frozen=True)
 class ScriptParams:
     """The phases of the scripted verifier (control steps, metres, radians)."""
@@ -73,6 +96,7 @@ class ScriptedPlan:
         self.close_step = torch.zeros(n, J)
         self.press_step = torch.zeros(n, J)
         self.twist_step = torch.zeros(n, max(self.p.act, 1), 6)
+        self.n_act = torch.full((n,), self.p.act, dtype=torch.long)  # the task phase's length per env
 
     def plan(self, env_idx: torch.Tensor | None = None) -> None:
         """Plan the envs ``env_idx`` (all by default) from their current starting grasps."""
@@ -92,11 +116,15 @@ class ScriptedPlan:
             return
         if task.id == "cap_twist":
             centre = u.object_model.label_point("cap_centre", 0.0)[0].double().numpy()
-            scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
             for row, s6 in zip(idx.tolist(), start[:, :6].numpy()):
-                d = np.diff(_twist_path(s6, centre, p.twist_rad, p.act), axis=0)
-                d[:, 3:] = (d[:, 3:] + np.pi) % (2 * np.pi) - np.pi  # Euler angles wrap
-                self.twist_step[row] = torch.as_tensor(d / scale, dtype=torch.float32)
+                a = torch.as_tensor(twist_actions(s6, centre, p.twist_rad, p.act), dtype=torch.float32)
+                if len(a) > self.twist_step.shape[1]:
+                    grown = torch.zeros(self.twist_step.shape[0], len(a), 6)
+                    grown[:, : self.twist_step.shape[1]] = self.twist_step
+                    self.twist_step = grown
+                self.twist_step[row] = 0.0
+                self.twist_step[row, : len(a)] = a
+                self.n_act[row] = len(a)
         else:
             fingers = actuating_fingers(task.id, hand, u.object_model, pose)
             q_press = squeeze_targets(hand, pose, torch.where(fingers, p.squeeze_m + p.press_m, p.squeeze_m))
@@ -112,7 +140,7 @@ class ScriptedPlan:
         lifting = (k >= p.close) & (k < p.close + n_lift)
         a[lifting, 2] = p.lift_m / max(p.lift, 1) / ROOT_DELTA_M
         j = k - p.close - n_lift
-        acting = (j >= 0) & (j < p.act)
+        acting = (j >= 0) & (j < self.n_act)
         if self.u.task.task_oriented and acting.any():
             if self.u.task.id == "cap_twist":
                 a[acting, :6] = self.twist_step[acting, j[acting]]

@@ -44,3 +44,22 @@ def test_twist_path_turns_the_wrist_about_the_cap_axis():
     np.testing.assert_allclose(t[:, 2], 0.2, atol=1e-9)
     np.testing.assert_allclose(t[-1], [0.01, 0.04, 0.2], atol=1e-9)  # a quarter turn anticlockwise
     np.testing.assert_allclose(R[-1], [[0, -1, 0], [1, 0, 0], [0, 0, 1]], atol=1e-9)
+
+
+def test_twist_actions_stay_within_the_root_limits_and_turn_the_whole_angle():
+    """The planned turn is never clamped by the controller (every normalised action within
+    [-1, 1]), so summed up it reaches the asked angle; a bigger turn takes more steps."""
+    from dextog_dist.sim.agent import ROOT_DELTA_M, ROOT_DELTA_RAD
+    from dextog_dist.sim.scripted import _twist_path, twist_actions
+
+    start = root_qpos(np.eye(3)[None], np.array([[0.06, 0.02, 0.2]]))[0]
+    centre = np.array([0.0, 0.0, 0.2])
+    a = twist_actions(start, centre, 2.2, 20)
+    assert np.abs(a).max() <= 1.0 and len(a) >= 2.2 / ROOT_DELTA_RAD
+    scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
+    end = start + (a * scale).sum(0)
+    R, t = root_pose(end[None])
+    R_want, t_want = root_pose(_twist_path(start, centre, 2.2, 4)[-1:])
+    np.testing.assert_allclose(R[0], R_want[0], atol=1e-6)
+    np.testing.assert_allclose(t[0], t_want[0], atol=1e-6)
+    assert len(twist_actions(start, centre, 0.5, 20)) == 20 < len(a)
