@@ -101,3 +101,23 @@ def test_stapler_lies_on_its_side_with_reachable_top_and_bottom():
     up = bp.placed(ON_SIDE.T)
     np.testing.assert_allclose(np.ptp(_rest_bounds(up), axis=0), np.ptp(_rest_bounds(bp), axis=0)[[0, 2, 1]], atol=1e-9)
     assert abs(_rest_bounds(up)[0][2]) < 1e-9
+
+
+def test_placed_moves_point_labels_and_joint_with_the_pieces():
+    """Turning a bottle upside down: the cap centre label, the joint origin and axis turn with
+    the meshes (the label stays on the cap's axis, now pointing down), and it rests on z = 0."""
+    bp = blueprint("bottle", 1)
+    flip = np.diag([1.0, -1.0, -1.0])  # half a turn about x
+    up = bp.placed(flip)
+    (label,) = [p for p in up.points if p.name == "cap_centre"]
+    (before,) = [p for p in bp.points if p.name == "cap_centre"]
+    np.testing.assert_allclose(up.joint.axis, (0.0, 0.0, -1.0), atol=1e-12)
+    lo, hi = _rest_bounds(up)
+    assert abs(lo[2]) < 1e-9
+    # The cap (near the old top) is now near the ground; its centre still lies on the joint axis.
+    offset = {"base": np.zeros(3)}.get(label.link, np.asarray(up.joint.origin))
+    centre = np.asarray(label.position) + offset
+    np.testing.assert_allclose(centre[:2], np.asarray(up.joint.origin)[:2], atol=1e-9)
+    height = _rest_bounds(bp)[1][2]
+    old_offset = {"base": np.zeros(3)}.get(before.link, np.asarray(bp.joint.origin))
+    np.testing.assert_allclose(centre[2], height - (np.asarray(before.position) + old_offset)[2], atol=1e-9)
