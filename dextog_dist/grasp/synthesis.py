@@ -274,7 +274,6 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
     return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history, counts
 
 
-
 def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: str | None = None,
                        resume: bool = False, overwrite: bool = False, progress: bool = True,
                        report=print) -> dict:
@@ -286,6 +285,7 @@ def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: 
     are not synthesised again. ``out`` existing without ``resume`` or ``overwrite`` fails before
     any work. Returns {"objects", "grasps", "seconds" (this run's synthesis), "resumed"}.
     """
+    import json
     import time
 
     from dextog_dist.dataset import DatasetError, read_dataset, records_to_arrays, write_dataset
@@ -311,7 +311,13 @@ def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: 
             if extra:
                 raise DatasetError(f"{out}: holds objects {extra} that are not among the objects asked for; "
                                    "resume with the same object list")
+            by_id = {o.id: o for o in targets}
             for o in ds.objects:
+                # Grasps live in their object's frame: an object that changed since (a new
+                # generator version) would be written beside grasps made for the old one.
+                if json.loads((ds.object_folder(o["id"]) / "parts.json").read_text()) != by_id[o["id"]].parts_doc:
+                    raise DatasetError(f"{out}: object {o['id']} differs from the one its grasps were made for "
+                                       "(regenerated since?); synthesise it again with --overwrite")
                 done.add(o["id"])
                 if cols := ds.grasps(o["id"]):
                     grasps[o["id"]] = cols

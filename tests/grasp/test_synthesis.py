@@ -161,3 +161,8 @@ def test_synthesis_run_cut_off_keeps_finished_objects_and_resumes(shadow, object
     # A dataset of other objects is not silently merged into.
     with pytest.raises(DatasetError, match="pen_000"):
         synthesis.synthesize_dataset(shadow, targets[:1], 3, cfg, out, resume=True, progress=False, report=lambda s: None)
+    # An object regenerated since (its parts.json differs) is refused rather than mixed in.
+    parts = out / "objects" / "bottle_000" / "parts.json"
+    parts.write_text(parts.read_text().replace('"seed": 0', '"seed": 99'))
+    with pytest.raises(DatasetError, match="bottle_000 differs"):
+        synthesis.synthesize_dataset(shadow, targets, 3, cfg, out, resume=True, progress=False, report=lambda s: None)
