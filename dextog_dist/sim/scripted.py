@@ -35,37 +35,52 @@ from dextog_dist.sim.lift import squeeze_targets
 
 def _twist_path(start6: np.ndarray, centre: np.ndarray, angle: float, steps: int) -> np.ndarray:
     """steps+1,6 root joint values turning the root pose ``angle`` about world z through
-    ``centre`` (the object's base frame is the world frame: it stands at the origin)."""
+    ``centre`` (the object's base frame is the world frame: it stands at the origin). Each
+    step's Euler triple is the one nearest the previous step's among (a, b, c) and
+    (a + pi, pi - b, c + pi), shifted by whole turns: scipy returns b in [-pi/2, pi/2], so a
+    path through the pitch limit would otherwise jump by pi in a and c. (At gimbal lock itself
+    a and c still swing fast: a singularity of the root's three revolute joints.)"""
     R0, t0 = root_pose(start6[None])
     out = []
     for k in range(steps + 1):
         a = angle * k / steps
         c, s = np.cos(a), np.sin(a)
         Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        out.append(root_qpos(Rz @ R0[0], centre + Rz @ (t0[0] - centre))[0])
+        q = root_qpos(Rz @ R0[0], centre + Rz @ (t0[0] - centre))[0]
+        if out:
+            prev = out[-1][3:]
+            best = None
+            for abc in (q[3:], q[3:] * np.array([1.0, -1.0, 1.0]) + np.array([np.pi, np.pi, np.pi])):
+                abc = abc + 2 * np.pi * np.round((prev - abc) / (2 * np.pi))
+                if best is None or np.abs(abc - prev).sum() < np.abs(best - prev).sum():
+                    best = abc
+            q = np.concatenate([q[:3], best])
+        out.append(q)
     return np.array(out)
 
 
 # The twist turns the wrist at this share of the root's per-step rotation limit: the Euler-angle
 # steps of a turn about z through the cap are not all the turn's own size.
 TWIST_RATE = 0.7
+_MAX_TWIST_STEPS = 80  # the horizon is 100 control steps; closing takes 10
 
 
 def twist_actions(start6: np.ndarray, centre: np.ndarray, angle: float, min_steps: int) -> np.ndarray:
     """n,6 normalised root actions turning the wrist ``angle`` about world z through ``centre``,
-    in as many steps as the root's delta limits need (at least ``min_steps``): every entry is
-    within [-1, 1], so the controller's clamp leaves the path as planned. (Until session 6 the
+    in as many steps as the root's delta limits need (at least ``min_steps``, at most 80): every
+    entry is within [-1, 1], so the controller's clamp leaves the path as planned (except right
+    at gimbal lock, where the clipped steps are what the controller would do). (Until session 6 the
     turn took the press phase's 20 steps: 2.2 rad asked 0.11 rad a step of a 0.05 rad limit, and
     the clamped wrist turned ~1 rad, short of the 1.9 rad a cap needs for theta 0.6.)"""
     steps = max(min_steps, int(np.ceil(abs(angle) / (TWIST_RATE * ROOT_DELTA_RAD))))
     scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
-    while True:
-        d = np.diff(_twist_path(start6, centre, angle, steps), axis=0)
-        d[:, 3:] = (d[:, 3:] + np.pi) % (2 * np.pi) - np.pi  # Euler angles wrap
-        a = d / scale
-        if np.abs(a).max() <= 1.0:
-            return a
-        steps = int(np.ceil(steps * np.abs(a).max() * 1.05))
+    for _ in range(3):  # Euler steps near gimbal lock can exceed the turn's own: lengthen, at most 3 times
+        a = np.diff(_twist_path(start6, centre, angle, steps), axis=0) / scale
+        worst = np.abs(a).max()
+        if worst <= 1.0 or steps >= _MAX_TWIST_STEPS:
+            break
+        steps = min(_MAX_TWIST_STEPS, int(np.ceil(steps * worst * 1.05)))
+    return np.clip(a, -1.0, 1.0)  # at gimbal lock itself the controller would clamp it anyway
 
 
 @dataclass(frozen=True)
