@@ -83,8 +83,7 @@ def main() -> None:
     print(f"sample (DDIM {args.ddim_steps}) + refine ({args.refine_steps}): {B / (dt + dtr):.0f} refined grasps/s")
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    x0 = model.encode_pose(pose[: cfg.batch])
-    clouds = cloud.expand(cfg.batch, -1, -1)
+    x0, clouds = model.training_inputs(pose[: cfg.batch], cloud.expand(cfg.batch, -1, -1))
     texts = text.expand(cfg.batch, -1)
 
     def step():

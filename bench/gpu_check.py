@@ -71,8 +71,9 @@ def check_diffusion(args, device) -> dict:
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
     for bs in (cfg.batch, 4 * cfg.batch):
-        x0 = model.encode_pose(pose[:bs].to(device)) if bs <= B else model.encode_pose(pose.to(device)).repeat(-(-bs // B), 1)[:bs]
-        clouds, texts = cloud.expand(bs, -1, -1), text.expand(bs, -1)
+        p = pose[:bs].to(device) if bs <= B else pose.to(device)[torch.arange(bs, device=device) % B]
+        x0, clouds = model.training_inputs(p, cloud.expand(bs, -1, -1))
+        texts = text.expand(bs, -1)
 
         def step():
             loss = model.loss(x0, clouds, texts)["loss"]

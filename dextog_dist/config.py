@@ -186,6 +186,10 @@ class DiffusionConfig:
     lambda_r: float = 1.0  # weight of the hand-point reconstruction loss L_R
     uncond_prob: float = 0.1  # text dropped during training: classifier-free guidance
     trans_scale: float = 0.25  # m: translations divided by this for the network
+    # Origin of the network's frame: "centre" = the bounding-box centre of the object cloud,
+    # "base" = the object's base frame (checkpoints written before this field existed).
+    trans_origin: str = "centre"
+    trans_clip: float = 0.3  # m: sampling bounds each estimated translation coordinate by this
     # Training.
     lr: float = 2e-4
     weight_decay: float = 0.0
@@ -221,6 +225,10 @@ class DiffusionConfig:
                 raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
         if self.schedule not in ("cosine", "linear"):
             raise ConfigError(f"diffusion.schedule must be 'cosine' or 'linear', got {self.schedule!r}")
+        if self.trans_origin not in ("centre", "base"):
+            raise ConfigError(f"diffusion.trans_origin must be 'centre' or 'base', got {self.trans_origin!r}")
+        if not self.trans_clip > 0:
+            raise ConfigError(f"diffusion.trans_clip must be positive, got {self.trans_clip}")
         if self.point_activation not in POINT_ACTIVATIONS:
             raise ConfigError(f"diffusion.point_activation must be one of {POINT_ACTIVATIONS}, got {self.point_activation!r}")
         if self.sample_precision not in SAMPLE_PRECISIONS:

@@ -67,7 +67,8 @@ class GraspCVAE(GraspGenerator):
                generator: torch.Generator | None = None, clip_x0: float = 1.2) -> GraspPose:
         """n grasps for one object cloud; ``sampler``, ``steps`` and ``guidance`` are accepted for
         the common interface and ignored (one decoder pass)."""
-        dev, obj_feat, text_feat = self._conditions(object_points, n, text_emb)
+        dev, obj_feat, text_feat, origin = self._conditions(object_points, n, text_emb)
         c = self.cond_norm(torch.cat((obj_feat, text_feat), -1))
         z = torch.randn(n, self.cfg.cvae_latent, generator=generator).to(dev)
-        return self.finish(self.decoder(z, c).clamp(-clip_x0, clip_x0))
+        b = self.x0_bounds(clip_x0).to(dev)
+        return self.finish(torch.clamp(self.decoder(z, c), -b, b), origin)

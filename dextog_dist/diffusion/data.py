@@ -37,7 +37,8 @@ class TrainingSet:
         return self.grasps.batch_size[0]
 
     def batch(self, model, idx: torch.Tensor, generator: torch.Generator, rotate_z: bool = True):
-        """-> (x0 B,D network space, object clouds B,N1,3, text embeddings B,E)."""
+        """-> (x0 B,D network space, object clouds B,N1,3 in the network frame, text embeddings
+        B,E): ``model.loss``'s inputs."""
         g = self.grasps[idx]
         B = len(idx)
         k = torch.randint(self.clouds.shape[1], (B,), generator=generator)
@@ -52,7 +53,7 @@ class TrainingSet:
             rot, trans = Rz @ rot, (Rz @ trans[..., None])[..., 0]
         from dextog_dist.grasp.pose import GraspPose
 
-        x0 = model.encode_pose(GraspPose.from_matrix(rot, trans, g["qpos"]))
+        x0, cloud = model.training_inputs(GraspPose.from_matrix(rot, trans, g["qpos"]), cloud)
         return x0, cloud, self.text_emb[g["text"]]
 
 

@@ -3,7 +3,15 @@ cloud at the current noisy pose (forward kinematics) and a sentence embedding.
 
 Pose vector (the network's x): [trans / trans_scale | rot6d | joints mapped to [-1, 1]]
 (``grasp.pose.PoseNormalizer`` + ``pack``). Clouds are divided by ``trans_scale`` too, so both
-encoders see coordinates of about unit size in the object's base frame.
+encoders see coordinates of about unit size.
+
+The network's frame (``DiffusionConfig.trans_origin``): "centre" (default) shifts the object's
+base frame to the bounding-box centre of the object cloud it is given, in training and sampling
+alike, so translations are a grasp's offset from the object (about +-0.15 m) rather than from a
+base origin that sits under the object; with trans_scale 0.1 a noise level of sigma network
+units is sigma x 10 cm instead of sigma x 25 cm. Why: the cosine schedule's finest level is
+sigma 0.025, 6.3 mm per axis at 0.25 m, and samples ended ~1 cm off the surface (session-6
+diagnosis). "base" is the frame of checkpoints written before the field existed.
 
 Loss (paper eq. 6): L = L_D + lambda_R L_R with L_D the noise MSE and L_R the mean squared
 distance (in units of trans_scale) between the hand cloud at the clean pose and at the pose
@@ -72,13 +80,39 @@ class GraspGenerator(nn.Module):
         """Network-space B,D -> metric GraspPose (rot6d as produced, not re-orthonormalised)."""
         return self.normalizer.denormalize(unpack(x))
 
-    def encode_pose(self, pose: GraspPose) -> torch.Tensor:
+    def encode_pose(self, pose: GraspPose, origin: torch.Tensor | None = None) -> torch.Tensor:
+        """Metric poses -> network space; ``origin`` (B,3 or 3): the network frame's origin in
+        the object frame (``frame_origin``), none = the object frame itself."""
+        if origin is not None:
+            pose = GraspPose(trans=pose.trans - origin, rot6d=pose.rot6d, qpos=pose.qpos, batch_size=pose.batch_size)
         return pack(self.normalizer.normalize(pose))
 
-    def finish(self, x: torch.Tensor) -> GraspPose:
-        """Network-space samples -> metric poses with orthonormal rotations, joints in limits."""
+    def frame_origin(self, object_points: torch.Tensor) -> torch.Tensor:
+        """(...,N,3) object clouds -> (...,3) origin of the network's frame (trans_origin)."""
+        if self.cfg.trans_origin == "base":
+            return object_points.new_zeros(object_points.shape[:-2] + (3,))
+        return (object_points.amax(-2) + object_points.amin(-2)) / 2
+
+    def training_inputs(self, pose: GraspPose, object_points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(metric poses B, clouds B,N1,3 in the object frame) -> (x0 B,D, clouds in the network
+        frame): what ``loss`` takes."""
+        origin = self.frame_origin(object_points)
+        return self.encode_pose(pose, origin), object_points - origin[..., None, :]
+
+    def x0_bounds(self, clip_x0: float) -> torch.Tensor:
+        """D: the per-coordinate bound on a sampling step's clean-pose estimate in network units:
+        ``clip_x0`` for rot6d and joints (both about [-1, 1]), trans_clip / trans_scale for the
+        translation (with a 0.1 m scale translations reach about +-2 units)."""
+        b = torch.full((self.D,), float(clip_x0))
+        b[:3] = self.cfg.trans_clip / self.cfg.trans_scale
+        return b
+
+    def finish(self, x: torch.Tensor, origin: torch.Tensor | None = None) -> GraspPose:
+        """Network-space samples -> metric poses in the object frame, with orthonormal rotations
+        and joints in limits; ``origin`` as in ``encode_pose``."""
         pose = self.poses(x)
-        return GraspPose(trans=pose.trans, rot6d=matrix_to_rot6d(rot6d_to_matrix(pose.rot6d)),
+        trans = pose.trans if origin is None else pose.trans + origin
+        return GraspPose(trans=trans, rot6d=matrix_to_rot6d(rot6d_to_matrix(pose.rot6d)),
                          qpos=torch.maximum(torch.minimum(pose.qpos, self.hand.joint_upper), self.hand.joint_lower),
                          batch_size=x.shape[:1])
 
@@ -106,12 +140,15 @@ class GraspGenerator(nn.Module):
         return self.text_mlp(e)
 
     def _conditions(self, object_points: torch.Tensor, n: int, text_emb: torch.Tensor | None):
+        """-> (device, object feature n,F, text feature n,T, frame origin 3 on the device)."""
         check_cloud(object_points)
         if object_points.dim() == 2:
             object_points = object_points[None]
         dev = next(self.parameters()).device
-        obj_feat = self.object_feature(object_points.to(dev)).expand(n, -1)
-        return dev, obj_feat, self.text_feature(None if text_emb is None else text_emb.to(dev), n)
+        object_points = object_points.to(dev)
+        origin = self.frame_origin(object_points)
+        obj_feat = self.object_feature(object_points - origin[..., None, :]).expand(n, -1)
+        return dev, obj_feat, self.text_feature(None if text_emb is None else text_emb.to(dev), n), origin[0]
 
     def recon_loss(self, x0_hat: torch.Tensor, x0: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         """Mean squared hand-cloud distance (units of trans_scale) between two pose batches."""
@@ -151,7 +188,8 @@ class DexDiffu(GraspGenerator):
     # --------------------------------------------------------------------------- training
     def loss(self, x0: torch.Tensor, object_points: torch.Tensor, text_emb: torch.Tensor | None,
              generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
-        """x0: B,D clean network-space poses; object_points: B,N1,3; text_emb: B,E."""
+        """x0: B,D clean network-space poses; object_points: B,N1,3 in the network frame (both
+        from ``training_inputs``); text_emb: B,E."""
         B, dev = x0.shape[0], x0.device
         t = torch.randint(self.cfg.steps, (B,), generator=generator).to(dev)
         noise = torch.randn(x0.shape, generator=generator).to(dev)
@@ -174,14 +212,15 @@ class DexDiffu(GraspGenerator):
     def sample(self, object_points: torch.Tensor, n: int, text_emb: torch.Tensor | None = None,
                sampler: str | None = None, steps: int | None = None, guidance: float | None = None,
                generator: torch.Generator | None = None, clip_x0: float = 1.2) -> GraspPose:
-        """n grasps for one object cloud (N1,3), one text embedding (E,) or none (task-agnostic).
-        Returns metric poses with orthonormal rotations. ``clip_x0`` bounds each step's estimate
-        of the clean pose in network units (joints, rot6d and trans / trans_scale all lie in
-        about [-1, 1]): an early estimate carries the noise error times 1/sqrt(alpha_bar)."""
+        """n grasps for one object cloud (N1,3, object frame), one text embedding (E,) or none
+        (task-agnostic). Returns metric poses in the object frame with orthonormal rotations.
+        ``clip_x0`` bounds each step's estimate of the clean pose (``x0_bounds``): an early
+        estimate carries the noise error times 1/sqrt(alpha_bar)."""
         cfg = self.cfg
         sampler = sampler or cfg.sampler
         guidance = cfg.guidance if guidance is None else guidance
-        dev, obj_feat, cond = self._conditions(object_points, n, text_emb)
+        dev, obj_feat, cond, origin = self._conditions(object_points, n, text_emb)
+        bound = self.x0_bounds(clip_x0).to(dev)
         bf16 = sample_bf16(cfg.sample_precision, dev)
         guided = text_emb is not None and guidance != 1.0
         null = self.text_feature(None, n) if guided else None
@@ -198,12 +237,12 @@ class DexDiffu(GraspGenerator):
         sched = self.schedule
         if sampler == "ddpm":
             for t in range(cfg.steps - 1, -1, -1):
-                x = S.ddpm_step(sched, x, t, eps_at(x, t), generator, clip_x0)
+                x = S.ddpm_step(sched, x, t, eps_at(x, t), generator, bound)
         elif sampler == "ddim":
             ts = S.timesteps(cfg.steps, steps or cfg.sample_steps)
             for i, t in enumerate(ts):
                 t_prev = ts[i + 1] if i + 1 < len(ts) else -1
-                x = S.ddim_step(sched, x, t, t_prev, eps_at(x, t), clip_x0)
+                x = S.ddim_step(sched, x, t, t_prev, eps_at(x, t), bound)
         else:
             raise ValueError(f"unknown sampler {sampler!r}: use 'ddpm' or 'ddim'")
-        return self.finish(x)
+        return self.finish(x, origin)

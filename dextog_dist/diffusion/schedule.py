@@ -54,14 +54,15 @@ def predict_x0(s: Schedule, xt: torch.Tensor, t: torch.Tensor, eps: torch.Tensor
 
 
 def ddpm_step(s: Schedule, xt: torch.Tensor, t: int, eps: torch.Tensor, generator: torch.Generator | None,
-              clip_x0: float | None = None) -> torch.Tensor:
-    """One ancestral step t -> t-1 (returns the mean, without noise, at t = 0)."""
+              clip_x0: float | torch.Tensor | None = None) -> torch.Tensor:
+    """One ancestral step t -> t-1 (returns the mean, without noise, at t = 0). ``clip_x0``: a
+    bound on |x0_hat|, one number or one per coordinate (D)."""
     ab = s.alpha_bar[t]
     ab_prev = s.alpha_bar[t - 1] if t > 0 else torch.tensor(1.0)
     beta = s.betas[t]
     x0 = (xt - (1 - ab).sqrt() * eps) / ab.sqrt()
     if clip_x0 is not None:
-        x0 = x0.clamp(-clip_x0, clip_x0)
+        x0 = torch.clamp(x0, -clip_x0, clip_x0)
     mean = (ab_prev.sqrt() * beta / (1 - ab)) * x0 + ((1 - beta).sqrt() * (1 - ab_prev) / (1 - ab)) * xt
     if t == 0:
         return mean
@@ -71,13 +72,13 @@ def ddpm_step(s: Schedule, xt: torch.Tensor, t: int, eps: torch.Tensor, generato
 
 
 def ddim_step(s: Schedule, xt: torch.Tensor, t: int, t_prev: int, eps: torch.Tensor,
-              clip_x0: float | None = None) -> torch.Tensor:
+              clip_x0: float | torch.Tensor | None = None) -> torch.Tensor:
     """Deterministic DDIM (eta = 0) from step t to t_prev (< t; -1 means the clean sample)."""
     ab = s.alpha_bar[t]
     ab_prev = s.alpha_bar[t_prev] if t_prev >= 0 else torch.tensor(1.0)
     x0 = (xt - (1 - ab).sqrt() * eps) / ab.sqrt()
     if clip_x0 is not None:
-        x0 = x0.clamp(-clip_x0, clip_x0)
+        x0 = torch.clamp(x0, -clip_x0, clip_x0)
         eps = (xt - ab.sqrt() * x0) / (1 - ab).sqrt()
     return ab_prev.sqrt() * x0 + (1 - ab_prev).sqrt() * eps
 

@@ -108,6 +108,8 @@ def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
     saved = dict(meta["config"])
     # Checkpoints written before diffusion.point_activation existed trained SiLU PointNets.
     saved.setdefault("point_activation", "silu")
+    # ... and in the object's base frame (diffusion.trans_origin).
+    saved.setdefault("trans_origin", "base")
     cfg = _build(DiffusionConfig, saved, "diffusion")
     model = build_model(meta["kind"], hand, cfg, int(meta["text_dim"]))
     tensors = load_file(str(Path(folder) / "model.safetensors"))

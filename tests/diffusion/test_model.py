@@ -216,3 +216,33 @@ def test_ema_warm_up_follows_a_short_run():
     start = net.weight - 1.0
     lag = (net.weight - ema.module.weight).abs().max()
     assert lag < 0.35 * (net.weight - start).abs().max()  # a flat 0.999 would leave it near the start
+
+
+@pytest.mark.parametrize("kind", ["dexdiffu", "cvae"])
+def test_centred_frame_follows_the_object(shadow, objects, kind):
+    """trans_origin "centre": the network sees the cloud about its bounding-box centre, so an
+    object (and its grasp) moved by d gives the same network inputs, and samples for the moved
+    cloud are the samples for the original moved by d."""
+    bottle = objects("bottle", 0)
+    pose, _ = _two_grasps(shadow, bottle)
+    cloud = bottle.surface_points(0.0, 128, seed=0)[0][0]
+    d = torch.tensor([0.3, -0.2, 0.05])
+    torch.manual_seed(0)
+    model = build_model(kind, shadow, DiffusionConfig(**TINY), 16).eval()
+    lo, hi = cloud.amin(0), cloud.amax(0)
+    assert torch.allclose(model.frame_origin(cloud[None])[0], (lo + hi) / 2)
+    moved = GraspPose(trans=pose.trans + d, rot6d=pose.rot6d, qpos=pose.qpos, batch_size=pose.batch_size)
+    x0, c0 = model.training_inputs(pose, cloud.expand(2, -1, -1))
+    x1, c1 = model.training_inputs(moved, (cloud + d).expand(2, -1, -1))
+    assert torch.allclose(x0, x1, atol=1e-5) and torch.allclose(c0, c1, atol=1e-6)
+    assert c0.amax(1).add(c0.amin(1)).abs().max() < 1e-6  # centred clouds
+    with torch.no_grad():
+        for p in model.parameters():  # a non-trivial output (the noise head starts at zero)
+            p.add_(0.05 * torch.randn(p.shape, generator=torch.Generator().manual_seed(p.numel())))
+    a = model.sample(cloud, 4, None, steps=3, generator=torch.Generator().manual_seed(1))
+    b = model.sample(cloud + d, 4, None, steps=3, generator=torch.Generator().manual_seed(1))
+    assert (a.trans - b.trans + d).abs().max() < 1e-4
+    assert torch.allclose(a.qpos, b.qpos, atol=1e-4) and torch.allclose(a.rot6d, b.rot6d, atol=1e-4)
+    # The translation bound is stated in metres: trans_clip / trans_scale network units.
+    assert torch.allclose(model.x0_bounds(1.2)[:3], torch.full((3,), 0.3 / 0.25))
+    assert (model.x0_bounds(1.2)[3:] == 1.2).all()

@@ -41,7 +41,8 @@ def test_pointnet_pools_before_the_last_relu_and_chunks_without_changing_the_res
 
 
 def test_checkpoint_without_point_activation_loads_as_silu(shadow, tmp_path):
-    """A checkpoint written before diffusion.point_activation existed trained SiLU encoders."""
+    """A checkpoint written before diffusion.point_activation and trans_origin existed trained
+    SiLU encoders in the object's base frame."""
     from dextog_dist.diffusion.train import _ema, build_model, load_checkpoint, save_checkpoint
 
     cfg = DiffusionConfig(object_points=32, hand_points=16, hidden=32, units=1, point_feature=16,
@@ -51,10 +52,12 @@ def test_checkpoint_without_point_activation_loads_as_silu(shadow, tmp_path):
                     {"kind": "dexdiffu", "hand": "shadow", "text_encoder": "test", "text_dim": 8,
                      "config": cfg.__dict__, "epoch": 0, "step": 1})
     meta = json.loads((tmp_path / "meta.json").read_text())
-    del meta["config"]["point_activation"]
+    del meta["config"]["point_activation"], meta["config"]["trans_origin"]
     (tmp_path / "meta.json").write_text(json.dumps(meta))
     loaded, _ = load_checkpoint(tmp_path, shadow, use_ema=False)
     assert loaded.cfg.point_activation == "silu" and loaded.hand_encoder.activation == "silu"
+    assert loaded.cfg.trans_origin == "base"
+    assert (loaded.frame_origin(torch.rand(2, 10, 3) + 1) == 0).all()
     x = torch.randn(3, 16, 4)
     torch.testing.assert_close(loaded.hand_encoder(x), model.hand_encoder(x))
 
