@@ -185,11 +185,18 @@ class DiffusionConfig:
     hand_encoder: bool = True  # Emb_H of the current noisy pose (off for the ablation)
     lambda_r: float = 1.0  # weight of the hand-point reconstruction loss L_R
     uncond_prob: float = 0.1  # text dropped during training: classifier-free guidance
-    trans_scale: float = 0.25  # m: translations divided by this for the network
-    # Origin of the network's frame: "centre" = the bounding-box centre of the object cloud,
-    # "base" = the object's base frame (checkpoints written before this field existed).
+    # The network's pose space (diffusion.model). Translations are divided by trans_scale (m)
+    # and taken from trans_origin: "centre" = the bounding-box centre of the object cloud,
+    # "base" = the object's base frame (checkpoints written before the field existed); rot6d
+    # entries are multiplied by rot_scale. A noise level sigma is then sigma x trans_scale of
+    # wrist and about sigma / rot_scale rad of rotation: with 0.25 m and 1 the finest cosine
+    # level (sigma 0.025) is 6 mm of wrist and 5 mm at the fingertips, and samples ended ~1 cm
+    # off. Overfitting bottle_000's 28 grasps (1500 steps, DDPM 100): fingertips 3.3 cm off the
+    # surface with (base, 0.25, 1), 2.2 with (centre, 0.1, 1), 1.2 with (centre, 0.1, 2).
+    trans_scale: float = 0.1
     trans_origin: str = "centre"
     trans_clip: float = 0.3  # m: sampling bounds each estimated translation coordinate by this
+    rot_scale: float = 2.0
     # Training.
     lr: float = 2e-4
     weight_decay: float = 0.0
@@ -227,6 +234,8 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.schedule must be 'cosine' or 'linear', got {self.schedule!r}")
         if self.trans_origin not in ("centre", "base"):
             raise ConfigError(f"diffusion.trans_origin must be 'centre' or 'base', got {self.trans_origin!r}")
+        if not self.rot_scale > 0:
+            raise ConfigError(f"diffusion.rot_scale must be positive, got {self.rot_scale}")
         if not self.trans_clip > 0:
             raise ConfigError(f"diffusion.trans_clip must be positive, got {self.trans_clip}")
         if self.point_activation not in POINT_ACTIVATIONS:

@@ -64,7 +64,7 @@ class GraspGenerator(nn.Module):
     def __init__(self, hand, cfg: DiffusionConfig, text_dim: int):
         super().__init__()
         self.hand, self.cfg, self.text_dim = hand, cfg, text_dim
-        self.normalizer = hand.normalizer(cfg.trans_scale)
+        self.normalizer = hand.normalizer(cfg.trans_scale, cfg.rot_scale)
         self.D = pose_dim(hand.num_joints)
         self.object_encoder = PointNet(4, cfg.point_feature, activation=cfg.point_activation)
         self.text_mlp = TextMLP(text_dim, cfg.text_feature)
@@ -101,10 +101,12 @@ class GraspGenerator(nn.Module):
 
     def x0_bounds(self, clip_x0: float) -> torch.Tensor:
         """D: the per-coordinate bound on a sampling step's clean-pose estimate in network units:
-        ``clip_x0`` for rot6d and joints (both about [-1, 1]), trans_clip / trans_scale for the
-        translation (with a 0.1 m scale translations reach about +-2 units)."""
+        ``clip_x0`` for the joints (in [-1, 1]), ``clip_x0`` x rot_scale for rot6d,
+        trans_clip / trans_scale for the translation (with a 0.1 m scale translations reach
+        about +-2 units)."""
         b = torch.full((self.D,), float(clip_x0))
         b[:3] = self.cfg.trans_clip / self.cfg.trans_scale
+        b[3:9] *= self.cfg.rot_scale
         return b
 
     def finish(self, x: torch.Tensor, origin: torch.Tensor | None = None) -> GraspPose:

@@ -108,8 +108,9 @@ def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
     saved = dict(meta["config"])
     # Checkpoints written before diffusion.point_activation existed trained SiLU PointNets.
     saved.setdefault("point_activation", "silu")
-    # ... and in the object's base frame (diffusion.trans_origin).
+    # ... in the object's base frame with rot6d unscaled (diffusion.trans_origin, rot_scale).
     saved.setdefault("trans_origin", "base")
+    saved.setdefault("rot_scale", 1.0)
     cfg = _build(DiffusionConfig, saved, "diffusion")
     model = build_model(meta["kind"], hand, cfg, int(meta["text_dim"]))
     tensors = load_file(str(Path(folder) / "model.safetensors"))

@@ -77,28 +77,31 @@ class PoseNormalizer:
 
     Joints go linearly from [lower, upper] to [-1, 1]; translation is divided by ``trans_scale``
     (metres: the object's scale, e.g. its bounding radius plus the hand's reach, so that
-    translations of a grasp fall in about [-1, 1]); the 6D rotation is already of unit size and
-    passes through.
+    translations of a grasp fall in about [-1, 1]); the 6D rotation (entries in [-1, 1]) is
+    multiplied by ``rot_scale`` (1 = passes through).
     """
 
     joint_lower: torch.Tensor  # J
     joint_upper: torch.Tensor  # J
     trans_scale: float
+    rot_scale: float = 1.0
 
     def __post_init__(self):
         if not self.trans_scale > 0:
             raise ValueError(f"trans_scale must be positive, got {self.trans_scale}")
+        if not self.rot_scale > 0:
+            raise ValueError(f"rot_scale must be positive, got {self.rot_scale}")
         if bool((self.joint_upper <= self.joint_lower).any()):
             raise ValueError("every joint needs upper > lower to be normalised")
 
     def normalize(self, pose: GraspPose) -> GraspPose:
         lo, hi = self.joint_lower.to(pose.qpos), self.joint_upper.to(pose.qpos)
-        return GraspPose(trans=pose.trans / self.trans_scale, rot6d=pose.rot6d,
+        return GraspPose(trans=pose.trans / self.trans_scale, rot6d=pose.rot6d * self.rot_scale,
                          qpos=2 * (pose.qpos - lo) / (hi - lo) - 1, batch_size=pose.batch_size)
 
     def denormalize(self, pose: GraspPose) -> GraspPose:
         lo, hi = self.joint_lower.to(pose.qpos), self.joint_upper.to(pose.qpos)
-        return GraspPose(trans=pose.trans * self.trans_scale, rot6d=pose.rot6d,
+        return GraspPose(trans=pose.trans * self.trans_scale, rot6d=pose.rot6d / self.rot_scale,
                          qpos=lo + (pose.qpos + 1) * 0.5 * (hi - lo), batch_size=pose.batch_size)
 
 

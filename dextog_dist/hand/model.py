@@ -169,8 +169,8 @@ class HandModel:
     def num_joints(self) -> int:
         return len(self.joint_names)
 
-    def normalizer(self, trans_scale: float) -> PoseNormalizer:
-        return PoseNormalizer(self.joint_lower, self.joint_upper, trans_scale)
+    def normalizer(self, trans_scale: float, rot_scale: float = 1.0) -> PoseNormalizer:
+        return PoseNormalizer(self.joint_lower, self.joint_upper, trans_scale, rot_scale)
 
     def _collision_ancestor(self, link: str) -> str | None:
         has = {p.link for p in self.primitives}

@@ -244,5 +244,7 @@ def test_centred_frame_follows_the_object(shadow, objects, kind):
     assert (a.trans - b.trans + d).abs().max() < 1e-4
     assert torch.allclose(a.qpos, b.qpos, atol=1e-4) and torch.allclose(a.rot6d, b.rot6d, atol=1e-4)
     # The translation bound is stated in metres: trans_clip / trans_scale network units.
-    assert torch.allclose(model.x0_bounds(1.2)[:3], torch.full((3,), 0.3 / 0.25))
-    assert (model.x0_bounds(1.2)[3:] == 1.2).all()
+    cfg = model.cfg
+    b = model.x0_bounds(1.2)
+    assert torch.allclose(b[:3], torch.full((3,), cfg.trans_clip / cfg.trans_scale))
+    assert torch.allclose(b[3:9], torch.full((6,), 1.2 * cfg.rot_scale)) and (b[9:] == 1.2).all()

@@ -52,11 +52,11 @@ def test_checkpoint_without_point_activation_loads_as_silu(shadow, tmp_path):
                     {"kind": "dexdiffu", "hand": "shadow", "text_encoder": "test", "text_dim": 8,
                      "config": cfg.__dict__, "epoch": 0, "step": 1})
     meta = json.loads((tmp_path / "meta.json").read_text())
-    del meta["config"]["point_activation"], meta["config"]["trans_origin"]
+    del meta["config"]["point_activation"], meta["config"]["trans_origin"], meta["config"]["rot_scale"]
     (tmp_path / "meta.json").write_text(json.dumps(meta))
     loaded, _ = load_checkpoint(tmp_path, shadow, use_ema=False)
     assert loaded.cfg.point_activation == "silu" and loaded.hand_encoder.activation == "silu"
-    assert loaded.cfg.trans_origin == "base"
+    assert loaded.cfg.trans_origin == "base" and loaded.cfg.rot_scale == 1.0
     assert (loaded.frame_origin(torch.rand(2, 10, 3) + 1) == 0).all()
     x = torch.randn(3, 16, 4)
     torch.testing.assert_close(loaded.hand_encoder(x), model.hand_encoder(x))
@@ -85,6 +85,10 @@ def test_bf16_sampling_stays_near_fp32(shadow, objects):
     assert (a - b).abs().mean() < 0.1 * (a - other).abs().mean()
     with pytest.raises(ConfigError, match="sample_precision"):
         DiffusionConfig(sample_precision="fp16")
+    with pytest.raises(ConfigError, match="trans_origin"):
+        DiffusionConfig(trans_origin="center")
+    with pytest.raises(ConfigError, match="trans_clip"):
+        DiffusionConfig(trans_clip=0.0)
 
 
 def test_polyak_step_reaches_the_linearised_zero_and_respects_its_caps():

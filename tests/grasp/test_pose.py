@@ -57,11 +57,16 @@ def test_normalizer_round_trip_and_limits():
     n = norm.normalize(edges)
     torch.testing.assert_close(n.qpos, torch.stack([-torch.ones(22), torch.ones(22)]))
     torch.testing.assert_close(n.trans, torch.ones(2, 3))
+    scaled = PoseNormalizer(lo, hi, trans_scale=0.25, rot_scale=2.0)
+    torch.testing.assert_close(scaled.normalize(pose).rot6d, 2 * pose.rot6d)
+    torch.testing.assert_close(scaled.denormalize(scaled.normalize(pose)).rot6d, pose.rot6d)
 
 
 def test_normalizer_rejects_bad_values():
     with pytest.raises(ValueError, match="trans_scale"):
         PoseNormalizer(torch.zeros(2), torch.ones(2), trans_scale=0.0)
+    with pytest.raises(ValueError, match="rot_scale"):
+        PoseNormalizer(torch.zeros(2), torch.ones(2), trans_scale=1.0, rot_scale=-1.0)
     with pytest.raises(ValueError, match="upper > lower"):
         PoseNormalizer(torch.zeros(2), torch.tensor([1.0, 0.0]), trans_scale=1.0)
 
