@@ -208,7 +208,8 @@ class DiffusionConfig:
     rotate_z: bool = True  # random rotation about the vertical axis, object and grasp together
     bf16: bool = False  # autocast the network to bfloat16 on CPU (fast with AMX)
     # Sampling and refinement.
-    sampler: str = "ddim"  # "ddpm" (all steps) or "ddim" (deterministic, sample_steps)
+    sampler: str = "ddim"  # "ddpm" (all steps) or "ddim" (sample_steps of them)
+    ddim_eta: float = 0.0  # DDIM's noise: 0 deterministic, 1 the posterior's (ancestral)
     # Precision of the networks while sampling: "bf16" autocasts the encoders and the denoiser
     # (3x faster on CPUs with AMX tiles), "fp32", or "auto" = bf16 on a CPU with AMX, else fp32
     # (without AMX, bf16 matmuls on CPU are emulated and slower). Training follows ``bf16``.
@@ -234,6 +235,8 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.schedule must be 'cosine' or 'linear', got {self.schedule!r}")
         if self.trans_origin not in ("centre", "base"):
             raise ConfigError(f"diffusion.trans_origin must be 'centre' or 'base', got {self.trans_origin!r}")
+        if not 0.0 <= self.ddim_eta <= 1.0:
+            raise ConfigError(f"diffusion.ddim_eta must be in [0, 1], got {self.ddim_eta}")
         if not self.rot_scale > 0:
             raise ConfigError(f"diffusion.rot_scale must be positive, got {self.rot_scale}")
         if not self.trans_clip > 0:

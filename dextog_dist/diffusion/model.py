@@ -1,17 +1,19 @@
 """DexDiffu: a DDPM over normalised grasp poses conditioned on the object cloud, the hand's own
 cloud at the current noisy pose (forward kinematics) and a sentence embedding.
 
-Pose vector (the network's x): [trans / trans_scale | rot6d | joints mapped to [-1, 1]]
-(``grasp.pose.PoseNormalizer`` + ``pack``). Clouds are divided by ``trans_scale`` too, so both
-encoders see coordinates of about unit size.
+Pose vector (the network's x): [trans / trans_scale | rot6d x rot_scale | joints mapped to
+[-1, 1]] (``grasp.pose.PoseNormalizer`` + ``pack``). Clouds are divided by ``trans_scale`` too,
+so both encoders see coordinates of about unit size.
 
 The network's frame (``DiffusionConfig.trans_origin``): "centre" (default) shifts the object's
 base frame to the bounding-box centre of the object cloud it is given, in training and sampling
 alike, so translations are a grasp's offset from the object (about +-0.15 m) rather than from a
-base origin that sits under the object; with trans_scale 0.1 a noise level of sigma network
-units is sigma x 10 cm instead of sigma x 25 cm. Why: the cosine schedule's finest level is
-sigma 0.025, 6.3 mm per axis at 0.25 m, and samples ended ~1 cm off the surface (session-6
-diagnosis). "base" is the frame of checkpoints written before the field existed.
+base origin that sits under the object, and a 0.1 m trans_scale keeps them within about +-2
+units. Why: a noise level sigma is sigma x trans_scale of wrist and about sigma / rot_scale rad
+of rotation, and with the old 0.25 m and 1 the cosine schedule's finest level (sigma 0.025)
+was already 6 mm of wrist and 5 mm at the fingertips: samples ended ~1 cm off the surface
+(config.DiffusionConfig has the measurements). "base" with rot_scale 1 is the space of
+checkpoints written before these fields existed.
 
 Loss (paper eq. 6): L = L_D + lambda_R L_R with L_D the noise MSE and L_R the mean squared
 distance (in units of trans_scale) between the hand cloud at the clean pose and at the pose
@@ -244,7 +246,7 @@ class DexDiffu(GraspGenerator):
             ts = S.timesteps(cfg.steps, steps or cfg.sample_steps)
             for i, t in enumerate(ts):
                 t_prev = ts[i + 1] if i + 1 < len(ts) else -1
-                x = S.ddim_step(sched, x, t, t_prev, eps_at(x, t), bound)
+                x = S.ddim_step(sched, x, t, t_prev, eps_at(x, t), bound, cfg.ddim_eta, generator)
         else:
             raise ValueError(f"unknown sampler {sampler!r}: use 'ddpm' or 'ddim'")
         return self.finish(x, origin)

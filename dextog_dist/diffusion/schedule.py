@@ -2,8 +2,9 @@
 
 x_t = sqrt(abar_t) x_0 + sqrt(1 - abar_t) eps, t = 0 .. T-1 (t = 0 is the least noisy step).
 ``ddpm_step`` is ancestral sampling with the posterior variance beta~_t (Ho et al.);
-``ddim_step`` is the deterministic DDIM update (eta = 0) between any two steps, so a few-step
-sampler walks a subsequence of the same schedule the model was trained on.
+``ddim_step`` is the DDIM update between any two steps (deterministic at eta = 0, with the
+posterior's noise at eta = 1), so a few-step sampler walks a subsequence of the same schedule
+the model was trained on.
 """
 
 from __future__ import annotations
@@ -72,15 +73,23 @@ def ddpm_step(s: Schedule, xt: torch.Tensor, t: int, eps: torch.Tensor, generato
 
 
 def ddim_step(s: Schedule, xt: torch.Tensor, t: int, t_prev: int, eps: torch.Tensor,
-              clip_x0: float | torch.Tensor | None = None) -> torch.Tensor:
-    """Deterministic DDIM (eta = 0) from step t to t_prev (< t; -1 means the clean sample)."""
+              clip_x0: float | torch.Tensor | None = None, eta: float = 0.0,
+              generator: torch.Generator | None = None) -> torch.Tensor:
+    """DDIM from step t to t_prev (< t; -1 means the clean sample). ``eta`` = 0 is the
+    deterministic update; eta = 1 adds the posterior's noise (Song et al.'s sigma_t), which
+    between neighbouring steps is exactly the DDPM ancestral step, and on a subsequence is a
+    few-step stochastic sampler."""
     ab = s.alpha_bar[t]
     ab_prev = s.alpha_bar[t_prev] if t_prev >= 0 else torch.tensor(1.0)
     x0 = (xt - (1 - ab).sqrt() * eps) / ab.sqrt()
     if clip_x0 is not None:
         x0 = torch.clamp(x0, -clip_x0, clip_x0)
         eps = (xt - ab.sqrt() * x0) / (1 - ab).sqrt()
-    return ab_prev.sqrt() * x0 + (1 - ab_prev).sqrt() * eps
+    if eta == 0.0 or t_prev < 0:
+        return ab_prev.sqrt() * x0 + (1 - ab_prev).sqrt() * eps
+    sigma = eta * ((1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)).sqrt()
+    noise = torch.randn(xt.shape, generator=generator, dtype=xt.dtype).to(xt.device)
+    return ab_prev.sqrt() * x0 + (1 - ab_prev - sigma ** 2).clamp(min=0).sqrt() * eps + sigma * noise
 
 
 def timesteps(T: int, n: int) -> list[int]:

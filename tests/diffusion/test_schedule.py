@@ -51,6 +51,26 @@ def test_ddpm_last_step_is_the_posterior_mean_without_noise():
     assert torch.allclose(out, x0, atol=1e-4)
 
 
+def test_ddim_with_eta_one_between_neighbours_is_the_ddpm_step():
+    """eta = 1 between neighbouring steps is the ancestral step: same mean, same variance, and
+    with the same random draws the same sample; on a subsequence its noise is still bounded by
+    the target level (sigma^2 <= 1 - alpha_bar_prev)."""
+    s = S.make_schedule(100)
+    xt, eps = torch.randn(64, 5), torch.randn(64, 5)
+    for t in (1, 10, 50, 99):
+        a = S.ddim_step(s, xt, t, t - 1, eps, eta=1.0, generator=torch.Generator().manual_seed(t))
+        b = S.ddpm_step(s, xt, t, eps, torch.Generator().manual_seed(t))
+        assert torch.allclose(a, b, atol=1e-4, rtol=1e-4)
+    det = S.ddim_step(s, xt, 50, 39, eps)
+    draws = torch.stack([S.ddim_step(s, xt, 50, 39, eps, eta=1.0, generator=torch.Generator().manual_seed(k))
+                         for k in range(200)])
+    ab, ab_prev = s.alpha_bar[50], s.alpha_bar[39]
+    sigma2 = (1 - ab_prev) / (1 - ab) * (1 - ab / ab_prev)
+    assert 0 < sigma2 < 1 - ab_prev
+    assert abs(float(draws.var(0).mean()) - float(sigma2)) < 0.15 * float(sigma2)
+    assert not torch.allclose(draws.mean(0), det, atol=1e-3)  # the eps term shrinks as noise is added
+
+
 def test_bad_schedule_arguments_fail_clearly():
     with pytest.raises(ValueError, match="unknown schedule"):
         S.make_schedule(10, "sigmoid")
