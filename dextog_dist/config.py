@@ -209,7 +209,10 @@ class DiffusionConfig:
     bf16: bool = False  # autocast the network to bfloat16 on CPU (fast with AMX)
     # Sampling and refinement.
     sampler: str = "ddim"  # "ddpm" (all steps) or "ddim" (sample_steps of them)
-    ddim_eta: float = 0.0  # DDIM's noise: 0 deterministic, 1 the posterior's (ancestral)
+    # DDIM's noise: 0 deterministic, 1 the posterior's (ancestral). 1: on 8 bottle and spray
+    # objects (64 samples each, 10 steps, refined) it raised mean Q1 from 0.039 to 0.049 unseen
+    # and 0.044 to 0.060 seen (the deterministic path ends on averaged, open hands).
+    ddim_eta: float = 1.0
     # Precision of the networks while sampling: "bf16" autocasts the encoders and the denoiser
     # (3x faster on CPUs with AMX tiles), "fp32", or "auto" = bf16 on a CPU with AMX, else fp32
     # (without AMX, bf16 matmuls on CPU are emulated and slower). Training follows ``bf16``.

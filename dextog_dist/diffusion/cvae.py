@@ -64,8 +64,8 @@ class GraspCVAE(GraspGenerator):
     @torch.no_grad()
     def sample(self, object_points: torch.Tensor, n: int, text_emb: torch.Tensor | None = None,
                sampler: str | None = None, steps: int | None = None, guidance: float | None = None,
-               generator: torch.Generator | None = None, clip_x0: float = 1.2) -> GraspPose:
-        """n grasps for one object cloud; ``sampler``, ``steps`` and ``guidance`` are accepted for
+               generator: torch.Generator | None = None, clip_x0: float = 1.2, eta: float | None = None) -> GraspPose:
+        """n grasps for one object cloud; ``sampler``, ``steps``, ``guidance`` and ``eta`` are accepted for
         the common interface and ignored (one decoder pass)."""
         dev, obj_feat, text_feat, origin = self._conditions(object_points, n, text_emb)
         c = self.cond_norm(torch.cat((obj_feat, text_feat), -1))

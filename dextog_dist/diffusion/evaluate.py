@@ -66,7 +66,7 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     def draw(obj, text):
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
         pose = model.sample(cloud, n, None if text is None else enc.encode([text])[0], sampler=d.sampler,
-                            steps=d.sample_steps, guidance=d.guidance, generator=g)
+                            steps=d.sample_steps, guidance=d.guidance, generator=g, eta=d.ddim_eta)
         return refine(hand, obj, pose, d)
 
     for obj, split in tqdm(objects, desc="evaluate", unit="object", disable=not progress):
@@ -107,4 +107,4 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
                 summary[split]["rule_pass_analytic"] = (sum(e["rule_pass_analytic"] * e["n_analytic"] for e in refs)
                                                         / sum(e["n_analytic"] for e in refs))
     return {"n_per_object": n, "seed": seed, "objects": rows, "language": lang, "summary": summary,
-            "sampler": d.sampler, "sample_steps": d.sample_steps, "refine_steps": d.refine_steps}
+            "sampler": d.sampler, "sample_steps": d.sample_steps, "ddim_eta": d.ddim_eta, "refine_steps": d.refine_steps}

@@ -215,13 +215,15 @@ class DexDiffu(GraspGenerator):
     @torch.no_grad()
     def sample(self, object_points: torch.Tensor, n: int, text_emb: torch.Tensor | None = None,
                sampler: str | None = None, steps: int | None = None, guidance: float | None = None,
-               generator: torch.Generator | None = None, clip_x0: float = 1.2) -> GraspPose:
+               generator: torch.Generator | None = None, clip_x0: float = 1.2, eta: float | None = None) -> GraspPose:
         """n grasps for one object cloud (N1,3, object frame), one text embedding (E,) or none
         (task-agnostic). Returns metric poses in the object frame with orthonormal rotations.
         ``clip_x0`` bounds each step's estimate of the clean pose (``x0_bounds``): an early
-        estimate carries the noise error times 1/sqrt(alpha_bar)."""
+        estimate carries the noise error times 1/sqrt(alpha_bar). ``sampler``, ``steps``,
+        ``guidance`` and ``eta`` (DDIM's noise) default to the model's config."""
         cfg = self.cfg
         sampler = sampler or cfg.sampler
+        eta = cfg.ddim_eta if eta is None else eta
         guidance = cfg.guidance if guidance is None else guidance
         dev, obj_feat, cond, origin = self._conditions(object_points, n, text_emb)
         bound = self.x0_bounds(clip_x0).to(dev)
@@ -246,7 +248,7 @@ class DexDiffu(GraspGenerator):
             ts = S.timesteps(cfg.steps, steps or cfg.sample_steps)
             for i, t in enumerate(ts):
                 t_prev = ts[i + 1] if i + 1 < len(ts) else -1
-                x = S.ddim_step(sched, x, t, t_prev, eps_at(x, t), bound, cfg.ddim_eta, generator)
+                x = S.ddim_step(sched, x, t, t_prev, eps_at(x, t), bound, eta, generator)
         else:
             raise ValueError(f"unknown sampler {sampler!r}: use 'ddpm' or 'ddim'")
         return self.finish(x, origin)

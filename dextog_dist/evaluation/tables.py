@@ -136,7 +136,8 @@ class _Draws:
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
         emb = None if text is None else self.encoder.encode([text])[0]
         with torch.no_grad():
-            raw = model.sample(cloud, n, emb, sampler=d.sampler, steps=d.sample_steps, guidance=d.guidance, generator=g)
+            raw = model.sample(cloud, n, emb, sampler=d.sampler, steps=d.sample_steps, guidance=d.guidance, generator=g,
+                               eta=d.ddim_eta)
         ref, rep = refine(self.hand, obj, raw, d)
         out = {"raw": raw, "refined": ref, "pen_raw": rep.pen_before_cm, "pen": rep.pen_after_cm}
         with torch.no_grad():
@@ -433,7 +434,7 @@ def evaluate_run(run_dir: str | Path, cfg: Config, progress: bool = True) -> dic
            "objects": [{"id": o.id, "family": o.family, "split": s} for o, s in objects], "tasks": tasks,
            "tables": tables, "language": language, "diversity": _diversity(run_dir), "samples": samples, "sheet": sheet,
            "sampler": {"sampler": cfg.diffusion.sampler, "steps": cfg.diffusion.sample_steps,
-                       "refine_steps": cfg.diffusion.refine_steps},
+                       "ddim_eta": cfg.diffusion.ddim_eta, "refine_steps": cfg.diffusion.refine_steps},
            "counts": {"sampled_grasps": draws.grasps, "verified_episodes": verify.episodes},
            "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                        "torch": torch.__version__, "threads": torch.get_num_threads()},
