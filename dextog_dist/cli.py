@@ -350,8 +350,7 @@ def _generate(args) -> int:
     d = model.cfg
     cloud, _ = obj.surface_points(0.0, d.object_points, seed=cfg.seed)
     g = torch.Generator().manual_seed(cfg.seed)
-    pose = model.sample(cloud[0], args.n, text, sampler=cfg.diffusion.sampler, steps=cfg.diffusion.sample_steps,
-                        guidance=cfg.diffusion.guidance, generator=g, eta=cfg.diffusion.ddim_eta)
+    pose = model.sample(cloud[0], args.n, text, generator=g, **cfg.diffusion.sampling())
     steps = 0 if args.no_refine else cfg.diffusion.refine_steps
     pose, rep = refine(hand, obj, pose, cfg.diffusion, steps=steps)
     q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)

@@ -228,6 +228,12 @@ class DiffusionConfig:
     cvae_latent: int = 64
     cvae_kl_weight: float = 1e-2
 
+    def sampling(self) -> dict:
+        """The sampling-time settings as ``sample`` keywords. Callers pass these from the run's
+        config: a model's own cfg is its checkpoint's, and a --set of a field it reads would be
+        silently ignored."""
+        return {"sampler": self.sampler, "steps": self.sample_steps, "guidance": self.guidance, "eta": self.ddim_eta}
+
     def __post_init__(self):
         for k in ("steps", "object_points", "hand_points", "point_feature", "text_feature", "time_feature",
                   "hidden", "units", "batch", "epochs", "object_clouds", "sample_steps", "refine_object_points",

@@ -65,8 +65,7 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
 
     def draw(obj, text):
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
-        pose = model.sample(cloud, n, None if text is None else enc.encode([text])[0], sampler=d.sampler,
-                            steps=d.sample_steps, guidance=d.guidance, generator=g, eta=d.ddim_eta)
+        pose = model.sample(cloud, n, None if text is None else enc.encode([text])[0], generator=g, **d.sampling())
         return refine(hand, obj, pose, d)
 
     for obj, split in tqdm(objects, desc="evaluate", unit="object", disable=not progress):

@@ -136,8 +136,7 @@ class _Draws:
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
         emb = None if text is None else self.encoder.encode([text])[0]
         with torch.no_grad():
-            raw = model.sample(cloud, n, emb, sampler=d.sampler, steps=d.sample_steps, guidance=d.guidance, generator=g,
-                               eta=d.ddim_eta)
+            raw = model.sample(cloud, n, emb, generator=g, **d.sampling())
         ref, rep = refine(self.hand, obj, raw, d)
         out = {"raw": raw, "refined": ref, "pen_raw": rep.pen_before_cm, "pen": rep.pen_after_cm}
         with torch.no_grad():
