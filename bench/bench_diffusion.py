@@ -11,6 +11,7 @@ issue's target: >= 200 refined grasps per second for a batch of 1024 on 2 CPU co
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import platform
 import time
 
@@ -45,6 +46,8 @@ def main() -> None:
     ap.add_argument("--refine-steps", type=int, default=200)
     ap.add_argument("--bf16", action="store_true", help="train with the network autocast to bfloat16")
     ap.add_argument("--precision", default="auto", help="diffusion.sample_precision: auto, fp32 or bf16")
+    ap.add_argument("--contact-steps", type=int, default=None,
+                    help="diffusion.refine_contact_steps (contact keeping before the E_pen descent); default: the config's")
     ap.add_argument("--refine-method", default="polyak", help="diffusion.refine_method: polyak or adam")
     ap.add_argument("--no-save", action="store_true", help="print only, keep bench/results/diffusion.json")
     ap.add_argument("--no-ddpm", action="store_true", help="skip the 100-step DDPM figure")
@@ -54,6 +57,8 @@ def main() -> None:
     obj.sdf_grids()
     cfg = DiffusionConfig(bf16=args.bf16, sample_precision=args.precision, refine_method=args.refine_method,
                           refine_steps=args.refine_steps)
+    if args.contact_steps is not None:
+        cfg = dataclasses.replace(cfg, refine_contact_steps=args.contact_steps)
     model = DexDiffu(hand, cfg, 384).eval()
     cloud = obj.surface_points(0.0, cfg.object_points, seed=0)[0][0]
     text = torch.nn.functional.normalize(torch.randn(384), dim=0)
@@ -76,7 +81,7 @@ def main() -> None:
     # bottle side-wrap grasp jittered by 1 cm in translation and 0.15 rad in the joints.
     near = _near_object_grasps(hand, B)
     (_, rep), dtr = timed(lambda: refine(hand, obj, near, cfg))
-    print(f"refinement (at most {args.refine_steps} steps, {rep.grasp_steps} grasp-steps, before/after measured): "
+    print(f"refinement ({cfg.refine_contact_steps} contact-keeping steps, then at most {args.refine_steps}, {rep.grasp_steps} grasp-steps, before/after measured): "
           f"{dtr:.2f} s, {B / dtr:.0f} grasps/s; penetrating at start "
           f"{1 - rep.eta_f_before:.0%} (> 0.5 cm), pen {float(rep.pen_before_cm.mean()):.2f} -> "
           f"{float(rep.pen_after_cm.mean()):.2f} cm, eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}")
@@ -102,8 +107,8 @@ def main() -> None:
     res.add(f"DDIM {args.ddim_steps} steps ({prec}), batch {B}", B / dt, "grasps/s")
     if not args.no_ddpm:
         res.add(f"DDPM {cfg.steps} steps, batch {B}", B / dt2, "grasps/s")
-    res.add(f"refinement ({cfg.refine_method}, <= {args.refine_steps} steps), batch {B}", B / dtr, "grasps/s")
-    res.add(f"DDIM {args.ddim_steps} + refinement {args.refine_steps}", B / (dt + dtr), "refined grasps/s", ">= 200/s")
+    res.add(f"refinement ({cfg.refine_method}, {cfg.refine_contact_steps} contact + <= {args.refine_steps} steps), batch {B}", B / dtr, "grasps/s")
+    res.add(f"DDIM {args.ddim_steps} + refinement {cfg.refine_contact_steps} + {args.refine_steps}", B / (dt + dtr), "refined grasps/s", ">= 200/s")
     res.add(f"training, batch {cfg.batch}", 5 * cfg.batch / dts, "grasps/s")
     res.save()
 

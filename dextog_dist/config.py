@@ -224,6 +224,14 @@ class DiffusionConfig:
     refine_overshoot: float = 2.0  # polyak: steps go this far past the linearised zero of E_pen
     refine_lr: float = 2e-3  # adam only
     refine_object_points: int = 256
+    # Contact keeping (diffusion.refine): refine_contact_steps steps before the E_pen descent
+    # that also pull the links within capture of the object at the start to within tol of its
+    # surface, weight x sum relu(d - tol). 0 steps = the paper's E_pen descent alone.
+    refine_contact_steps: int = 0
+    refine_contact_weight: float = 0.3
+    refine_contact_capture_m: float = 0.02
+    refine_contact_tol_m: float = 0.005
+    refine_contact_links: str = "all"  # "all" hand links or the five fingertip "tips"
     # The CVAE baseline (GraspTTA-TOG) trained through the same commands (--kind cvae).
     cvae_latent: int = 64
     cvae_kl_weight: float = 1e-2
@@ -256,6 +264,15 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.sample_precision must be one of {SAMPLE_PRECISIONS}, got {self.sample_precision!r}")
         if self.refine_method not in ("polyak", "adam"):
             raise ConfigError(f"diffusion.refine_method must be 'polyak' or 'adam', got {self.refine_method!r}")
+        if self.refine_contact_steps < 0:
+            raise ConfigError(f"diffusion.refine_contact_steps must be >= 0, got {self.refine_contact_steps}")
+        if self.refine_contact_weight < 0:
+            raise ConfigError(f"diffusion.refine_contact_weight must be >= 0, got {self.refine_contact_weight}")
+        if not 0 <= self.refine_contact_tol_m < self.refine_contact_capture_m:
+            raise ConfigError("diffusion.refine_contact_tol_m and refine_contact_capture_m must satisfy "
+                              f"0 <= tol < capture, got {self.refine_contact_tol_m} and {self.refine_contact_capture_m}")
+        if self.refine_contact_links not in ("all", "tips"):
+            raise ConfigError(f"diffusion.refine_contact_links must be 'all' or 'tips', got {self.refine_contact_links!r}")
         if self.refine_overshoot <= 0:
             raise ConfigError(f"diffusion.refine_overshoot must be positive, got {self.refine_overshoot}")
         if self.sampler not in ("ddpm", "ddim"):

@@ -22,8 +22,20 @@ measurement; overshoot 1.5: 7.8k, 1.0: 18k), adam at 2e-3 takes 25k (11 s); afte
 1.0, and the mean Q1 of the first 128 is 0.054 (polyak) against 0.039 (adam: its hands drift
 further, 22 mm on average against 17 mm).
 
+Contact keeping (``refine_contact_weight`` > 0, off by default = the paper's E_pen alone): the
+descent also pulls every hand link that starts within ``refine_contact_capture_m`` of the object
+to within ``refine_contact_tol_m`` of its surface, E_c = sum over those links of
+relu(d_link - tol), with d_link the object signed distance of the link's nearest collision
+sample (the same per-link nearest point the Q1 protocol makes its contacts from). Pushing the
+hand out of the object alone moves fingers off the surface that a sample had almost reached, and
+a link more than 1 cm away is no contact for Q1. The set of links is fixed at the start, so the
+energy keeps its zero minimum (collision-free and every captured link touching) and the Polyak
+rule and the freezing below apply unchanged; links that start farther away are left where the
+sample put them (pulling every link in would change the grasp's type, not repair it).
+
 Joints are projected into their limits and the rotation back onto SO(3) after every step. A
-grasp whose energy reaches zero is frozen (collision-free: nothing to fix).
+grasp whose energy reaches zero is frozen (collision-free and, with contact keeping, touching:
+nothing to fix).
 """
 
 from __future__ import annotations
@@ -50,13 +62,36 @@ class RefineReport:
     grasp_steps: int = 0  # energy evaluations summed over grasps (the cost)
 
 
+def link_distances(hand, obj, hand_pts: torch.Tensor, q: torch.Tensor, cutoff: float) -> torch.Tensor:
+    """B,L object signed distance (m) of each hand link's nearest collision sample (L = the
+    hand's links; a link without collision samples gets +inf). ``cutoff`` as in
+    ObjectModel.signed_distance: samples farther than it from the object's box get a constant."""
+    d = obj.signed_distance(hand_pts, q, cutoff=cutoff)  # B,Q
+    B, K = d.shape[0], len(hand.primitives)
+    per_prim = d.view(B, K, -1).amin(-1)  # collision samples are grouped by primitive
+    out = per_prim.new_full((B, len(hand.link_names)), float("inf"))
+    return out.scatter_reduce(1, hand.prim_link.expand(B, -1), per_prim, reduce="amin", include_self=True)
+
+
+def contact_energy(link_d: torch.Tensor, captured: torch.Tensor, tol: float) -> torch.Tensor:
+    """B,L link distances, B,L bool links to keep in contact -> B: sum of relu(d - tol) (m)."""
+    return torch.where(captured, torch.relu(link_d - tol), torch.zeros_like(link_d)).sum(-1)
+
+
 def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, object_q=0.0,
-                       w_spen: float = 10.0) -> torch.Tensor:
+                       w_spen: float = 10.0, contact: tuple[torch.Tensor, float, float] | None = None,
+                       weight_c: float = 1.0) -> torch.Tensor:
+    """B: E_pen of ``pose`` (metric, object base frame) against ``object_points`` (P,3), plus,
+    given ``contact`` = (captured links B,L bool, SDF cutoff m, tol m), weight_c x E_c."""
     lp = hand.link_poses(pose)
     hand_pts = hand.collision_points(lp)
     q = obj._q(object_q, pose.batch_size[0])
-    return (energies.object_in_hand(hand.signed_distance(object_points, lp))
-            + energies.hand_in_object(obj.signed_distance(hand_pts, q, cutoff=0.0)) + w_spen * hand.self_penetration(lp, hand_pts))
+    e = (energies.object_in_hand(hand.signed_distance(object_points, lp))
+         + energies.hand_in_object(obj.signed_distance(hand_pts, q, cutoff=0.0)) + w_spen * hand.self_penetration(lp, hand_pts))
+    if contact is not None:
+        captured, cutoff, tol = contact
+        e = e + weight_c * contact_energy(link_distances(hand, obj, hand_pts, q, cutoff), captured, tol)
+    return e
 
 
 def polyak_step(e: torch.Tensor, grads: list[torch.Tensor], overshoot: float) -> list[torch.Tensor]:
@@ -72,54 +107,75 @@ def polyak_step(e: torch.Tensor, grads: list[torch.Tensor], overshoot: float) ->
     return [scale[:, None] * v for v in d]
 
 
+def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig, obj_pts: torch.Tensor,
+             q: torch.Tensor, contact: tuple[torch.Tensor, float, float] | None, weight_c: float) -> int:
+    """``steps`` descent steps on the rows of x = [trans, rot6d, qpos] (updated in place);
+    returns the grasp-steps spent. Active set: a grasp whose energy is zero (collision-free,
+    and touching with ``contact``) is frozen where it is; the rest are evaluated each step, so
+    the cost shrinks as grasps clear."""
+    B, cost = x[0].shape[0], 0
+    adam = None
+    if cfg.refine_method == "adam":
+        for v in x:
+            v.requires_grad_(True)
+        adam = torch.optim.Adam(x, lr=cfg.refine_lr)
+    active = torch.ones(B, dtype=torch.bool)
+    for _ in range(steps):
+        idx = torch.nonzero(active).squeeze(1)
+        if idx.numel() == 0:
+            break
+        cost += idx.numel()
+        v = [a[idx] for a in x] if adam is not None else [a[idx].requires_grad_(True) for a in x]
+        p = GraspPose(trans=v[0], rot6d=v[1], qpos=v[2], batch_size=[idx.numel()])
+        c = None if contact is None else (contact[0][idx], contact[1], contact[2])
+        e = penetration_energy(hand, obj, p, obj_pts, q[idx], contact=c, weight_c=weight_c)
+        if adam is None:
+            grads = torch.autograd.grad(e.sum(), v)
+            with torch.no_grad():
+                for a, d in zip(x, polyak_step(e.detach(), list(grads), cfg.refine_overshoot)):
+                    a.index_add_(0, idx, d)
+        else:
+            adam.zero_grad(set_to_none=False)
+            e.sum().backward()
+            before_step = [a.detach().clone() for a in x]
+            adam.step()
+        with torch.no_grad():
+            active[idx[e.detach() <= 0]] = False
+            if adam is not None:  # Adam's momentum moves every row: put the frozen ones back
+                for a, old in zip(x, before_step):
+                    a[~active] = old[~active]
+            x[1].copy_(matrix_to_rot6d(rot6d_to_matrix(x[1])))
+            x[2].copy_(torch.maximum(torch.minimum(x[2], hand.joint_upper), hand.joint_lower))
+    for a in x:
+        a.requires_grad_(False)
+    return cost
+
+
 def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, steps: int | None = None,
            object_q=0.0, measure: bool = True) -> tuple[GraspPose, RefineReport | None]:
     """Descend E_pen from ``pose`` (metric, object base frame) with ``cfg``'s refinement settings
-    (``steps`` overrides cfg.refine_steps); returns the refined poses and penetration / eta_f
-    before and after (``measure``)."""
+    (``steps`` overrides cfg.refine_steps): first cfg.refine_contact_steps steps with contact
+    keeping (when its weight is positive), then ``steps`` of E_pen alone, which leaves the grasps
+    as collision-free as the paper's descent does. Returns the refined poses and penetration /
+    eta_f before and after (``measure``)."""
     cfg = cfg or DiffusionConfig()
     steps = cfg.refine_steps if steps is None else steps
     before = penetration_depth_cm(hand, hand.link_poses(pose), obj, object_q) if measure else None
     x = [pose.trans.detach().clone(), pose.rot6d.detach().clone(), pose.qpos.detach().clone()]
     B, cost = pose.batch_size[0], 0
+    contact_steps = cfg.refine_contact_steps if cfg.refine_contact_weight > 0 and steps > 0 else 0
     if steps > 0:
         obj_pts = obj.surface_points(object_q, cfg.refine_object_points, seed=7)[0][0]
-        adam = None
-        if cfg.refine_method == "adam":
-            for v in x:
-                v.requires_grad_(True)
-            adam = torch.optim.Adam(x, lr=cfg.refine_lr)
-        # Active set: a grasp whose energy is zero is collision-free and is frozen where it is;
-        # the rest are evaluated each step, so the cost shrinks as grasps clear.
-        active = torch.ones(B, dtype=torch.bool)
-        for _ in range(steps):
-            idx = torch.nonzero(active).squeeze(1)
-            if idx.numel() == 0:
-                break
-            cost += idx.numel()
-            if adam is None:
-                v = [a[idx].requires_grad_(True) for a in x]
-            else:
-                v = [a[idx] for a in x]
-            p = GraspPose(trans=v[0], rot6d=v[1], qpos=v[2], batch_size=[idx.numel()])
-            e = penetration_energy(hand, obj, p, obj_pts, object_q)
-            if adam is None:
-                grads = torch.autograd.grad(e.sum(), v)
-                with torch.no_grad():
-                    for a, d in zip(x, polyak_step(e.detach(), list(grads), cfg.refine_overshoot)):
-                        a.index_add_(0, idx, d)
-            else:
-                adam.zero_grad(set_to_none=False)
-                e.sum().backward()
-                before_step = [a.detach().clone() for a in x]
-                adam.step()
+        q = obj._q(object_q, B)
+        if contact_steps:
             with torch.no_grad():
-                active[idx[e.detach() <= 0]] = False
-                if adam is not None:  # Adam's momentum moves every row: put the frozen ones back
-                    for a, old in zip(x, before_step):
-                        a[~active] = old[~active]
-                x[1].copy_(matrix_to_rot6d(rot6d_to_matrix(x[1])))
-                x[2].copy_(torch.maximum(torch.minimum(x[2], hand.joint_upper), hand.joint_lower))
+                cut = cfg.refine_contact_capture_m
+                captured = link_distances(hand, obj, hand.collision_points(hand.link_poses(pose)), q, cut) < cut
+                if cfg.refine_contact_links == "tips":
+                    captured &= torch.isin(torch.arange(captured.shape[1]), hand.tip_link)
+            cost += _descend(hand, obj, x, contact_steps, cfg, obj_pts, q, (captured, cut, cfg.refine_contact_tol_m),
+                             cfg.refine_contact_weight)
+        cost += _descend(hand, obj, x, steps, cfg, obj_pts, q, None, 0.0)
     pose = GraspPose(trans=x[0].detach(), rot6d=x[1].detach(), qpos=x[2].detach(), batch_size=pose.batch_size)
     if not measure:
         return pose, None

@@ -248,3 +248,62 @@ def test_centred_frame_follows_the_object(shadow, objects, kind):
     b = model.x0_bounds(1.2)
     assert torch.allclose(b[:3], torch.full((3,), cfg.trans_clip / cfg.trans_scale))
     assert torch.allclose(b[3:9], torch.full((6,), 1.2 * cfg.rot_scale)) and (b[9:] == 1.2).all()
+
+
+def test_link_distances_are_the_q1_contact_distances(shadow, objects):
+    """Per link, the nearest collision sample's object distance: the same per-link minimum the
+    Q1 protocol builds its contacts from (grouped here by primitive, there by point)."""
+    from dextog_dist.diffusion.refine import link_distances
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R] * 2), torch.tensor([_WRAP_T, [0.3, 0.0, 0.1]]),
+                                 torch.tensor([_WRAP_Q] * 2))
+    lp = shadow.link_poses(pose)
+    pts = shadow.collision_points(lp)
+    d = link_distances(shadow, bottle, pts, bottle._q(0.0, 2), cutoff=1.0)
+    full = bottle.signed_distance(pts, 0.0)
+    for link in torch.unique(shadow.selfcol_link).tolist():
+        sel = shadow.selfcol_link == link
+        assert torch.allclose(d[:, link], full[:, sel].amin(-1), atol=1e-6)
+    bare = [i for i in range(len(shadow.link_names)) if i not in set(shadow.selfcol_link.tolist())]
+    assert torch.isinf(d[:, bare]).all()  # links without collision geometry never count
+    assert (d[1, torch.unique(shadow.selfcol_link)] > 0.15).all()  # the far hand touches nothing
+
+
+def test_contact_keeping_pulls_near_links_onto_the_surface(shadow, objects):
+    """The wrap grasp shifted 12 mm sideways: a finger dips 3 mm into the bottle and only 7 links
+    are within the Q1 contact distance (Q1 = 0). The E_pen descent clears the dip and leaves the
+    contacts it lacks; contact keeping also brings the links it starts near to the surface, ends
+    as collision-free, and makes a force-closure grasp of it."""
+    import dataclasses
+
+    from dextog_dist.diffusion.refine import link_distances, refine
+    from dextog_dist.grasp.metrics import grasp_q1
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    t = [_WRAP_T[0] + 0.012, _WRAP_T[1], _WRAP_T[2]]
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([t]), torch.tensor([_WRAP_Q]))
+    q = bottle._q(0.0, 1)
+
+    def near(p):  # links within the Q1 contact distance (1 cm) of the bottle
+        return int((link_distances(shadow, bottle, shadow.collision_points(shadow.link_poses(p)), q, 0.05) < 0.01).sum())
+
+    def q1(p):
+        return float(grasp_q1(shadow, shadow.link_poses(p), bottle, 0.0)[0])
+
+    plain, rep_plain = refine(shadow, bottle, pose, DiffusionConfig(refine_contact_steps=0), steps=50)
+    cfg = DiffusionConfig(refine_contact_steps=60)
+    kept, rep = refine(shadow, bottle, pose, cfg, steps=50)
+    assert rep.pen_before_cm[0] > 0.2 and q1(pose) == 0.0
+    assert rep_plain.pen_after_cm[0] < 0.1 and rep.pen_after_cm[0] < 0.1
+    assert near(kept) >= near(plain) + 4
+    assert q1(kept) > 0.1 > q1(plain)
+    assert rep.grasp_steps > rep_plain.grasp_steps  # the contact steps are paid for
+    with pytest.raises(Exception, match="refine_contact_tol_m"):
+        dataclasses.replace(cfg, refine_contact_tol_m=0.03)
+    with pytest.raises(Exception, match="refine_contact_links"):
+        dataclasses.replace(cfg, refine_contact_links="palm")
+    with pytest.raises(Exception, match="refine_contact_steps"):
+        dataclasses.replace(cfg, refine_contact_steps=-1)
