@@ -140,12 +140,14 @@ def _synthesize(args) -> int:
 def _train(args) -> int:
     from dextog_dist.config import load_config
     from dextog_dist.diffusion.data import load_training_set
-    from dextog_dist.diffusion.train import build_model, train
+    from dextog_dist.diffusion.train import build_model, init_model, train
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.tasks import get_task
 
     cfg = load_config(args.config, args.set)
+    if args.init is not None and args.resume:
+        raise ValueError("--init starts a new training run from a checkpoint's weights; --resume continues --out's: use one")
     for t in args.tasks or []:
         get_task(t)  # an unknown task fails here, before anything is loaded
     hand = HandModel.from_config(cfg.hand)
@@ -154,7 +156,11 @@ def _train(args) -> int:
     data = load_training_set(args.datasets, hand, enc, d.object_points, d.object_clouds, tasks=args.tasks,
                              sources=args.sources)
     print(f"{len(data)} grasps, {len(data.object_ids)} objects, {len(data.texts)} distinct texts")
-    model = build_model(args.kind, hand, d, enc.dim)
+    if args.init is not None:
+        model, d = init_model(args.init, hand, d, args.kind, cfg.text.encoder, enc.dim)
+        print(f"fine-tuning {args.init} (its networks and pose space; this run's training settings)")
+    else:
+        model = build_model(args.kind, hand, d, enc.dim)
     r = train(model, data, d, args.out, kind=args.kind, text_encoder=cfg.text.encoder, resume=args.resume,
               seed=cfg.seed, epochs=args.epochs)
     print(f"trained {r['steps']} steps in {r['seconds']:.1f} s; final loss {r.get('loss', float('nan')):.4f}; "
@@ -168,7 +174,7 @@ def _amplify(args) -> int:
 
     cfg = load_config(args.config, args.set)
     log = amplify(args.dataset, args.task, args.out, cfg, iterations=args.iterations, samples=args.samples,
-                  epochs=args.epochs)
+                  epochs=args.epochs, init=args.init, objects=args.objects, min_steps=args.min_steps)
     for row in log:
         print(f"iteration {row['iteration']}: sampled {row['sampled']}, new valid {row['new_valid']}, "
               f"valid {row['valid']}, joint variance {row['mean_variance']:.2e}, mean range {row['mean_range']:.3f}")
@@ -455,6 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--epochs", type=int, default=None, help="default: diffusion.epochs")
     tr.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     tr.add_argument("--config", type=Path, default=None)
+    tr.add_argument("--init", type=Path, default=None, help="fine-tune from this checkpoint's (EMA) weights")
     tr.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. diffusion.batch=128")
     tr.set_defaults(func=_train)
     am = sub.add_parser("amplify", help="bootstrapped amplification of a task's rule-filtered grasps")
@@ -464,6 +471,11 @@ def build_parser() -> argparse.ArgumentParser:
     am.add_argument("--iterations", type=int, default=3)
     am.add_argument("--samples", type=int, default=10240, help="poses sampled per iteration (all objects)")
     am.add_argument("--epochs", type=int, default=50, help="training epochs per iteration")
+    am.add_argument("--min-steps", type=int, default=0,
+                    help="at least this many optimiser steps per iteration (a few grasps make one-step epochs)")
+    am.add_argument("--init", type=Path, default=None, help="start from this DexDiffu checkpoint instead of scratch")
+    am.add_argument("--objects", nargs="+", default=[],
+                    help="more seen objects of the task's family to sample on, besides the dataset's")
     am.add_argument("--config", type=Path, default=None)
     am.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
     am.set_defaults(func=_amplify)

@@ -10,6 +10,7 @@ of the wrong type are refused with the dotted name of the field. Later issues ad
 from __future__ import annotations
 
 import dataclasses
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -236,6 +237,16 @@ class DiffusionConfig:
     cvae_latent: int = 64
     cvae_kl_weight: float = 1e-2
 
+    # The fields that fix a model's networks and its pose space: a checkpoint's values of these
+    # go with its weights; everything else (training, sampling, refinement) is the run's.
+    NETWORK_FIELDS = ("steps", "schedule", "beta_start", "beta_end", "object_points", "hand_points", "point_feature",
+                      "point_activation", "text_feature", "time_feature", "hidden", "units", "hand_encoder",
+                      "trans_scale", "trans_origin", "trans_clip", "rot_scale", "cvae_latent")
+
+    def with_network_of(self, other: DiffusionConfig) -> DiffusionConfig:
+        """This run's settings with ``other``'s (a checkpoint's) network and pose-space fields."""
+        return dataclasses.replace(self, **{f: getattr(other, f) for f in self.NETWORK_FIELDS})
+
     def sampling(self) -> dict:
         """The sampling-time settings as ``sample`` keywords. Callers pass these from the run's
         config: a model's own cfg is its checkpoint's, and a --set of a field it reads would be
@@ -439,6 +450,9 @@ def _type_hints(cls) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
 def _coerce(value: Any, tp: Any, where: str) -> Any:
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
@@ -478,6 +492,10 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
         raise ConfigError(f"{where}: expected an integer, got {value!r}")
     if tp is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        # PyYAML reads 1e-3 (no dot in the mantissa, YAML 1.1) as a string: accept plain decimal
+        # and scientific notation, never nan / inf.
+        if isinstance(value, str) and _NUMBER.fullmatch(value.strip()):
             return float(value)
         raise ConfigError(f"{where}: expected a number, got {value!r}")
     if tp is str:

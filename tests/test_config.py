@@ -22,6 +22,8 @@ def test_overrides_win_over_the_file_and_are_typed():
     cfg = load_config(CONFIGS / "debug.yaml", ["hand.n_surface_points=128", "hand.compile_sdf=true", "seed=7"])
     assert (cfg.hand.n_surface_points, cfg.hand.compile_sdf, cfg.seed) == (128, True, 7)
     assert cfg.hand.name == "shadow"  # untouched fields keep their defaults
+    # YAML 1.1 reads 1e-3 as a string; a float field still takes it (and never a nan).
+    assert load_config(None, ["diffusion.lr=1e-3", "diffusion.refine_contact_tol_m=2.5E-3"]).diffusion.lr == 1e-3
 
 
 @pytest.mark.parametrize("overrides,match", [
@@ -29,6 +31,8 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["hand.n_surface_points=many"], "hand.n_surface_points: expected an integer"),
     (["hand.n_surface_points=-3"], "must be positive"),
     (["hand.compile_sdf=1"], "true or false"),
+    (["diffusion.lr=nan"], "diffusion.lr: expected a number"),
+    (["diffusion.lr=1e-3x"], "diffusion.lr: expected a number"),
     (["colour=red"], "colour"),
     (["seed"], "section.field=value"),
 ])

@@ -5,7 +5,12 @@ train DexDiffu, sample many poses per object, refine them, keep those that pass 
 Logged per iteration (CSV, and returned): sampled, newly valid, total valid, and the diversity of
 all valid grasps (mean variance and mean range of the joints normalised by their limits: the
 paper's figures, 3 -> 519 valid, variance 5.6e-3 -> 6.8e-3 -> 6.4e-3, range 0.12 -> 0.42).
-Training continues from the previous iteration's weights (the set only grows).
+Training continues from the previous iteration's weights (the set only grows). Two additions
+to the paper's loop, both optional: ``init`` starts from a trained DexDiffu (a model trained on
+the task-agnostic grasps already places hands on objects; a few dozen rule grasps alone teach a
+model from scratch little), and ``objects`` adds seen objects of the task's family to sample on,
+so that the task's grasps spread beyond the objects the rule stage found some on. ``min_steps``
+keeps each iteration's training from shrinking to a handful of one-step epochs.
 """
 
 from __future__ import annotations
@@ -38,20 +43,23 @@ def extend(data, pose, obj_index: int, texts: list[str], encoder) -> None:
 
 
 def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config, iterations: int = 3,
-            samples: int = 10240, epochs: int = 50, texts_per_object: int = 4, progress: bool = True) -> list[dict]:
+            samples: int = 10240, epochs: int = 50, texts_per_object: int = 4, progress: bool = True,
+            init: str | Path | None = None, objects: list[str] = (), min_steps: int = 0) -> list[dict]:
     """Run the bootstrapping loop; write ``out``/amplify_log.csv, the checkpoint in
-    ``out``/checkpoint and the valid grasps found (source amplified) as ``out``/dataset."""
+    ``out``/checkpoint and the valid grasps found (source amplified) as ``out``/dataset.
+    ``objects``: ids or folders of more seen objects of the task's family to sample on."""
     from tqdm import tqdm
 
     from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
-    from dextog_dist.diffusion.data import load_training_set
+    from dextog_dist.diffusion.data import add_object, load_training_set
     from dextog_dist.diffusion.refine import refine
-    from dextog_dist.diffusion.train import build_model, train
+    from dextog_dist.diffusion.train import build_model, epochs_for, init_model, train
     from dextog_dist.grasp.metrics import diversity, penetration_depth_cm
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.language.templates import sample_descriptions
+    from dextog_dist.objects.library import UNSEEN_SEEDS, resolve_object
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.records import GraspRecord, Provenance
     from dextog_dist.tasks import get_task
@@ -59,8 +67,14 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     task = get_task(task_id)
     if not task.task_oriented:
         raise ValueError(f"task {task_id!r} has no rule: amplification needs a task-oriented task")
-    if iterations <= 0 or samples <= 0 or epochs <= 0:
-        raise ValueError("iterations, samples and epochs must be positive")
+    if iterations <= 0 or samples <= 0 or epochs <= 0 or min_steps < 0:
+        raise ValueError("iterations, samples and epochs must be positive, min_steps >= 0")
+    extra = [resolve_object(str(o)) for o in objects]  # a bad id fails here, before any training
+    for o in extra:
+        if o.family != task.family:
+            raise ValueError(f"{o.id} is a {o.family}, not a {task.family}: task {task_id} has no part on it")
+        if o.seed_in(UNSEEN_SEEDS):
+            raise ValueError(f"{o.id} is an unseen benchmark object: amplifying onto it would train on it")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     d = cfg.diffusion
@@ -70,7 +84,14 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     ds = read_dataset(rule_dataset)
     split = {o["id"]: o["split"] for o in ds.objects}
     objs = {oid: ObjectModel.load(ds.object_folder(oid)) for oid in data.object_ids}
-    model = build_model("dexdiffu", hand, d, enc.dim)
+    for o in extra:
+        add_object(data, o)
+        objs.setdefault(o.id, o)
+        split.setdefault(o.id, "seen")
+    if init is not None:
+        model, d = init_model(init, hand, d, "dexdiffu", cfg.text.encoder, enc.dim)
+    else:
+        model = build_model("dexdiffu", hand, d, enc.dim)
     g = torch.Generator().manual_seed(cfg.seed)
     lo, hi = hand.joint_lower, hand.joint_upper
     log = [{"iteration": 0, "sampled": 0, "new_valid": len(data), "valid": len(data),
@@ -78,9 +99,11 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     found: dict[str, list] = {oid: [] for oid in data.object_ids}
     t0 = time.perf_counter()
     per_object = max(1, samples // len(data.object_ids))
+    done = 0  # epochs trained so far (train() counts epochs across resumes)
     for it in tqdm(range(1, iterations + 1), desc=f"amplify {task_id}", unit="iter", disable=not progress):
+        done += epochs_for(len(data), d.batch, epochs, min_steps)
         train(model, data, d, out / "checkpoint", kind="dexdiffu", text_encoder=cfg.text.encoder, resume=it > 1,
-              seed=cfg.seed + it, progress=False, epochs=it * epochs)
+              seed=cfg.seed + it, progress=False, epochs=done)
         sampled, new = 0, 0
         for oi, oid in enumerate(data.object_ids):
             obj = objs[oid]
@@ -90,7 +113,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
                 n = per_object // len(texts) + (1 if k < per_object % len(texts) else 0)
                 if n == 0:
                     continue
-                pose = model.sample(cloud, n, enc.encode([text])[0], generator=g)
+                pose = model.sample(cloud, n, enc.encode([text])[0], generator=g, **d.sampling())
                 pose, _ = refine(hand, obj, pose, d, measure=False)
                 with torch.no_grad():
                     ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)

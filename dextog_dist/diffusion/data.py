@@ -57,6 +57,21 @@ class TrainingSet:
         return x0, cloud, self.text_emb[g["text"]]
 
 
+def object_clouds(obj, n_points: int, n_clouds: int) -> torch.Tensor:
+    """K,N1,3: the clouds of an object at rest that a TrainingSet draws from (fixed seeds)."""
+    return torch.stack([obj.surface_points(0.0, n_points, seed=1000 + k)[0][0] for k in range(n_clouds)])
+
+
+def add_object(data: TrainingSet, obj) -> int:
+    """Add an object (no grasps yet) to a TrainingSet in place; -> its index (the existing one
+    if it is there already)."""
+    if obj.id in data.object_ids:
+        return data.object_ids.index(obj.id)
+    data.clouds = torch.cat((data.clouds, object_clouds(obj, data.clouds.shape[2], data.clouds.shape[1])[None]))
+    data.object_ids.append(obj.id)
+    return len(data.object_ids) - 1
+
+
 def training_set_from_columns(cols_by_object: dict[str, dict], objects: dict, encoder, n_points: int,
                               n_clouds: int) -> TrainingSet:
     """A TrainingSet from dataset-v1 columns per object id (``objects``: id -> ObjectModel)."""
@@ -67,7 +82,7 @@ def training_set_from_columns(cols_by_object: dict[str, dict], objects: dict, en
             continue
         obj = objects[oid]
         object_ids.append(oid)
-        clouds.append(torch.stack([obj.surface_points(0.0, n_points, seed=1000 + k)[0][0] for k in range(n_clouds)]))
+        clouds.append(object_clouds(obj, n_points, n_clouds))
         oi = len(object_ids) - 1
         for i in range(len(cols["trans"])):
             t = str(cols["text"][i])

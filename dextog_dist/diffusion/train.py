@@ -51,6 +51,22 @@ def build_model(kind: str, hand, cfg: DiffusionConfig, text_dim: int):
     raise ValueError(f"unknown model kind {kind!r}: use 'dexdiffu' or 'cvae'")
 
 
+def init_model(folder: str | Path, hand, cfg: DiffusionConfig, kind: str, text_encoder: str, text_dim: int):
+    """A model to fine-tune: the EMA weights of the checkpoint in ``folder`` with the run's
+    training, sampling and refinement settings (``cfg``) and the checkpoint's network and pose
+    space. -> (model in train mode, the config to train it with). Refuses a checkpoint of another
+    kind, hand or text encoder: its weights would not fit or would read other embeddings."""
+    model, meta = load_checkpoint(folder, hand)
+    if meta["kind"] != kind:
+        raise CheckpointError(f"{folder}: a {meta['kind']} checkpoint, not {kind}")
+    if meta["text_encoder"] != text_encoder or int(meta["text_dim"]) != text_dim:
+        raise CheckpointError(f"{folder}: trained with text encoder {meta['text_encoder']!r} ({meta['text_dim']}-d), "
+                              f"this run uses {text_encoder!r} ({text_dim}-d)")
+    d = cfg.with_network_of(model.cfg)
+    model.cfg = d
+    return model.train(), d
+
+
 def _ema(model, decay: float):
     """EMA of the weights with a warm-up: the decay is min(decay, (1 + n) / (10 + n)) after n
     updates, so a short run's average follows its weights instead of staying near the random
