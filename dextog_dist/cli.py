@@ -154,7 +154,7 @@ def _train(args) -> int:
     enc = TextEncoder.from_config(cfg.text)
     d = cfg.diffusion
     data = load_training_set(args.datasets, hand, enc, d.object_points, d.object_clouds, tasks=args.tasks,
-                             sources=args.sources)
+                             sources=args.sources, max_per_object=args.max_per_object, seed=cfg.seed)
     print(f"{len(data)} grasps, {len(data.object_ids)} objects, {len(data.texts)} distinct texts")
     if args.init is not None:
         model, d = init_model(args.init, hand, d, args.kind, cfg.text.encoder, enc.dim)
@@ -461,6 +461,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--epochs", type=int, default=None, help="default: diffusion.epochs")
     tr.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     tr.add_argument("--config", type=Path, default=None)
+    tr.add_argument("--max-per-object", type=int, default=None,
+                    help="at most N grasps of each object from each dataset (a seeded random subset)")
     tr.add_argument("--init", type=Path, default=None, help="fine-tune from this checkpoint's (EMA) weights")
     tr.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. diffusion.batch=128")
     tr.set_defaults(func=_train)

@@ -102,8 +102,14 @@ def training_set_from_columns(cols_by_object: dict[str, dict], objects: dict, en
 
 
 def load_training_set(folders: list[str | Path], hand, encoder, n_points: int, n_clouds: int,
-                      tasks: list[str] | None = None, sources: list[str] | None = None) -> TrainingSet:
-    """Grasps of the given datasets (optionally only some tasks / sources) for ``hand``."""
+                      tasks: list[str] | None = None, sources: list[str] | None = None,
+                      max_per_object: int | None = None, seed: int = 0) -> TrainingSet:
+    """Grasps of the given datasets (optionally only some tasks / sources) for ``hand``.
+    ``max_per_object``: at most that many grasps of each object from each dataset, a seeded
+    random subset (an amplified set holds thousands per object and would drown the rest)."""
+    if max_per_object is not None and max_per_object <= 0:
+        raise ValueError(f"max_per_object must be positive, got {max_per_object}")
+    rng = np.random.default_rng(seed)
     from dextog_dist.objects.model import ObjectModel
 
     cols_by_object: dict[str, dict] = {}
@@ -123,6 +129,10 @@ def load_training_set(folders: list[str | Path], hand, encoder, n_points: int, n
                 keep &= np.isin(cols["source"], sources)
             if not keep.any():
                 continue
+            if max_per_object is not None and keep.sum() > max_per_object:
+                chosen = rng.choice(np.flatnonzero(keep), max_per_object, replace=False)
+                keep = np.zeros_like(keep)
+                keep[chosen] = True
             part = {k: v[keep] for k, v in cols.items()}
             if o["id"] in cols_by_object:
                 part = {k: np.concatenate([cols_by_object[o["id"]][k], v]) for k, v in part.items()}
