@@ -174,10 +174,12 @@ def _amplify(args) -> int:
 
     cfg = load_config(args.config, args.set)
     log = amplify(args.dataset, args.task, args.out, cfg, iterations=args.iterations, samples=args.samples,
-                  epochs=args.epochs, init=args.init, objects=args.objects, min_steps=args.min_steps)
+                  epochs=args.epochs, init=args.init, objects=args.objects, min_steps=args.min_steps,
+                  min_q1=args.min_q1)
     for row in log:
         print(f"iteration {row['iteration']}: sampled {row['sampled']}, new valid {row['new_valid']}, "
-              f"valid {row['valid']}, joint variance {row['mean_variance']:.2e}, mean range {row['mean_range']:.3f}")
+              f"valid {row['valid']}, joint variance {row['mean_variance']:.2e}, mean range {row['mean_range']:.3f}, "
+              f"mean Q1 of the new {row['q1_new']:.3f}")
     print(f"wrote {args.out / 'amplify_log.csv'} and {args.out / 'dataset'}")
     return 0
 
@@ -476,6 +478,8 @@ def build_parser() -> argparse.ArgumentParser:
     am.add_argument("--min-steps", type=int, default=0,
                     help="at least this many optimiser steps per iteration (a few grasps make one-step epochs)")
     am.add_argument("--init", type=Path, default=None, help="start from this DexDiffu checkpoint instead of scratch")
+    am.add_argument("--min-q1", type=float, default=0.0,
+                    help="keep only grasps with at least this Q1 as well (0: rule and penetration only, as the paper)")
     am.add_argument("--objects", nargs="+", default=[],
                     help="more seen objects of the task's family to sample on, besides the dataset's")
     am.add_argument("--config", type=Path, default=None)

@@ -10,7 +10,11 @@ to the paper's loop, both optional: ``init`` starts from a trained DexDiffu (a m
 the task-agnostic grasps already places hands on objects; a few dozen rule grasps alone teach a
 model from scratch little), and ``objects`` adds seen objects of the task's family to sample on,
 so that the task's grasps spread beyond the objects the rule stage found some on. ``min_steps``
-keeps each iteration's training from shrinking to a handful of one-step epochs.
+keeps each iteration's training from shrinking to a handful of one-step epochs. ``min_q1`` > 0
+also requires force closure (Q1 at least that): the rule and the penetration check alone let in
+grasps that touch the right part but hold nothing (session 8: mean Q1 0.035 of amplified
+spray-press grasps against ~0.15 of the analytic ones), and a model trained on them makes worse
+task-agnostic grasps. The log's ``q1_new`` is the mean Q1 of each iteration's new valid grasps.
 """
 
 from __future__ import annotations
@@ -44,7 +48,8 @@ def extend(data, pose, obj_index: int, texts: list[str], encoder) -> None:
 
 def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config, iterations: int = 3,
             samples: int = 10240, epochs: int = 50, texts_per_object: int = 4, progress: bool = True,
-            init: str | Path | None = None, objects: list[str] = (), min_steps: int = 0) -> list[dict]:
+            init: str | Path | None = None, objects: list[str] = (), min_steps: int = 0,
+            min_q1: float = 0.0) -> list[dict]:
     """Run the bootstrapping loop; write ``out``/amplify_log.csv, the checkpoint in
     ``out``/checkpoint and the valid grasps found (source amplified) as ``out``/dataset.
     ``objects``: ids or folders of more seen objects of the task's family to sample on."""
@@ -54,7 +59,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     from dextog_dist.diffusion.data import add_object, load_training_set
     from dextog_dist.diffusion.refine import refine
     from dextog_dist.diffusion.train import build_model, epochs_for, init_model, train
-    from dextog_dist.grasp.metrics import diversity, penetration_depth_cm
+    from dextog_dist.grasp.metrics import diversity, grasp_q1, penetration_depth_cm
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
@@ -67,8 +72,8 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     task = get_task(task_id)
     if not task.task_oriented:
         raise ValueError(f"task {task_id!r} has no rule: amplification needs a task-oriented task")
-    if iterations <= 0 or samples <= 0 or epochs <= 0 or min_steps < 0:
-        raise ValueError("iterations, samples and epochs must be positive, min_steps >= 0")
+    if iterations <= 0 or samples <= 0 or epochs <= 0 or min_steps < 0 or not 0 <= min_q1 < 1:
+        raise ValueError("iterations, samples and epochs must be positive, min_steps >= 0, min_q1 in [0, 1)")
     extra = [resolve_object(str(o)) for o in objects]  # a bad id fails here, before any training
     for o in extra:
         if o.family != task.family:
@@ -95,7 +100,8 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     g = torch.Generator().manual_seed(cfg.seed)
     lo, hi = hand.joint_lower, hand.joint_upper
     log = [{"iteration": 0, "sampled": 0, "new_valid": len(data), "valid": len(data),
-            **{k: v for k, v in diversity(data.grasps["qpos"], lo, hi).items() if k != "count"}, "seconds": 0.0}]
+            **{k: v for k, v in diversity(data.grasps["qpos"], lo, hi).items() if k != "count"},
+            "q1_new": float("nan"), "seconds": 0.0}]
     found: dict[str, list] = {oid: [] for oid in data.object_ids}
     t0 = time.perf_counter()
     per_object = max(1, samples // len(data.object_ids))
@@ -104,7 +110,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
         done += epochs_for(len(data), d.batch, epochs, min_steps)
         train(model, data, d, out / "checkpoint", kind="dexdiffu", text_encoder=cfg.text.encoder, resume=it > 1,
               seed=cfg.seed + it, progress=False, epochs=done)
-        sampled, new = 0, 0
+        sampled, new, q1_sum = 0, 0, 0.0
         for oi, oid in enumerate(data.object_ids):
             obj = objs[oid]
             cloud = obj.surface_points(0.0, d.object_points, seed=cfg.seed + it)[0][0]
@@ -117,28 +123,36 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
                 pose, _ = refine(hand, obj, pose, d, measure=False)
                 with torch.no_grad():
                     ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)
-                    ok &= penetration_depth_cm(hand, hand.link_poses(pose), obj, 0.0) < 0.5
+                    pen = penetration_depth_cm(hand, hand.link_poses(pose), obj, 0.0)
+                    ok &= pen < 0.5
+                    q1 = torch.zeros(n)
+                    if ok.any():  # Q1 (a convex hull per grasp) only for the grasps still in
+                        q1[ok] = grasp_q1(hand, hand.link_poses(pose[ok]), obj, 0.0, penetration_cm=pen[ok])
+                    if min_q1 > 0:
+                        ok &= q1 >= min_q1
                 sampled += n
                 if ok.any():
                     good = pose[ok]
                     extend(data, good, oi, [text] * good.batch_size[0], enc)
-                    found[oid].append((good, text))
+                    found[oid].append((good, text, q1[ok]))
                     new += good.batch_size[0]
+                    q1_sum += float(q1[ok].sum())
         row = {"iteration": it, "sampled": sampled, "new_valid": new, "valid": len(data),
                **{k: v for k, v in diversity(data.grasps["qpos"], lo, hi).items() if k != "count"},
-               "seconds": round(time.perf_counter() - t0, 2)}
+               "q1_new": q1_sum / new if new else float("nan"), "seconds": round(time.perf_counter() - t0, 2)}
         log.append(row)
         atomic_write_csv(out / "amplify_log.csv", log)
     grasps = {}
     for oid, parts in found.items():
         if not parts:
             continue
-        pose = torch.cat([p for p, _ in parts])
-        texts = [t for p, t in parts for _ in range(p.batch_size[0])]
+        pose = torch.cat([p for p, _, _ in parts])
+        texts = [t for p, t, _ in parts for _ in range(p.batch_size[0])]
         rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=oid, task_id=task_id, text=texts,
                                  source=Provenance.AMPLIFIED)
         pen = penetration_depth_cm(hand, hand.link_poses(pose), objs[oid], 0.0)
-        grasps[oid] = records_to_arrays(rec.with_metric("penetration_cm", pen))
+        rec = rec.with_metric("penetration_cm", pen).with_metric("q1", torch.cat([q for _, _, q in parts]))
+        grasps[oid] = records_to_arrays(rec)
     write_dataset(out / "dataset", hand, [(objs[o], split[o]) for o in data.object_ids], grasps, [task_id],
                   overwrite=True)
     return log

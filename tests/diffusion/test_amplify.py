@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 
+import numpy as np
 import pytest
 import torch
 
@@ -38,6 +39,9 @@ def test_amplify_logs_every_iteration_and_writes_a_dataset(shadow, tmp_path):
     out = read_dataset(tmp_path / "amp" / "dataset")
     cols = out.grasps(spray.id)
     assert (len(cols["trans"]) if cols else 0) == valid[-1] - 3
+    if cols:  # the amplified grasps carry their Q1, the log its mean per iteration
+        assert np.isfinite(cols["q1"]).all() and (cols["q1"] >= 0).all()
+    assert "q1_new" in rows[1]
     with pytest.raises(SystemExit) as e:  # argparse refuses a task without a rule
         main(["amplify", str(ds), "--task", "lift_and_hold", "--out", str(tmp_path / "x")])
     assert e.value.code == 2
@@ -75,6 +79,11 @@ def test_amplify_from_a_checkpoint_onto_more_objects(shadow, tmp_path, capsys):
     rows = list(csv.DictReader((tmp_path / "amp" / "amplify_log.csv").open()))
     assert int(rows[1]["sampled"]) == 4  # 2 per object, over both objects
     assert {o["id"] for o in read_dataset(tmp_path / "amp" / "dataset").objects} == {spray.id, "spray_press_002"}
+    # --min-q1 asks for force closure as well: at 0.99 (Q1 is capped at 1) nothing gets in.
+    args_q = [a if a != str(tmp_path / "amp") else str(tmp_path / "amp_q") for a in args]
+    assert main(args_q + ["--min-q1", "0.99", *run]) == 0
+    rows = list(csv.DictReader((tmp_path / "amp_q" / "amplify_log.csv").open()))
+    assert int(rows[1]["new_valid"]) == 0 and int(rows[1]["valid"]) == 2
     for bad, why in (("spray_press_006", "unseen"), ("bottle_000", "not a spray_press")):
         capsys.readouterr()
         assert main(args + ["--objects", bad, *run]) == 2
