@@ -106,4 +106,5 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
                 summary[split]["rule_pass_analytic"] = (sum(e["rule_pass_analytic"] * e["n_analytic"] for e in refs)
                                                         / sum(e["n_analytic"] for e in refs))
     return {"n_per_object": n, "seed": seed, "objects": rows, "language": lang, "summary": summary,
-            "sampler": d.sampler, "sample_steps": d.sample_steps, "ddim_eta": d.ddim_eta, "refine_steps": d.refine_steps}
+            "sampler": d.sampler, "sample_steps": d.sample_steps, "ddim_eta": d.ddim_eta, "refine_steps": d.refine_steps,
+            "refine_contact_steps": d.refine_contact_steps}

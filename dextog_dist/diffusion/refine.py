@@ -22,8 +22,8 @@ measurement; overshoot 1.5: 7.8k, 1.0: 18k), adam at 2e-3 takes 25k (11 s); afte
 1.0, and the mean Q1 of the first 128 is 0.054 (polyak) against 0.039 (adam: its hands drift
 further, 22 mm on average against 17 mm).
 
-Contact keeping (``refine_contact_weight`` > 0, off by default = the paper's E_pen alone): the
-descent also pulls every hand link that starts within ``refine_contact_capture_m`` of the object
+Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent; 0 by default = the
+paper's E_pen alone): those steps also pull every hand link that starts within ``refine_contact_capture_m`` of the object
 to within ``refine_contact_tol_m`` of its surface, E_c = sum over those links of
 relu(d_link - tol), with d_link the object signed distance of the link's nearest collision
 sample (the same per-link nearest point the Q1 protocol makes its contacts from). Pushing the
