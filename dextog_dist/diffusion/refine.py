@@ -22,16 +22,19 @@ measurement; overshoot 1.5: 7.8k, 1.0: 18k), adam at 2e-3 takes 25k (11 s); afte
 1.0, and the mean Q1 of the first 128 is 0.054 (polyak) against 0.039 (adam: its hands drift
 further, 22 mm on average against 17 mm).
 
-Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent; 0 by default = the
-paper's E_pen alone): those steps also pull every hand link that starts within ``refine_contact_capture_m`` of the object
-to within ``refine_contact_tol_m`` of its surface, E_c = sum over those links of
-relu(d_link - tol), with d_link the object signed distance of the link's nearest collision
-sample (the same per-link nearest point the Q1 protocol makes its contacts from). Pushing the
-hand out of the object alone moves fingers off the surface that a sample had almost reached, and
-a link more than 1 cm away is no contact for Q1. The set of links is fixed at the start, so the
-energy keeps its zero minimum (collision-free and every captured link touching) and the Polyak
-rule and the freezing below apply unchanged; links that start farther away are left where the
-sample put them (pulling every link in would change the grasp's type, not repair it).
+Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent; 0 by default =
+the paper's E_pen alone): those steps add E_c, which pulls every hand link that starts within
+``refine_contact_capture_m`` of the object to within ``refine_contact_tol_m`` of its surface,
+E_c = sum over those links of relu(d_link - tol), with d_link the object signed distance of the
+link's nearest collision sample (the per-link nearest point the Q1 protocol makes its contacts
+from). Pushing a sample out of the object alone moves fingers off the surface it had almost
+reached, and a link more than 1 cm away is no contact for Q1. The set of links is fixed at the
+start, so the energy keeps a zero minimum (collision-free, every captured link touching) and the
+Polyak rule applies unchanged; links that start farther away stay where the sample put them
+(pulling every link in would change the grasp's type, not repair it). In practice a grasp rarely
+reaches that zero (some captured links cannot all touch at once), so each one pays all the
+contact steps: on 64 samples per object of 8 objects, 30 steps raised mean Q1 0.049 -> 0.071 and
+200 steps to 0.089 (unseen), at 4x and ~20x the cost of the E_pen descent (README, "DexDiffu").
 
 Joints are projected into their limits and the rotation back onto SO(3) after every step. A
 grasp whose energy reaches zero is frozen (collision-free and, with contact keeping, touching:
