@@ -34,7 +34,8 @@ Polyak rule applies unchanged; links that start farther away stay where the samp
 (pulling every link in would change the grasp's type, not repair it). In practice a grasp rarely
 reaches that zero (some captured links cannot all touch at once), so each one pays all the
 contact steps: on 64 samples per object of 8 objects, 30 steps raised mean Q1 0.049 -> 0.071 and
-200 steps to 0.089 (unseen), at 4x and ~20x the cost of the E_pen descent (README, "DexDiffu").
+200 steps to 0.089 (unseen); 77 and 14 refined grasps/s at batch 1024 against 282 for the E_pen
+descent alone (README, "DexDiffu").
 
 Joints are projected into their limits and the rotation back onto SO(3) after every step. A
 grasp whose energy reaches zero is frozen (collision-free and, with contact keeping, touching:
