@@ -123,18 +123,19 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
                 pose, _ = refine(hand, obj, pose, d, measure=False)
                 with torch.no_grad():
                     ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)
-                    pen = penetration_depth_cm(hand, hand.link_poses(pose), obj, 0.0)
+                    lp = hand.link_poses(pose)
+                    pen = penetration_depth_cm(hand, lp, obj, 0.0)
                     ok &= pen < 0.5
                     q1 = torch.zeros(n)
                     if ok.any():  # Q1 (a convex hull per grasp) only for the grasps still in
-                        q1[ok] = grasp_q1(hand, hand.link_poses(pose[ok]), obj, 0.0, penetration_cm=pen[ok])
+                        q1[ok] = grasp_q1(hand, lp[ok], obj, 0.0, penetration_cm=pen[ok])
                     if min_q1 > 0:
                         ok &= q1 >= min_q1
                 sampled += n
                 if ok.any():
                     good = pose[ok]
                     extend(data, good, oi, [text] * good.batch_size[0], enc)
-                    found[oid].append((good, text, q1[ok]))
+                    found[oid].append((good, text, q1[ok], pen[ok]))
                     new += good.batch_size[0]
                     q1_sum += float(q1[ok].sum())
         row = {"iteration": it, "sampled": sampled, "new_valid": new, "valid": len(data),
@@ -146,12 +147,13 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     for oid, parts in found.items():
         if not parts:
             continue
-        pose = torch.cat([p for p, _, _ in parts])
-        texts = [t for p, t, _ in parts for _ in range(p.batch_size[0])]
+        pose = torch.cat([p for p, _, _, _ in parts])
+        texts = [t for p, t, _, _ in parts for _ in range(p.batch_size[0])]
         rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=oid, task_id=task_id, text=texts,
                                  source=Provenance.AMPLIFIED)
-        pen = penetration_depth_cm(hand, hand.link_poses(pose), objs[oid], 0.0)
-        rec = rec.with_metric("penetration_cm", pen).with_metric("q1", torch.cat([q for _, _, q in parts]))
+        # Q1 and penetration as measured when the grasps were kept
+        rec = (rec.with_metric("penetration_cm", torch.cat([e for _, _, _, e in parts]))
+               .with_metric("q1", torch.cat([q for _, _, q, _ in parts])))
         grasps[oid] = records_to_arrays(rec)
     write_dataset(out / "dataset", hand, [(objs[o], split[o]) for o in data.object_ids], grasps, [task_id],
                   overwrite=True)
