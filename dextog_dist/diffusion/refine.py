@@ -70,7 +70,12 @@ def link_distances(hand, obj, hand_pts: torch.Tensor, q: torch.Tensor, cutoff: f
     """B,L object signed distance (m) of each hand link's nearest collision sample (L = the
     hand's links; a link without collision samples gets +inf). ``cutoff`` as in
     ObjectModel.signed_distance: samples farther than it from the object's box get a constant."""
-    d = obj.signed_distance(hand_pts, q, cutoff=cutoff)  # B,Q
+    return per_link_min(hand, obj.signed_distance(hand_pts, q, cutoff=cutoff))
+
+
+def per_link_min(hand, d: torch.Tensor) -> torch.Tensor:
+    """B,Q values at the hand's collision samples -> B,L their minimum per link (+inf where a
+    link has no samples)."""
     B, K = d.shape[0], len(hand.primitives)
     per_prim = d.view(B, K, -1).amin(-1)  # collision samples are grouped by primitive
     out = per_prim.new_full((B, len(hand.link_names)), float("inf"))
@@ -90,11 +95,15 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
     lp = hand.link_poses(pose)
     hand_pts = hand.collision_points(lp)
     q = obj._q(object_q, pose.batch_size[0])
+    # One object lookup serves both terms: below its cutoff it is exact (ObjectModel.signed_distance),
+    # and E_pen only reads the negative distances.
+    cutoff = 0.0 if contact is None else contact[1]
+    d = obj.signed_distance(hand_pts, q, cutoff=cutoff)
     e = (energies.object_in_hand(hand.signed_distance(object_points, lp))
-         + energies.hand_in_object(obj.signed_distance(hand_pts, q, cutoff=0.0)) + w_spen * hand.self_penetration(lp, hand_pts))
+         + energies.hand_in_object(d) + w_spen * hand.self_penetration(lp, hand_pts))
     if contact is not None:
-        captured, cutoff, tol = contact
-        e = e + weight_c * contact_energy(link_distances(hand, obj, hand_pts, q, cutoff), captured, tol)
+        captured, _, tol = contact
+        e = e + weight_c * contact_energy(per_link_min(hand, d), captured, tol)
     return e
 
 

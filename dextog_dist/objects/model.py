@@ -236,10 +236,12 @@ class ObjectModel:
     def signed_distance(self, points: torch.Tensor, q=0.0, cutoff: float | None = None) -> torch.Tensor:
         """points: B,P,3 (base frame) at joint states q (B or scalar) -> B,P signed distance (m).
 
-        ``cutoff`` (m): points farther than that from the base link's bounding box get that
-        box distance (a lower bound, constant: no gradient) instead of a grid lookup. Exact for
-        anything that only looks at distances below the cutoff, as penetration energies
-        (relu(-d)) do with cutoff 0; most of a hand's collision samples are outside the box.
+        ``cutoff`` (m): points whose lower bound (``LinkSDF.lower_bound``: the distance to the
+        base link's bounding box less a grid cell) exceeds it get that bound (constant: no
+        gradient) instead of a grid lookup. Every point whose lookup reads at most the cutoff is
+        looked up, so anything that only looks at distances up to the cutoff is exact, as
+        penetration energies (relu(-d)) are with cutoff 0; most of a hand's collision samples
+        are outside the box.
         """
         if points.dim() != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")

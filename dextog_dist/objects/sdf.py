@@ -32,6 +32,7 @@ import torch.nn.functional as F
 from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text, cache_root
 
 SDF_VERSION = "2"
+SURFACE_SPACING = 7e-4  # build_grid's fine surface-sample spacing: the grid's error near the surface
 
 
 @dataclass
@@ -40,6 +41,12 @@ class LinkSDF:
     lo: torch.Tensor  # 3: grid origin (x, y, z) in the link frame
     span: torch.Tensor  # 3: (size - 1) * voxel per axis (x, y, z)
     margin: float  # the grid box is the link's bounding box grown by this much
+
+    def __post_init__(self):
+        # How far below the box distance the interpolated grid can read (see lower_bound): one
+        # cell diagonal plus the surface-sample error.
+        cells = torch.tensor(self.grid.shape[-1:-4:-1], dtype=self.span.dtype) - 1  # x, y, z
+        self.bound_pad = float((self.span / cells).norm()) + SURFACE_SPACING
 
     def __call__(self, p: torch.Tensor) -> torch.Tensor:
         """p: ...,3 in the link frame -> signed distance ...; differentiable in p."""
@@ -54,9 +61,14 @@ class LinkSDF:
         return (d + outside).view(shape)
 
     def lower_bound(self, p: torch.Tensor) -> torch.Tensor:
-        """A lower bound of the distance (the distance to the link's bounding box), ...,3 -> ..."""
+        """A lower bound of what ``self(p)`` reads, ...,3 -> ...: the distance to the link's
+        bounding box less ``bound_pad``. The box distance alone bounds the true distance but not
+        the grid: trilinear interpolation mixes in nodes up to a cell diagonal away, some inside
+        the object, so just outside a box face the grid can read a fraction of a millimetre
+        below zero. The SDF is 1-Lipschitz, so those nodes read at least (box distance - cell
+        diagonal - sample error)."""
         lo, hi = self.lo + self.margin, self.lo + self.span - self.margin
-        return (p - torch.maximum(torch.minimum(p, hi), lo)).norm(dim=-1)
+        return (p - torch.maximum(torch.minimum(p, hi), lo)).norm(dim=-1) - self.bound_pad
 
     def to(self, device=None, dtype=None) -> LinkSDF:
         return LinkSDF(self.grid.to(device=device, dtype=dtype), self.lo.to(device=device, dtype=dtype),

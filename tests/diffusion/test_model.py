@@ -271,6 +271,38 @@ def test_link_distances_are_the_q1_contact_distances(shadow, objects):
     assert (d[1, torch.unique(shadow.selfcol_link)] > 0.15).all()  # the far hand touches nothing
 
 
+def test_contact_energy_shares_one_object_lookup(shadow, objects):
+    """With contact keeping, E_pen and E_c read one object lookup at the capture cutoff; the
+    energy and its gradient equal those of separate lookups (E_pen's at cutoff 0)."""
+    from dextog_dist.diffusion.refine import contact_energy, link_distances, penetration_energy
+    from dextog_dist.grasp import energies
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    g = torch.Generator().manual_seed(2)
+    t = torch.tensor([_WRAP_T] * 8) + (torch.rand(8, 3, generator=g) - 0.5) * 0.03
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R] * 8), t, torch.tensor([_WRAP_Q] * 8))
+    pose = GraspPose(trans=pose.trans.requires_grad_(True), rot6d=pose.rot6d, qpos=pose.qpos.requires_grad_(True),
+                     batch_size=[8])
+    q = bottle._q(0.0, 8)
+    pts = bottle.surface_points(0.0, 512, seed=7)[0][0]
+    lp = shadow.link_poses(pose)
+    hp = shadow.collision_points(lp)
+    with torch.no_grad():
+        captured = link_distances(shadow, bottle, hp, q, 0.02) < 0.02
+    separate = (energies.object_in_hand(shadow.signed_distance(pts, lp))
+                + energies.hand_in_object(bottle.signed_distance(hp, q, cutoff=0.0))
+                + 10.0 * shadow.self_penetration(lp, hp)
+                + 0.3 * contact_energy(link_distances(shadow, bottle, hp, q, 0.02), captured, 0.005))
+    merged = penetration_energy(shadow, bottle, pose, pts, q, contact=(captured, 0.02, 0.005), weight_c=0.3)
+    assert (energies.hand_in_object(bottle.signed_distance(hp, q, cutoff=0.0)) > 0).sum() >= 2  # some dip in
+    torch.testing.assert_close(merged, separate)
+    ga = torch.autograd.grad(merged.sum(), [pose.trans, pose.qpos], retain_graph=True)
+    gb = torch.autograd.grad(separate.sum(), [pose.trans, pose.qpos])
+    for a, b in zip(ga, gb):
+        torch.testing.assert_close(a, b)
+
+
 def test_contact_keeping_pulls_near_links_onto_the_surface(shadow, objects):
     """The wrap grasp shifted 12 mm sideways: a finger dips 3 mm into the bottle and only 7 links
     are within the Q1 contact distance (Q1 = 0). The E_pen descent clears the dip and leaves the

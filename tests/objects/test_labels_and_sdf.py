@@ -151,3 +151,29 @@ def test_sdf_cutoff_keeps_penetration_and_its_gradient(objects, family):
     assert (cut <= full + 1e-6).all()  # a lower bound everywhere
     near = cut <= 0.0
     torch.testing.assert_close(cut[near], full[near])
+
+
+@pytest.mark.parametrize("family", ["bottle", "spray_press"])
+def test_sdf_cutoff_is_exact_just_outside_the_box(objects, family):
+    """Trilinear interpolation reads a little below zero just outside the base link's box faces
+    (nodes inside the object are mixed in); the cutoff path must still look those points up, so
+    every point whose full lookup is at most the cutoff reads the same with the cutoff."""
+    obj = objects(family, 0)
+    base = obj.sdf_grids()[obj.links[0]]
+    lo, hi = base.lo + base.margin, base.lo + base.span - base.margin
+    g = torch.Generator().manual_seed(5)
+    u = torch.rand(6, 4000, 3, generator=g)
+    pts = lo + u * (hi - lo)
+    axis = torch.arange(6) % 3  # push each batch out through one face, 0-2 mm past it
+    for b in range(6):
+        face = lo[axis[b]] if b < 3 else hi[axis[b]]
+        step = torch.rand(4000, generator=g) * 2e-3
+        pts[b, :, axis[b]] = face - step if b < 3 else face + step
+    q = torch.zeros(6)
+    full = obj.signed_distance(pts, q)
+    assert (base.lower_bound(pts) <= base(pts) + 1e-6).all()  # a bound of what the grid reads
+    for cutoff in (0.0, 0.005):
+        cut = obj.signed_distance(pts, q, cutoff=cutoff)
+        keep = full <= cutoff
+        assert keep.sum() > 0
+        torch.testing.assert_close(cut[keep], full[keep])
