@@ -139,6 +139,9 @@ def actuating_fingers(task_id: str, hand, obj, pose, object_q=0.0) -> torch.Tens
     return out
 
 
+CAP_SOFT = 0.8  # the cap rule's soft energy is zero with every fingertip within this share of cap_cm
+
+
 def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | None = None) -> torch.Tensor:
     """B, differentiable in the link poses: a soft version of the task's rule, zero once every
     distance the rule tests is within half its threshold and the pads face their surfaces (m,
@@ -183,8 +186,11 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
 
         return torch.minimum(pair(top, bottom), pair(bottom, top))
     if task_id == "cap_twist":
+        # Five fingertips (pads ~1 cm across) cannot all sit within half the 2.5 cm radius
+        # without overlapping: at 0.5 the guided synthesiser kept 0 of 128 on bottle_000, every
+        # final pose far over the self-penetration limit (median 3.6 cm summed). CAP_SOFT of it.
         centre = obj.label_point("cap_centre", q)
-        return relu((tips - centre[:, None]).norm(dim=-1) - 0.5 * cfg.cap_cm * 1e-2).sum(-1)
+        return relu((tips - centre[:, None]).norm(dim=-1) - CAP_SOFT * cfg.cap_cm * 1e-2).sum(-1)
     raise ValueError(f"no rule written for task {task_id!r}")
 
 

@@ -154,3 +154,30 @@ def test_actuating_fingers_pick_the_finger_on_the_part(shadow):
     trig = ObjectModel.generated("spray_trigger", 0)
     assert actuating_fingers("spray_trigger", shadow, trig, pose)[0].tolist() == [r == "index" for r in roles]
     assert not actuating_fingers("cap_twist", shadow, ObjectModel.generated("bottle", 0), pose).any()
+
+
+# A cap-twist grasp of bottle_000 from task-guided synthesis (session 9; Q1 0.088): every
+# fingertip within 2 cm of the cap centre, no self-penetration.
+_CAP_T = [-0.058, -0.0402, 0.0562]
+_CAP_R = [[-0.897, -0.1013, 0.4303], [0.0472, -0.9898, -0.1345], [0.4395, -0.1003, 0.8926]]
+_CAP_Q = [-0.2039, 0.923, 0.5249, 0.8874, 0.1666, 0.5054, 0.7991, 0.724, 0.349, 0.7216, 0.4553, 0.5648, 0.4528,
+          0.1524, 0.2678, 0.9281, 0.7403, 0.4739, 1.0338, 0.1773, -0.3859, -0.0047]
+
+
+def test_cap_soft_rule_is_met_by_a_grasp_without_self_penetration(shadow):
+    """The cap rule's soft energy must have zeros the hand can reach: five pads within half of
+    the 2.5 cm radius overlap (the guided synthesiser then kept none), within CAP_SOFT of it
+    they need not. A real cap grasp is a zero of it, and 3.6 cm summed from a zero at 0.5."""
+    import dextog_dist.grasp.rules as rules
+    from dextog_dist.objects.model import ObjectModel
+
+    bottle = ObjectModel.generated("bottle", 0)
+    pose = GraspPose.from_matrix(torch.tensor([_CAP_R]), torch.tensor([_CAP_T]), torch.tensor([_CAP_Q]))
+    lp = shadow.link_poses(pose)
+    assert rules.rule_pass("cap_twist", shadow, bottle, pose)[0]
+    assert float(shadow.self_penetration(lp, shadow.collision_points(lp))[0]) < 1e-4
+    assert float(rules.rule_energy("cap_twist", shadow, bottle, lp)[0]) == 0.0
+    tips, _ = shadow.fingertips(lp)
+    d = (tips - bottle.label_point("cap_centre", bottle._q(0.0, 1))[:, None]).norm(dim=-1)[0]
+    half = 0.5 * RuleConfig().cap_cm * 1e-2
+    assert float(torch.relu(d - half).sum()) > 0.02  # what the old target (half of cap_cm) asked
