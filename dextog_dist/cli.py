@@ -175,7 +175,7 @@ def _amplify(args) -> int:
     cfg = load_config(args.config, args.set)
     log = amplify(args.dataset, args.task, args.out, cfg, iterations=args.iterations, samples=args.samples,
                   epochs=args.epochs, init=args.init, objects=args.objects, min_steps=args.min_steps,
-                  min_q1=args.min_q1)
+                  min_q1=args.min_q1, overwrite=args.overwrite)
     for row in log:
         print(f"iteration {row['iteration']}: sampled {row['sampled']}, new valid {row['new_valid']}, "
               f"valid {row['valid']}, joint variance {row['mean_variance']:.2e}, mean range {row['mean_range']:.3f}, "
@@ -482,6 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="keep only grasps with at least this Q1 as well (0: rule and penetration only, as the paper)")
     am.add_argument("--objects", nargs="+", default=[],
                     help="more seen objects of the task's family to sample on, besides the dataset's")
+    am.add_argument("--overwrite", action="store_true", help="replace an earlier run in --out")
     am.add_argument("--config", type=Path, default=None)
     am.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
     am.set_defaults(func=_amplify)

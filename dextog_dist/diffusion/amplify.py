@@ -49,10 +49,12 @@ def extend(data, pose, obj_index: int, texts: list[str], encoder) -> None:
 def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config, iterations: int = 3,
             samples: int = 10240, epochs: int = 50, texts_per_object: int = 4, progress: bool = True,
             init: str | Path | None = None, objects: list[str] = (), min_steps: int = 0,
-            min_q1: float = 0.0) -> list[dict]:
+            min_q1: float = 0.0, overwrite: bool = False) -> list[dict]:
     """Run the bootstrapping loop; write ``out``/amplify_log.csv, the checkpoint in
     ``out``/checkpoint and the valid grasps found (source amplified) as ``out``/dataset.
-    ``objects``: ids or folders of more seen objects of the task's family to sample on."""
+    ``objects``: ids or folders of more seen objects of the task's family to sample on. An
+    ``out`` holding an earlier run is refused unless ``overwrite`` (its checkpoint would be
+    replaced by the first iteration's)."""
     from tqdm import tqdm
 
     from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
@@ -81,6 +83,8 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
         if o.seed_in(UNSEEN_SEEDS):
             raise ValueError(f"{o.id} is an unseen benchmark object: amplifying onto it would train on it")
     out = Path(out)
+    if not overwrite and any((out / name).exists() for name in ("checkpoint", "dataset", "amplify_log.csv")):
+        raise ValueError(f"{out} holds an earlier amplification run; pass --overwrite to replace it")
     out.mkdir(parents=True, exist_ok=True)
     d = cfg.diffusion
     hand = HandModel.from_config(cfg.hand)

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 
-def test_amplify_logs_every_iteration_and_writes_a_dataset(shadow, tmp_path):
+def test_amplify_logs_every_iteration_and_writes_a_dataset(shadow, tmp_path, capsys):
     from dextog_dist.cli import main
     from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
     from dextog_dist.grasp.rules import rule_pass
@@ -42,6 +42,12 @@ def test_amplify_logs_every_iteration_and_writes_a_dataset(shadow, tmp_path):
     if cols:  # the amplified grasps carry their Q1, the log its mean per iteration
         assert np.isfinite(cols["q1"]).all() and (cols["q1"] >= 0).all()
     assert "q1_new" in rows[1]
+    # A second run into the same folder is refused before any work, the first run's files kept.
+    log_before = (tmp_path / "amp" / "amplify_log.csv").read_bytes()
+    capsys.readouterr()
+    assert main(args + [a for k in small for a in ("--set", k)]) == 2
+    assert "earlier amplification run" in capsys.readouterr().err
+    assert (tmp_path / "amp" / "amplify_log.csv").read_bytes() == log_before
     with pytest.raises(SystemExit) as e:  # argparse refuses a task without a rule
         main(["amplify", str(ds), "--task", "lift_and_hold", "--out", str(tmp_path / "x")])
     assert e.value.code == 2
