@@ -144,9 +144,9 @@ CAP_SOFT = 0.8  # the cap rule's soft energy is zero with every fingertip within
 
 def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | None = None) -> torch.Tensor:
     """B, differentiable in the link poses: a soft version of the task's rule, zero once every
-    distance the rule tests is within half its threshold and the pads face their surfaces (m,
-    plus a facing penalty in units of cosine). The analytic synthesiser adds it to grow task
-    seeds (``synthesis.w_task``); ``rule_pass`` still decides."""
+    distance the rule tests is within half its threshold (the cap's: CAP_SOFT of it) and the
+    pads face their surfaces (m, plus a facing penalty in units of cosine). The analytic
+    synthesiser adds it to grow task seeds (``synthesis.w_task``); ``rule_pass`` still decides."""
     cfg = cfg or RuleConfig()
     task = get_task(task_id)
     if not task.task_oriented or obj.family != task.family:
