@@ -119,6 +119,13 @@ class SynthesisConfig:
     # task's part (cm) the initial palms are placed.
     w_task: float = 100.0
     task_init_cm: float = 4.0
+    # Energy weights that replace the ones above when synthesis is guided by a task, per task.
+    # Cap twisting bunches five fingertips on the cap: at the defaults every final pose on
+    # bottle_000 self-penetrates (median 2.5 cm summed, 0 of 128 accepted); w_spen 100 with
+    # w_task 300 accepts 13 (41 over six bottles, mean Q1 ~0.05). A mapping given in YAML
+    # replaces this one whole.
+    task_weights: dict[str, dict[str, float]] = field(
+        default_factory=lambda: {"cap_twist": {"w_spen": 100.0, "w_task": 300.0}})
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
 
@@ -130,6 +137,21 @@ class SynthesisConfig:
             raise ConfigError("synthesis.temperature_decay must be in (0, 1] and switch_prob in [0, 1]")
         if not 0 <= self.init_distance[0] <= self.init_distance[1]:
             raise ConfigError("synthesis.init_distance must be (low, high) with 0 <= low <= high")
+        from dextog_dist.tasks import TASKS
+
+        weights = ("w_dis", "w_pen", "w_spen", "w_joints", "w_ground", "w_task")
+        for task, over in self.task_weights.items():
+            if task not in TASKS or not TASKS[task].task_oriented:
+                raise ConfigError(f"synthesis.task_weights: {task!r} is not a task-oriented task; "
+                                  f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
+            for k, v in over.items():
+                if k not in weights or not v >= 0:
+                    raise ConfigError(f"synthesis.task_weights.{task}.{k}={v!r}: give energy weights >= 0 of {list(weights)}")
+
+    def for_task(self, task: str | None) -> SynthesisConfig:
+        """These settings with ``task``'s weight overrides (``task_weights``) applied."""
+        over = self.task_weights.get(task, {}) if task is not None else {}
+        return dataclasses.replace(self, **over) if over else self
 
 
 @dataclass

@@ -35,6 +35,9 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["diffusion.lr=1e-3x"], "diffusion.lr: expected a number"),
     (["colour=red"], "colour"),
     (["seed"], "section.field=value"),
+    (["synthesis.task_weights.juggle.w_spen=1"], "'juggle' is not a task-oriented task"),
+    (["synthesis.task_weights.cap_twist.w_fly=1"], "task_weights.cap_twist.w_fly"),
+    (["synthesis.task_weights.cap_twist.w_spen=-1"], "task_weights.cap_twist.w_spen"),
 ])
 def test_bad_values_name_the_field(overrides, match):
     with pytest.raises(ConfigError, match=match):
@@ -60,3 +63,14 @@ def test_config_show_command(capsys):
     out = capsys.readouterr().out
     assert "n_surface_points: 256" in out and "seed: 3" in out
     assert main(["config", "show", "--set", "hand.bogus=1"]) == 2
+
+
+def test_task_weights_apply_to_that_task_only():
+    """Guided synthesis of a task takes its weight overrides (cap twisting's by default); the
+    task-agnostic synthesiser and other tasks keep the section's weights."""
+    cfg = load_config(None, ["synthesis.task_weights.spray_press.w_task=50"]).synthesis
+    assert cfg.for_task("spray_press").w_task == 50 and cfg.for_task("spray_press").w_spen == cfg.w_spen
+    assert cfg.for_task(None) == cfg and cfg.for_task("stapler_click") == cfg
+    default = Config().synthesis
+    assert (default.for_task("cap_twist").w_spen, default.for_task("cap_twist").w_task) == (100.0, 300.0)
+    assert default.for_task("cap_twist").accept_spen_mm == default.accept_spen_mm  # thresholds stay

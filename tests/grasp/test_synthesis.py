@@ -103,6 +103,10 @@ def test_task_guided_synthesis_grows_rule_passing_grasps(shadow, objects):
     assert p_guided >= 0.25 and p_guided > p_plain + 0.2
     assert "task" in guided.terms and "task" not in plain.terms
     assert rule_pass("spray_press", shadow, obj, guided.pose[guided.accepted]).all()
+    # A task's weight overrides (synthesis.task_weights) reach its guided synthesiser only.
+    bottle = objects("bottle", 0)
+    assert Synthesiser(shadow, bottle, cfg, task="cap_twist").cfg.w_spen == cfg.task_weights["cap_twist"]["w_spen"]
+    assert Synthesiser(shadow, bottle, cfg).cfg.w_spen == cfg.w_spen
 
 
 def test_contact_links_restrict_the_selected_contacts(shadow, objects):
