@@ -168,7 +168,7 @@ def test_cap_soft_rule_is_met_by_a_grasp_without_self_penetration(shadow):
     """The cap rule's soft energy must have zeros the hand can reach: five pads within half of
     the 2.5 cm radius overlap (the guided synthesiser then kept none), within CAP_SOFT of it
     they need not. A real cap grasp is a zero of it, and 3.6 cm summed from a zero at 0.5."""
-    import dextog_dist.grasp.rules as rules
+    from dextog_dist.grasp import rules
     from dextog_dist.objects.model import ObjectModel
 
     bottle = ObjectModel.generated("bottle", 0)
