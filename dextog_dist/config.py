@@ -139,14 +139,14 @@ class SynthesisConfig:
             raise ConfigError("synthesis.init_distance must be (low, high) with 0 <= low <= high")
         from dextog_dist.tasks import TASKS
 
-        weights = ("w_dis", "w_pen", "w_spen", "w_joints", "w_ground", "w_task")
+        weights = [f.name for f in dataclasses.fields(self) if f.name.startswith("w_")]
         for task, over in self.task_weights.items():
             if task not in TASKS or not TASKS[task].task_oriented:
                 raise ConfigError(f"synthesis.task_weights: {task!r} is not a task-oriented task; "
                                   f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
             for k, v in over.items():
                 if k not in weights or not v >= 0:
-                    raise ConfigError(f"synthesis.task_weights.{task}.{k}={v!r}: give energy weights >= 0 of {list(weights)}")
+                    raise ConfigError(f"synthesis.task_weights.{task}.{k}={v!r}: give energy weights >= 0 of {weights}")
 
     def for_task(self, task: str | None) -> SynthesisConfig:
         """These settings with ``task``'s weight overrides (``task_weights``) applied."""

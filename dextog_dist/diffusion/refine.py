@@ -69,7 +69,7 @@ class RefineReport:
 def link_distances(hand, obj, hand_pts: torch.Tensor, q: torch.Tensor, cutoff: float) -> torch.Tensor:
     """B,L object signed distance (m) of each hand link's nearest collision sample (L = the
     hand's links; a link without collision samples gets +inf). ``cutoff`` as in
-    ObjectModel.signed_distance: samples farther than it from the object's box get a constant."""
+    ObjectModel.signed_distance: exact up to it, a constant lower bound beyond."""
     return per_link_min(hand, obj.signed_distance(hand_pts, q, cutoff=cutoff))
 
 
