@@ -322,6 +322,9 @@ class DiffusionConfig:
 
 # Action bases of a PPO policy (rl.env.DexTogEnv): alone, or a residual on the scripted verifier.
 PPO_BASES = ("none", "scripted")
+# How a residual action enters (rl.env.DexTogEnv): added to the scripted delta step, or as an
+# offset of the drive targets from the scripted path.
+PPO_RESIDUALS = ("delta", "offset")
 
 
 @dataclass
@@ -347,18 +350,26 @@ class PPOConfig:
     # Initial action scale of the Gaussian policy (normalised units: 0.1 = 1 mm of wrist, 0.01
     # rad of finger per step). 0.3 shook half the held grasps loose on the scripted base.
     init_std: float = 0.1
+    # "offset": the action offsets the drive targets from the scripted path by residual_scale x
+    # action (delta-action units); "delta": it is added to the scripted step and integrates
+    # (policies before version 3). See rl.env.
+    residual: str = "offset"
+    residual_scale: float = 1.0
     reward_scale: float = 0.01  # the critic's targets: returns of ~500 become ~5
     # Env processes for collection (rl.ppo.training_env): 1 = every env in this process.
     workers: int = 1
 
     def __post_init__(self):
-        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std", "reward_scale", "workers"):
+        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std", "reward_scale", "workers",
+                  "residual_scale"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")
         if self.minibatch > self.frames_per_batch:
             raise ConfigError("ppo.minibatch cannot exceed ppo.frames_per_batch")
         if self.base not in PPO_BASES:
             raise ConfigError(f"ppo.base must be one of {list(PPO_BASES)}, got {self.base!r}")
+        if self.residual not in PPO_RESIDUALS:
+            raise ConfigError(f"ppo.residual must be one of {list(PPO_RESIDUALS)}, got {self.residual!r}")
         if not 0 < self.gamma <= 1 or not 0 <= self.lmbda <= 1:
             raise ConfigError("ppo.gamma must be in (0, 1] and ppo.lmbda in [0, 1]")
 

@@ -38,6 +38,8 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["synthesis.task_weights.juggle.w_spen=1"], "'juggle' is not a task-oriented task"),
     (["synthesis.task_weights.cap_twist.w_fly=1"], "task_weights.cap_twist.w_fly"),
     (["synthesis.task_weights.cap_twist.w_spen=-1"], "task_weights.cap_twist.w_spen"),
+    (["ppo.residual=sum"], "ppo.residual must be one of"),
+    (["ppo.residual_scale=0"], "ppo.residual_scale must be positive"),
 ])
 def test_bad_values_name_the_field(overrides, match):
     with pytest.raises(ConfigError, match=match):

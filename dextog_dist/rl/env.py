@@ -14,6 +14,17 @@ clamp(scripted + action, -1, 1), and the observation gains the episode phase (st
 so the policy can tell the phases apart. A zero action then replays the scripted verifier, and
 PPO learns the corrections that make a grasp complete its task (residual policy learning);
 ``base="none"`` leaves the policy the whole action.
+
+How the residual enters (``residual``): "delta" adds the action to the scripted delta step, so
+the drive targets move by the sum of every action so far: a bias of 0.05 on a finger drifts its
+target 0.5 rad over an episode, and exploration noise is a random walk of the targets. That is
+how PPO on this base ended below the scripted verifier it corrects (cap twisting, session 9:
+0.86 scripted, 0.53 after 20k frames). "offset" (the default) makes the action an offset of the
+drive targets from the scripted path: targets = scripted targets + ``residual_scale`` x action
+(in delta-action units: 1 = 1 cm of wrist, 0.1 rad of finger), so noise jitters the targets
+about the path and a bias shifts them by a bounded amount. Each step executes the scripted
+delta plus the change of offset, clamped to the controller's limits; what a clamp leaves out
+is made up on the next steps (the env keeps the offset it has applied).
 """
 
 from __future__ import annotations
@@ -23,16 +34,22 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from dextog_dist.config import PPO_BASES
+from dextog_dist.config import PPO_BASES, PPO_RESIDUALS
 
 
 class DexTogEnv(EnvBase):
     def __init__(self, task_id: str, object_folder, grasps, hand: str = "shadow", sim_backend: str = "physx_cpu",
-                 num_envs: int = 1, device: str | torch.device = "cpu", base: str = "none", **kwargs):
+                 num_envs: int = 1, device: str | torch.device = "cpu", base: str = "none", residual: str = "offset",
+                 residual_scale: float = 1.0, **kwargs):
         from dextog_dist.sim.envs import make_env
 
         if base not in PPO_BASES:
             raise ValueError(f"unknown action base {base!r}; bases: {list(PPO_BASES)}")
+        if residual not in PPO_RESIDUALS:
+            raise ValueError(f"unknown residual {residual!r}; residuals: {list(PPO_RESIDUALS)}")
+        if not residual_scale > 0:
+            raise ValueError(f"residual_scale must be positive, got {residual_scale}")
+        self.residual, self.residual_scale = residual, float(residual_scale)
         self._env = make_env(task_id, object_folder, grasps, hand=hand, sim_backend=sim_backend, num_envs=num_envs,
                              **kwargs)
         self._plan = None
@@ -57,6 +74,7 @@ class DexTogEnv(EnvBase):
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=self.device)
         flag = lambda: Categorical(2, shape=(n, 1), dtype=torch.bool, device=self.device)  # noqa: E731
         self._ever = torch.zeros(n, dtype=torch.bool)
+        self._applied = torch.zeros(n, act_dim)  # the residual offset applied so far ("offset")
         self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=(n,), device=self.device)
         self._seed: int | None = None
         # Set to start the next reset from this grasp (verification walks the grasps in order).
@@ -95,6 +113,7 @@ class DexTogEnv(EnvBase):
         self._seed = None  # later resets continue the episode RNG
         false = torch.zeros(self.batch_size[0], dtype=torch.bool)
         self._ever[options.get("env_idx", slice(None))] = False
+        self._applied[options.get("env_idx", slice(None))] = 0.0
         self._ever |= torch.as_tensor(info.get("success", false)).reshape(-1).cpu().bool()
         return self._out(obs, self._ever.clone(), false, false)
 
@@ -102,7 +121,12 @@ class DexTogEnv(EnvBase):
         action = tensordict["action"].to(torch.float32)
         if self._plan is not None:
             base = self._plan.action(self.unwrapped.elapsed_steps).to(action)
-            action = (base + action).clamp(-1.0, 1.0)
+            if self.residual == "delta":
+                action = (base + action).clamp(-1.0, 1.0)
+            else:
+                applied = self._applied.to(action)
+                action = (base + self.residual_scale * action - applied).clamp(-1.0, 1.0)
+                self._applied = (applied + action - base).cpu()
         obs, reward, terminated, truncated, info = self._env.step(action)
         self._ever |= torch.as_tensor(info["success"]).reshape(-1).cpu().bool()
         if self.ignore_terminations:
@@ -122,4 +146,5 @@ class DexTogEnv(EnvBase):
 def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> DexTogEnv:
     """The env a PPO policy trained with config ``ppo`` (a PPOConfig) acts in: its physics rate
     and action base. Verification must use the policy's own config, not the current one."""
-    return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq, base=ppo.base)
+    return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq, base=ppo.base,
+                     residual=ppo.residual, residual_scale=ppo.residual_scale)

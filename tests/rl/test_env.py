@@ -69,3 +69,38 @@ def test_the_scripted_base_replays_the_scripted_verifier(objects):
     finally:
         e.close()
         plain.close()
+
+
+def _constant(a: torch.Tensor):
+    return lambda td: td.set("action", a.clone())
+
+
+def test_an_offset_residual_shifts_the_targets_once_a_delta_residual_integrates(objects):
+    """A constant action c on the scripted base: "offset" holds the wrist target c x scale x 1 cm
+    off the scripted path however long it acts; "delta" adds c x 1 cm every step (the drift that
+    made PPO fall below its base). A zero action is the scripted path under both."""
+    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.sim.agent import ROOT_DELTA_M
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
+    folder = objects("bottle", 0).folder
+    c, steps = 0.2, 15
+    x_target = {}
+    for residual, scale, action in (("offset", 1.0, 0.0), ("offset", 1.0, c), ("offset", 0.5, c), ("delta", 1.0, c)):
+        e = DexTogEnv("lift_and_hold", folder, wrap, base="scripted", residual=residual, residual_scale=scale)
+        try:
+            e.set_seed(0)
+            a = torch.zeros(1, 28)
+            a[:, 0] = action  # wrist x: the scripted path never moves it
+            e.rollout(steps, policy=_constant(a))
+            x_target[(residual, scale, action)] = float(e.unwrapped.agent.controller.controllers["root"]._target_qpos[0, 0])
+        finally:
+            e.close()
+    x0 = x_target[("offset", 1.0, 0.0)]
+    assert x_target[("offset", 1.0, c)] - x0 == pytest.approx(c * ROOT_DELTA_M, abs=1e-6)
+    assert x_target[("offset", 0.5, c)] - x0 == pytest.approx(0.5 * c * ROOT_DELTA_M, abs=1e-6)
+    assert x_target[("delta", 1.0, c)] - x0 == pytest.approx(steps * c * ROOT_DELTA_M, abs=1e-6)
+    with pytest.raises(ValueError, match="unknown residual"):
+        DexTogEnv("lift_and_hold", folder, wrap, base="scripted", residual="sum")

@@ -17,9 +17,12 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     folder = objects("bottle", 0).folder
-    # A residual on the scripted base (the default): exploration noise makes some early episodes
-    # drop the bottle; training learns to keep the grasp through the lift.
-    cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=3000, minibatch=100, epochs=10, hidden=64)
+    # A residual on the scripted base, added to its steps ("delta"): exploration noise makes some
+    # early episodes drop the bottle; training learns to keep the grasp through the lift. (With the
+    # default "offset" residual the noise leaves this grasp held from the first batch, so there is
+    # nothing to raise in a short run; at init_std 0.2 or more every episode drops it.)
+    cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=3000, minibatch=100, epochs=10, hidden=64,
+                    residual="delta")
     assert cfg.base == "scripted"
     log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg), cfg, tmp_path, seed=0,
                     progress=False)
@@ -29,15 +32,21 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     assert last > first + 0.3, [r["mean_reward"] for r in log]
     assert (tmp_path / "ppo_log.csv").read_text().startswith("frames,mean_reward")
     actor, critic, loaded_cfg = load_policy(tmp_path)
-    assert loaded_cfg.hidden == 64 and loaded_cfg.base == "scripted"
+    assert loaded_cfg.hidden == 64 and loaded_cfg.base == "scripted" and loaded_cfg.residual == "delta"
     env = ppo_env("lift_and_hold", folder, wrap, "shadow", loaded_cfg)
     out = verify(actor, env, seeds=1)
     assert out["success"].tolist() == [1.0] and torch.isfinite(out["return"]).all()
     env.close()
-    # A version-1 policy (before the action base) loads as acting alone.
+    # A version-2 policy added its residual to the scripted step; a version-1 policy (before the
+    # action base) acted alone.
     import json
 
     meta = json.loads((tmp_path / "policy.json").read_text())
+    meta["version"] = 2
+    for k in ("residual", "residual_scale"):
+        meta["config"].pop(k)
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    assert load_policy(tmp_path)[2].residual == "delta"  # not the default "offset"
     meta["version"] = 1
     meta["config"].pop("base")
     meta["config"].pop("init_std")
