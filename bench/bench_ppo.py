@@ -1,10 +1,14 @@
 """PPO success per task against the paper's DexTOG-80K row (issue 7), with the budget used.
 
     python bench/bench_ppo.py [--tasks ...] [--n 64] [--frames 20000] [--seeds 1] [--workers 1] [--out DIR]
+                              [--no-lift] [--set ppo.KEY=VALUE ...]
 
 Per task, on the benchmark object of its family (seed 0): candidates are the final poses of
 task-guided synthesis (``n`` attempts, ``Synthesiser(task=T)``) that pass the task's rule (the
-energy thresholds are not applied: on two cores they leave a handful per task). Then
+energy thresholds are not applied: on two cores they leave a handful per task) and, as the
+paper's rule stage checks its grasps, the lift test (``sim.lift``; not for cap twisting, whose
+bottle is fixed; ``--no-lift`` skips it: on spray_press_000 77% of the rule-passing final poses
+drop the pump when lifted, so without it the figure mostly measures the grasps). Then
 * the scripted verifier's success share over the candidates;
 * PPO (TorchRL, ``ppo`` config defaults: a residual on the scripted base) trained ``frames``
   frames over all candidates (goal-conditioned: one policy per task), then the deterministic
@@ -55,21 +59,25 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--out", default="runs/bench_ppo")
     ap.add_argument("--workers", type=int, default=1, help="ppo.workers: env processes (TorchRL ParallelEnv)")
+    ap.add_argument("--no-lift", action="store_true", help="keep candidates that fail the lift test")
+    ap.add_argument("--set", action="append", default=[], metavar="ppo.KEY=VALUE", help="PPO config overrides")
     ap.add_argument("--no-save", action="store_true", help="study runs: leave bench/results alone")
     args = ap.parse_args()
-    from dextog_dist.config import PPOConfig
+    from dextog_dist.config import load_config
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.export import GENERATOR_VERSION
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.rl.env import ppo_env
     from dextog_dist.rl.ppo import load_policy, train_ppo, verify
+    from dextog_dist.sim.lift import lift_test
     from dextog_dist.sim.scripted import scripted_verify
+    from dextog_dist.tasks import get_task
 
     hand = HandModel.from_name("shadow")
     res = Results("ppo")
-    cfg = dataclasses.replace(PPOConfig(), total_frames=args.frames, workers=args.workers)
-    print(f"PPO: {args.frames} frames per task, lr {cfg.lr}, batch {cfg.frames_per_batch}, base {cfg.base}, "
-          f"physics {cfg.sim_freq} Hz, {cfg.workers} env process(es)")
+    cfg = dataclasses.replace(load_config(overrides=args.set).ppo, total_frames=args.frames, workers=args.workers)
+    print(f"PPO: {args.frames} frames per task, lr {cfg.lr}, batch {cfg.frames_per_batch}, base {cfg.base} "
+          f"(residual {cfg.residual} x{cfg.residual_scale}), physics {cfg.sim_freq} Hz, {cfg.workers} env process(es)")
     rows = []
     for task in args.tasks:
         obj = ObjectModel.generated(FAMILY[task], 0)
@@ -82,8 +90,12 @@ def main() -> None:
             pose = candidates(hand, obj, task, args.n, seed=0)
             cache.parent.mkdir(parents=True, exist_ok=True)
             torch.save(pose, cache)
+        n_rule = pose.batch_size[0]
+        if not args.no_lift and n_rule and not get_task(task).fixed_base and task != "lift_and_hold":
+            pose = pose[lift_test(hand, obj.folder, pose, progress=True).success]
         t_syn = time.perf_counter() - t0
         m = pose.batch_size[0]
+        print(f"{task}: {n_rule} rule-passing candidates, {m} kept after the lift test")
         if m == 0:
             print(f"{task}: no candidates from {args.n} attempts")
             rows.append((task, 0, float("nan"), float("nan"), 0.0))

@@ -123,6 +123,16 @@ class ObjectModel:
             Rc, tc = eye, self._origin + q[:, None] * self._axis
         return torch.stack((eye, Rc), 1), torch.stack((torch.zeros_like(tc), tc), 1)
 
+    def joint_motion(self, points: torch.Tensor) -> torch.Tensor:
+        """...,3 unit directions in which the child link's material at ``points`` (base frame, at
+        rest) moves as q grows: the joint axis for a slider, axis x (point - origin) for a hinge
+        (zero on the hinge axis itself). The way to push a button or trigger at a contact."""
+        axis = self._axis.to(points)
+        if self.joint.type != "revolute":
+            return axis.expand_as(points).clone()
+        v = torch.cross(axis.expand_as(points), points - self._origin.to(points), dim=-1)
+        return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+
     def _place(self, local: torch.Tensor, link: torch.Tensor, q, normals: torch.Tensor | None = None):
         """Points fixed to links (P,3 in link frames, link indices P) -> B,P,3 at joint states q."""
         R, t = self.link_poses(q)

@@ -40,7 +40,7 @@ from dextog_dist.config import PPO_BASES, PPO_RESIDUALS
 class DexTogEnv(EnvBase):
     def __init__(self, task_id: str, object_folder, grasps, hand: str = "shadow", sim_backend: str = "physx_cpu",
                  num_envs: int = 1, device: str | torch.device = "cpu", base: str = "none", residual: str = "offset",
-                 residual_scale: float = 1.0, **kwargs):
+                 residual_scale: float = 1.0, script=None, **kwargs):
         from dextog_dist.sim.envs import make_env
 
         if base not in PPO_BASES:
@@ -62,7 +62,7 @@ class DexTogEnv(EnvBase):
         if base == "scripted":
             from dextog_dist.sim.scripted import ScriptedPlan
 
-            self._plan = ScriptedPlan(self._env)
+            self._plan = ScriptedPlan(self._env, script)  # script: ScriptParams (None: the defaults)
         n = num_envs
         super().__init__(device=device, batch_size=torch.Size([n]))
         obs_dim = self._env.observation_space.shape[-1] + (self._plan is not None)

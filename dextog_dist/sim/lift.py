@@ -37,14 +37,17 @@ class LiftResult:
     slip_m: torch.Tensor  # B: object displacement relative to the hand root
 
 
-def squeeze_targets(hand, pose: GraspPose, distance, iters: int = 3, damping: float = 1e-4) -> torch.Tensor:
+def squeeze_targets(hand, pose: GraspPose, distance, iters: int = 3, damping: float = 1e-4,
+                    offset: torch.Tensor | None = None) -> torch.Tensor:
     """B,J joint targets that move each fingertip pad ``distance`` along its outward pad normal
-    (into the object), by damped least squares on the fingertip positions; clamped to limits.
-    ``distance``: one value, per fingertip (F,) or per grasp and fingertip (B,F)."""
+    (into the object), and then by ``offset`` (B,F,3, m) when given, by damped least squares on
+    the fingertip positions; clamped to limits. ``distance``: one value, per fingertip (F,) or
+    per grasp and fingertip (B,F)."""
     lp = hand.link_poses(pose)
     tips, normals = hand.fingertips(lp)
     dist = torch.as_tensor(distance, dtype=tips.dtype)
-    goal = (tips + (dist[..., None] if dist.dim() else dist) * normals).detach()
+    goal = tips + (dist[..., None] if dist.dim() else dist) * normals
+    goal = (goal if offset is None else goal + offset.to(goal)).detach()
     q = pose.qpos.detach().clone()
     for _ in range(iters):
         def tip_fn(qq):

@@ -8,8 +8,9 @@ agent's controllers):
 2. the wrist rises ``lift_m`` over ``lift`` steps (skipped when the task holds the object's
    base fixed);
 3. the task's action over ``act`` steps: the actuating fingers (``grasp.rules.actuating_fingers``:
-   the finger on the button or trigger, thumb and index/middle on a stapler) press their pads
-   a further ``press_m`` along their normals; for cap twisting the wrist turns ``twist_rad``
+   the finger on the button or trigger, thumb and index/middle on a stapler) press a further
+   ``press_m``: a button or trigger the way it moves under the fingertip (``press_along``), a
+   stapler's pads along their normals; for cap twisting the wrist turns ``twist_rad``
    about the object's vertical axis through the cap centre, fingers holding, over as many steps
    as the root's rotation limit needs (``twist_actions``: 63 for 2.2 rad);
 4. hold until the horizon (or success: ManiSkill ends the episode on it).
@@ -17,7 +18,16 @@ agent's controllers):
 The squeeze sets the grip force (the finger drives' stiffness times the joint offset it asks
 for). On 57 analytic grasps of five objects (35 pass the raw lift test), the lift-and-hold
 passed 61% with a 1 cm squeeze, 65% with 1.5 cm and 74% with 2 cm (100 Hz physics, 50 solver
-iterations): 2 cm is the default; the open hand still fails.
+iterations; session 4). Session 10, scripted success on task candidates (guided-synthesis final
+poses passing the rule; spray ones also the lift test), squeeze 2 -> 3 cm, both pressing along
+the travel: spray_press 12 -> 19 of 36, spray_trigger 9 -> 9 of 18, cap_twist 20 -> 20 of 30,
+stapler_click 4 -> 6 of 17, lift_and_hold (analytic bottle grasps) 14 -> 15 of 18 (4 cm: spray
+press 20 of 36, but trigger holds fewer and cap twists 18): 3 cm is the default. A pump's head
+pushed by its finger while the sprayer rests on the ground is pushed back by the ground; once
+lifted, the same push must be carried by the other pads' friction, and with a 2 cm squeeze the
+body slid down the grip until the push was gone (theta 0.7-1.0 at the close, ~0 after the lift).
+Pressing along the travel rather than the pad normal: spray_press 9 -> 12 of 36, spray_trigger
+4 -> 9 of 18 (2 cm squeeze).
 """
 
 from __future__ import annotations
@@ -87,13 +97,21 @@ def twist_actions(start6: np.ndarray, centre: np.ndarray, angle: float, min_step
 class ScriptParams:
     """The phases of the scripted verifier (control steps, metres, radians)."""
 
-    squeeze_m: float = 0.02
+    squeeze_m: float = 0.03
     close: int = 10
     lift: int = 40
     lift_m: float = 0.12
     act: int = 20
     press_m: float = 0.02
     twist_rad: float = 2.2
+    # Which way the actuating fingertips press: "travel", the way the object's joint moves the
+    # part under the tip (ObjectModel.joint_motion; staplers keep their pads), or "normal", along
+    # the pad normal (the verifier until session 10).
+    press_along: str = "travel"
+
+    def __post_init__(self):
+        if self.press_along not in ("travel", "normal"):
+            raise ValueError(f"press_along must be 'travel' or 'normal', got {self.press_along!r}")
 
 
 class ScriptedPlan:
@@ -142,7 +160,15 @@ class ScriptedPlan:
                 self.n_act[row] = len(a)
         else:
             fingers = actuating_fingers(task.id, hand, u.object_model, pose)
-            q_press = squeeze_targets(hand, pose, torch.where(fingers, p.squeeze_m + p.press_m, p.squeeze_m))
+            if p.press_along == "travel" and task.id != "stapler_click":
+                # The way the button or trigger moves at the fingertip: a pad normal tilted off
+                # the head's axis pushes it sideways and tips the sprayer in the grip.
+                tips, _ = hand.fingertips(hand.link_poses(pose))
+                way = u.object_model.joint_motion(tips.detach())
+                offset = torch.where(fingers[..., None], p.press_m * way, torch.zeros_like(way))
+                q_press = squeeze_targets(hand, pose, p.squeeze_m, offset=offset)
+            else:  # a stapler: thumb and index / middle close on each other along their pads
+                q_press = squeeze_targets(hand, pose, torch.where(fingers, p.squeeze_m + p.press_m, p.squeeze_m))
             self.press_step[idx] = (q_press - q_goal) / p.act / FINGER_DELTA_RAD
 
     def action(self, k: torch.Tensor) -> torch.Tensor:

@@ -177,3 +177,19 @@ def test_sdf_cutoff_is_exact_just_outside_the_box(objects, family):
         keep = full <= cutoff
         assert keep.sum() > 0
         torch.testing.assert_close(cut[keep], full[keep])
+
+
+@pytest.mark.parametrize("family", ["spray_press", "spray_trigger", "stapler"])
+def test_joint_motion_is_the_way_child_points_move(objects, family):
+    """joint_motion at points of the child: the unit direction of their finite-difference motion
+    under a small joint step (a slider's axis, a hinge's tangent)."""
+    obj = objects(family, 0)
+    pts = obj.surface_points(0.0, 64, seed=1)[0][0]
+    R, t = obj.link_poses(torch.tensor([0.0, 1e-3], dtype=obj.dtype))
+    local = (pts - t[0, 1]) @ R[0, 1]  # the points as child material
+    moved = local @ R[1, 1].T + t[1, 1]
+    fd = (moved - pts) / (moved - pts).norm(dim=-1, keepdim=True)
+    far = (pts - obj._origin).norm(dim=-1) > 5e-3  # off a hinge's axis, where the motion is zero
+    way = obj.joint_motion(pts)
+    assert torch.allclose(way[far], fd[far], atol=2e-3)  # a 1e-3 step: the hinge's arc bends by ~5e-4
+    assert torch.allclose(way[far].norm(dim=-1), torch.ones(int(far.sum()), dtype=way.dtype))

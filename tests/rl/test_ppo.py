@@ -11,21 +11,24 @@ pytest.importorskip("mani_skill")
 def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     from dextog_dist.config import PPOConfig
     from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.rl.env import ppo_env
+    from dextog_dist.rl.env import DexTogEnv, ppo_env
     from dextog_dist.rl.ppo import load_policy, train_ppo, verify
+    from dextog_dist.sim.scripted import ScriptParams
     from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     folder = objects("bottle", 0).folder
-    # A residual on the scripted base, added to its steps ("delta"): exploration noise makes some
-    # early episodes drop the bottle; training learns to keep the grasp through the lift. (With the
-    # default "offset" residual the noise leaves this grasp held from the first batch, so there is
-    # nothing to raise in a short run; at init_std 0.2 or more every episode drops it.)
+    # A residual on the scripted base, added to its steps ("delta"), with the 2 cm squeeze of the
+    # verifier before session 10: exploration noise makes some early episodes drop the bottle;
+    # training learns to keep the grasp through the lift. (With the default "offset" residual or
+    # the 3 cm squeeze the noise leaves this grasp held from the first batch, so a short run has
+    # nothing to raise; at init_std 0.2 or more the offset residual drops it every episode.)
     cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=3000, minibatch=100, epochs=10, hidden=64,
                     residual="delta")
     assert cfg.base == "scripted"
-    log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg), cfg, tmp_path, seed=0,
-                    progress=False)
+    loose = ScriptParams(squeeze_m=0.02)
+    log = train_ppo(lambda: DexTogEnv("lift_and_hold", folder, wrap, base="scripted", residual="delta", script=loose),
+                    cfg, tmp_path, seed=0, progress=False)
     assert [r["frames"] for r in log] == list(range(500, 3001, 500))
     first = log[0]["mean_reward"]
     last = sum(r["mean_reward"] for r in log[-2:]) / 2

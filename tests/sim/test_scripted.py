@@ -28,6 +28,18 @@ def test_press_targets_move_only_the_actuating_pad(shadow):
     tips1, _ = shadow.fingertips(shadow.link_poses(p))
     along = ((tips1 - tips0) * normals).sum(-1)[0]
     assert abs(float(along[th]) - 0.02) < 0.004  # the pad went ~2 cm along its normal
+    tips = {}
+    # An offset moves the tip by that much beyond its squeeze (down, as a button's travel), from
+    # mid-range joints (at a limit a thumb cannot move every way).
+    mid = pose.clone()
+    mid.qpos = ((shadow.joint_lower + shadow.joint_upper) / 2)[None]
+    offset = torch.zeros(1, len(shadow.finger_roles), 3)
+    offset[0, th, 2] = -0.01
+    for q, name in ((squeeze_targets(shadow, mid, 0.005), "squeeze"),
+                    (squeeze_targets(shadow, mid, 0.005, offset=offset), "press")):
+        mid.qpos = q
+        tips[name] = shadow.fingertips(shadow.link_poses(mid))[0]
+    torch.testing.assert_close(tips["press"] - tips["squeeze"], offset, atol=5e-4, rtol=0)
 
 
 def test_twist_path_turns_the_wrist_about_the_cap_axis():
