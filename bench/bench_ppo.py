@@ -1,7 +1,7 @@
 """PPO success per task against the paper's DexTOG-80K row (issue 7), with the budget used.
 
     python bench/bench_ppo.py [--tasks ...] [--n 64] [--frames 20000] [--seeds 1] [--workers 1] [--out DIR]
-                              [--no-lift] [--set ppo.KEY=VALUE ...]
+                              [--n-for TASK=N ...] [--no-lift] [--set ppo.KEY=VALUE ...]
 
 Per task, on the benchmark object of its family (seed 0): candidates are the final poses of
 task-guided synthesis (``n`` attempts, ``Synthesiser(task=T)``) that pass the task's rule (the
@@ -55,6 +55,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--tasks", nargs="+", default=list(FAMILY))
     ap.add_argument("--n", type=int, default=64)
+    ap.add_argument("--n-for", nargs="*", default=[], metavar="TASK=N", help="synthesis attempts for one task")
     ap.add_argument("--frames", type=int, default=20000)
     ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--out", default="runs/bench_ppo")
@@ -79,25 +80,27 @@ def main() -> None:
     print(f"PPO: {args.frames} frames per task, lr {cfg.lr}, batch {cfg.frames_per_batch}, base {cfg.base} "
           f"(residual {cfg.residual} x{cfg.residual_scale}), physics {cfg.sim_freq} Hz, {cfg.workers} env process(es)")
     rows = []
+    n_for = {k: int(v) for k, v in (item.split("=") for item in args.n_for)}
     for task in args.tasks:
+        n = n_for.get(task, args.n)
         obj = ObjectModel.generated(FAMILY[task], 0)
         t0 = time.perf_counter()
         # Reruns reuse the synthesis; the generator version keys it (objects change with it).
-        cache = Path(args.out) / f"candidates_{task}_{args.n}_gen{GENERATOR_VERSION}.pt"
+        cache = Path(args.out) / f"candidates_{task}_{n}_gen{GENERATOR_VERSION}.pt"
         if cache.is_file():
             pose = torch.load(cache, weights_only=False)
         else:
-            pose = candidates(hand, obj, task, args.n, seed=0)
+            pose = candidates(hand, obj, task, n, seed=0)
             cache.parent.mkdir(parents=True, exist_ok=True)
             torch.save(pose, cache)
         n_rule = pose.batch_size[0]
         if not args.no_lift and n_rule and not get_task(task).fixed_base and task != "lift_and_hold":
             pose = pose[lift_test(hand, obj.folder, pose, progress=True).success]
+            print(f"{task}: {n_rule} rule-passing candidates, {pose.batch_size[0]} pass the lift test")
         t_syn = time.perf_counter() - t0
         m = pose.batch_size[0]
-        print(f"{task}: {n_rule} rule-passing candidates, {m} kept after the lift test")
         if m == 0:
-            print(f"{task}: no candidates from {args.n} attempts")
+            print(f"{task}: no candidates from {n} attempts")
             rows.append((task, 0, float("nan"), float("nan"), 0.0))
             continue
         env = ppo_env(task, obj.folder, pose, hand.spec.name, dataclasses.replace(cfg, base="none"))
