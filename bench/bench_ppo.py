@@ -123,6 +123,8 @@ def main() -> None:
         res.add(f"{task}: scripted success ({m} candidates)", scripted, "share")
         res.add(f"{task}: PPO success after {args.frames} frames", ppo, "share",
                 f">= {PAPER[task]:.2f} (paper)" if task in PAPER else "")
+        if not args.no_save:  # after every task: a cut-off run keeps the tasks it finished
+            res.save()
     print("\n| task | candidates | scripted | PPO | paper |\n|---|---|---|---|---|")
     for task, m, s, p, _ in rows:
         print(f"| {task} | {m} | {s:.2f} | {p:.2f} | {PAPER.get(task, float('nan')):.2f} |")
