@@ -173,9 +173,17 @@ class LiftConfig:
     max_slip_m: float = 0.02  # pass: the object moved with the hand to within this distance
     spacing_m: float = 1.0  # grasps tested together stand this far apart in one scene
     batch: int = 32  # grasps per scene load
+    # PhysX settings of the lift test's scenes: SAPIEN's own defaults, which every lift figure
+    # was measured with. The test sets them itself (sim.lift): ManiSkill rewrites PhysX's
+    # process-wide defaults whenever it builds an env (DexTOG-v1: 5 mm, 50 iterations), and a
+    # lift test run after one in the same process inherited them (session 11: 29 instead of 18
+    # of the 86 spray_trigger_000 candidates passed in bench_ppo).
+    solver_position_iterations: int = 10
+    contact_offset_m: float = 0.01
 
     def __post_init__(self):
-        for k in ("timestep", "lift_m", "lift_s", "finger_stiffness", "max_slip_m", "spacing_m"):
+        for k in ("timestep", "lift_m", "lift_s", "finger_stiffness", "max_slip_m", "spacing_m",
+                  "solver_position_iterations", "contact_offset_m"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"lift.{k} must be positive, got {getattr(self, k)}")
         if self.batch <= 0 or self.friction < 0 or self.squeeze_m < 0:

@@ -40,6 +40,7 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["synthesis.task_weights.cap_twist.w_spen=-1"], "task_weights.cap_twist.w_spen"),
     (["ppo.residual=sum"], "ppo.residual must be one of"),
     (["ppo.residual_scale=0"], "ppo.residual_scale must be positive"),
+    (["lift.solver_position_iterations=0"], "lift.solver_position_iterations must be positive"),
 ])
 def test_bad_values_name_the_field(overrides, match):
     with pytest.raises(ConfigError, match=match):

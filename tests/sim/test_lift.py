@@ -36,6 +36,32 @@ def test_wrapping_grasp_lifts_and_open_hand_beside_does_not(shadow, objects):
     assert res.slip_m[1] > 0.04
 
 
+def test_lift_physics_does_not_depend_on_what_the_process_built_before(shadow, objects):
+    """ManiSkill rewrites PhysX's process-wide defaults when it builds an env; the lift test sets
+    its own for its scenes, so the same grasp rises and slips the same after such a change, and
+    the process's settings are put back afterwards."""
+    from sapien import physx
+
+    from dextog_dist.sim.lift import lift_test
+
+    bottle = objects("bottle", 0)
+    wrap = _pose(_WRAP_R, _WRAP_T, _WRAP_Q)
+    cfg = LiftConfig()
+    first = lift_test(shadow, bottle.folder, wrap, cfg)
+    before = (physx.get_shape_config().contact_offset, physx.get_body_config().solver_position_iterations)
+    physx.set_shape_config(contact_offset=0.05, rest_offset=0.0)  # what an env with other settings leaves
+    physx.set_body_config(solver_position_iterations=2, solver_velocity_iterations=1, sleep_threshold=0.005)
+    try:
+        again = lift_test(shadow, bottle.folder, wrap, cfg)
+        assert physx.get_body_config().solver_position_iterations == 2  # restored, not left at the test's
+        assert physx.get_shape_config().contact_offset == pytest.approx(0.05)
+    finally:
+        physx.set_shape_config(contact_offset=before[0], rest_offset=0.0)
+        physx.set_body_config(solver_position_iterations=before[1], solver_velocity_iterations=1, sleep_threshold=0.005)
+    assert again.rise_m.tolist() == first.rise_m.tolist()
+    assert again.slip_m.tolist() == first.slip_m.tolist()
+
+
 def test_squeeze_targets_move_pads_along_normals(shadow):
     from dextog_dist.sim.lift import squeeze_targets
 
