@@ -81,43 +81,35 @@ def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, 
     targets = squeeze_targets(hand, pose, cfg.squeeze_m) if cfg.squeeze_m > 0 else pose.qpos.detach()
     from tqdm import tqdm
 
-    for s in tqdm(range(0, B, cfg.batch), desc="lift test", unit="scene", disable=not progress, leave=False):
-        e = min(B, s + cfg.batch)
-        r = _lift_scene(hand, obj_folder, pose[s:e], targets[s:e], cfg)
-        succ.append(r.success), rise.append(r.rise_m), slip.append(r.slip_m)
+    with physx_defaults(cfg):
+        for s in tqdm(range(0, B, cfg.batch), desc="lift test", unit="scene", disable=not progress, leave=False):
+            e = min(B, s + cfg.batch)
+            r = _lift_scene(hand, obj_folder, pose[s:e], targets[s:e], cfg)
+            succ.append(r.success), rise.append(r.rise_m), slip.append(r.slip_m)
     return LiftResult(torch.cat(succ), torch.cat(rise), torch.cat(slip))
 
 
 @contextlib.contextmanager
 def physx_defaults(cfg: LiftConfig):
     """PhysX's process-wide defaults for new shapes, bodies and materials set to the lift
-    test's own (``cfg``) while it builds and runs its scenes, then put back: ManiSkill sets them
-    for its envs, so without this the test's physics depended on what the process ran before."""
+    test's own (``cfg``; SAPIEN's defaults otherwise) while it builds and runs its scenes, then
+    put back: ManiSkill sets them for its envs, so without this the test's physics depended on
+    what the process ran before."""
     from sapien import physx
 
-    shape, body, mat = physx.get_shape_config(), physx.get_body_config(), physx.get_default_material()
-    saved = (shape.contact_offset, shape.rest_offset, body.solver_position_iterations,
-             body.solver_velocity_iterations, body.sleep_threshold,
-             mat.static_friction, mat.dynamic_friction, mat.restitution)
-    physx.set_shape_config(contact_offset=cfg.contact_offset_m, rest_offset=0.0)
-    physx.set_body_config(solver_position_iterations=cfg.solver_position_iterations,
-                          solver_velocity_iterations=1, sleep_threshold=0.005)
+    shape, body, mat = physx.get_shape_config(), physx.get_body_config(), physx.get_default_material()  # copies
+    physx.set_shape_config(contact_offset=cfg.contact_offset_m)
+    physx.set_body_config(solver_position_iterations=cfg.solver_position_iterations)
     physx.set_default_material(0.3, 0.3, 0.1)  # the ground's (SAPIEN's default); hand and object set theirs
     try:
         yield
     finally:
-        physx.set_shape_config(contact_offset=saved[0], rest_offset=saved[1])
-        physx.set_body_config(solver_position_iterations=saved[2], solver_velocity_iterations=saved[3],
-                              sleep_threshold=saved[4])
-        physx.set_default_material(*saved[5:])
+        physx.set_shape_config(shape)
+        physx.set_body_config(body)
+        physx.set_default_material(mat.static_friction, mat.dynamic_friction, mat.restitution)
 
 
 def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: LiftConfig) -> LiftResult:
-    with physx_defaults(cfg):
-        return _run_lift_scene(hand, obj_folder, pose, targets, cfg)
-
-
-def _run_lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: LiftConfig) -> LiftResult:
     import sapien
 
     from pathlib import Path

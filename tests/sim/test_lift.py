@@ -48,16 +48,16 @@ def test_lift_physics_does_not_depend_on_what_the_process_built_before(shadow, o
     wrap = _pose(_WRAP_R, _WRAP_T, _WRAP_Q)
     cfg = LiftConfig()
     first = lift_test(shadow, bottle.folder, wrap, cfg)
-    before = (physx.get_shape_config().contact_offset, physx.get_body_config().solver_position_iterations)
-    physx.set_shape_config(contact_offset=0.05, rest_offset=0.0)  # what an env with other settings leaves
-    physx.set_body_config(solver_position_iterations=2, solver_velocity_iterations=1, sleep_threshold=0.005)
+    shape, body = physx.get_shape_config(), physx.get_body_config()  # copies
+    physx.set_shape_config(contact_offset=0.05)  # what an env with other settings leaves
+    physx.set_body_config(solver_position_iterations=2)
     try:
         again = lift_test(shadow, bottle.folder, wrap, cfg)
         assert physx.get_body_config().solver_position_iterations == 2  # restored, not left at the test's
         assert physx.get_shape_config().contact_offset == pytest.approx(0.05)
     finally:
-        physx.set_shape_config(contact_offset=before[0], rest_offset=0.0)
-        physx.set_body_config(solver_position_iterations=before[1], solver_velocity_iterations=1, sleep_threshold=0.005)
+        physx.set_shape_config(shape)
+        physx.set_body_config(body)
     assert again.rise_m.tolist() == first.rise_m.tolist()
     assert again.slip_m.tolist() == first.slip_m.tolist()
 
