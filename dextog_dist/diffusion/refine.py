@@ -99,7 +99,7 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
     # and E_pen only reads the negative distances.
     cutoff = 0.0 if contact is None else contact[1]
     d = obj.signed_distance(hand_pts, q, cutoff=cutoff)
-    e = (energies.object_in_hand(hand.signed_distance(object_points, lp))
+    e = (hand.depth_inside(object_points, lp)  # = energies.object_in_hand(hand.signed_distance(...))
          + energies.hand_in_object(d) + w_spen * hand.self_penetration(lp, hand_pts))
     if contact is not None:
         captured, _, tol = contact

@@ -142,8 +142,9 @@ class Synthesiser:
         terms = {
             "fc": energies.force_closure(cp, inward, self.centre, cfg.fc_torque_length),
             "dis": energies.contact_distance(d_c),
-            "pen": energies.object_in_hand(hand.signed_distance(self.object_points, lp))
-            + energies.hand_in_object(obj.signed_distance(hand_pts, cutoff=0.0)),
+            # = object_in_hand(hand.signed_distance(...)) + hand_in_object(obj.signed_distance(...)),
+            # value and gradient, evaluated on the few points inside only (2-3x faster).
+            "pen": hand.depth_inside(self.object_points, lp) + obj.depth_inside(hand_pts),
             "spen": hand.self_penetration(lp, hand_pts),
             "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
         }

@@ -27,7 +27,7 @@ from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
 from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
 from dextog_dist.hand.kinematics import LevelFK
-from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, hand_sdf, pair_penetration,
+from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, depth_inside, hand_sdf, pair_penetration,
                                          primitive_sdf, primitives_from_collisions)
 from dextog_dist.hand.spec import HandSpec, load_spec
 from dextog_dist.urdf import read_urdf
@@ -279,6 +279,12 @@ class HandModel:
         if points.dim() == 2:
             points = points.expand(lp.batch_size[0], -1, -1)
         return hand_sdf(points, *self.primitive_frames(lp), self.prim_table, tail=self._sdf_tail)
+
+    def depth_inside(self, points: torch.Tensor, lp: LinkPoses) -> torch.Tensor:
+        """points: B,P,3 (or P,3 shared) -> B: summed depth (m) of the points inside the hand,
+        = grasp.energies.object_in_hand(signed_distance(points, lp)) with its gradient, computed
+        on the few points near a primitive only (``primitives.depth_inside``)."""
+        return depth_inside(points, *self.primitive_frames(lp), self.prim_table)
 
     def collision_points(self, lp: LinkPoses) -> torch.Tensor:
         """B,Q,3: the collision-surface samples (``selfcol_local``, grouped by primitive) placed

@@ -307,18 +307,24 @@ def pair_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, tab
     of a can only be inside k when the spheres about the two centres (reach[a], the bounding
     radius of k) overlap, and in a hand pose only a few percent of the pairs do (fingertips next
     to each other, the thumb over the palm). The broad phase is conservative, so the sum is
-    exact; the candidates' narrow phase runs through autograd (they are few).
+    exact. The candidates' narrow phase runs without autograd; only the samples found inside
+    (a fraction of a percent in synthesis) are evaluated again through autograd, which gives
+    the same sum and the same gradient (relu(-d) has none outside) at a fraction of the cost.
     """
     B, K, n, _ = points.shape
     a, k = pairs.unbind(1)
+    Rf, tf = R.reshape(B * K, 3, 3), t.reshape(B * K, 3)
     with torch.no_grad():
         gap = (t[:, a] - t[:, k]).norm(dim=-1) - (reach[a] + bounding_radii(table)[k])[None]
         b, j = torch.nonzero(gap < 1e-6, as_tuple=True)
-    ia, ik = b * K + a[j], b * K + k[j]
-    pts = points.reshape(B * K, n, 3).index_select(0, ia)
-    local = (pts - t.reshape(B * K, 3).index_select(0, ik)[:, None]) @ R.reshape(B * K, 3, 3).index_select(0, ik)
-    d = _primitive_sdf_sparse(local, table.params[k[j]], table.kind[k[j]])
-    return points.new_zeros(B).index_add(0, b, torch.relu(-d).sum(-1))
+        ia, ik = b * K + a[j], b * K + k[j]
+        local = (points.reshape(B * K, n, 3).index_select(0, ia) - tf.index_select(0, ik)[:, None]) @ Rf.index_select(0, ik)
+        c, s = torch.nonzero(_primitive_sdf_sparse(local, table.params[k[j]], table.kind[k[j]]) < 0, as_tuple=True)
+    ia, ik, kk = ia[c], ik[c], k[j[c]]
+    pts = points.reshape(B * K * n, 3).index_select(0, ia * n + s)
+    local = ((pts - tf.index_select(0, ik))[:, None] @ Rf.index_select(0, ik))
+    d = _primitive_sdf_sparse(local, table.params[kk], table.kind[kk])[:, 0]
+    return points.new_zeros(B).index_add(0, b[c], torch.relu(-d))
 
 
 def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
@@ -336,3 +342,44 @@ def hand_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: Prim
 def primitive_sdf(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable) -> torch.Tensor:
     """Signed distance of every point to every primitive -> B,P,K (differentiable)."""
     return _dense(points, R, t, table, reduce=False, tail=_dense_tail)
+
+
+def depth_inside(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable) -> torch.Tensor:
+    """B: summed depth of the points (B,P,3, or P,3 shared by all hands) inside the union of
+    primitives (R B,K,3,3, t B,K,3), sum relu(-hand_sdf): its value and gradient, for less.
+
+    A point can only be inside primitive k when it lies within k's bounding sphere; in a grasp
+    a few percent of the (point, primitive) pairs do, so the broad phase (one GEMM for the
+    squared centre distances) leaves a short list. Its exact distances are taken without
+    autograd, each inside point keeps its deepest primitive (the union's distance is the
+    minimum, its gradient the argmin's), and only those are evaluated again through autograd.
+    """
+    B, K = t.shape[:2]
+    shared = points.dim() == 2
+    P = points.shape[-2]
+    flat_pts = points if shared else points.reshape(-1, 3)
+    Rf, tf = R.reshape(-1, 3, 3), t.reshape(-1, 3)
+
+    def local(b, k, p):  # M points in the frames of their primitives, M,1,3
+        bk = b * K + k
+        pts = flat_pts.index_select(0, p if shared else b * P + p)
+        return (pts - tf.index_select(0, bk))[:, None] @ Rf.index_select(0, bk)
+
+    with torch.no_grad():
+        # |p - c|^2 = |p|^2 - 2 p.c + |c|^2 as one batched GEMM, B,K,P.
+        pb = points.expand(B, -1, -1) if shared else points
+        d2 = torch.baddbmm((t * t).sum(-1, keepdim=True) + (pb * pb).sum(-1)[:, None, :],
+                           t, pb.transpose(1, 2), alpha=-2.0)
+        b, k, p = torch.nonzero(d2 <= (bounding_radii(table) ** 2 + 1e-9)[None, :, None], as_tuple=True)
+        d = _primitive_sdf_sparse(local(b, k, p), table.params[k], table.kind[k])[:, 0]
+        inside = torch.nonzero(d < 0).squeeze(1)
+        b, k, p, d = b[inside], k[inside], p[inside], d[inside]
+        # Keep each point's deepest primitive: sort by depth, then (stably) by point.
+        order = torch.sort(d, stable=True).indices
+        key, o2 = torch.sort((b * P + p)[order], stable=True)
+        order = order[o2]
+        first = torch.ones_like(key, dtype=torch.bool)
+        first[1:] = key[1:] != key[:-1]
+        b, k, p = b[order[first]], k[order[first]], p[order[first]]
+    d = _primitive_sdf_sparse(local(b, k, p), table.params[k], table.kind[k])[:, 0]
+    return t.new_zeros(B).index_add(0, b, torch.relu(-d))

@@ -175,6 +175,30 @@ def test_fast_sdf_value_and_gradient_equal_the_plain_definition(hand_models, nam
         torch.testing.assert_close(hand.signed_distance(pts, lp), fast.detach(), atol=0, rtol=0)
 
 
+@pytest.mark.parametrize("name", HANDS)
+def test_depth_inside_equals_the_penetration_of_the_plain_definition(hand_models, name):
+    """hand.depth_inside (broad phase on bounding spheres, deepest primitive per point) against
+    sum relu(-d) of the plain union distance: value, and gradient to the points and the joints."""
+    hand = hand_models(name, torch.float64)
+    pose = random_pose(hand, 4, seed=8)
+    q = pose.qpos.clone().requires_grad_(True)
+    pose.qpos = q
+    lp = hand.link_poses(pose)
+    g = torch.Generator().manual_seed(2)
+    pts = hand.surface_points(lp).detach()[:, ::2] + 0.008 * torch.randn(4, 512, 3, generator=g, dtype=torch.float64)
+    pts.requires_grad_(True)
+    ref = torch.relu(-_reference_sdf(pts, *hand.primitive_frames(lp), hand.prim_table)).sum(-1)
+    fast = hand.depth_inside(pts, lp)
+    assert (ref > 0).all()  # every hand has points inside
+    torch.testing.assert_close(fast, ref, atol=1e-9, rtol=1e-7)
+    w = torch.rand(4, generator=g, dtype=torch.float64)
+    g_fast = torch.autograd.grad((fast * w).sum(), (pts, q), retain_graph=True)
+    g_ref = torch.autograd.grad((ref * w).sum(), (pts, q))
+    for a, b in zip(g_fast, g_ref):
+        torch.testing.assert_close(a, b, atol=1e-8, rtol=1e-6)
+    assert hand.depth_inside(pts.detach() + 1.0, lp).tolist() == [0.0] * 4  # far away: nothing inside
+
+
 @pytest.mark.parametrize("k", range(len(CASES)))
 def test_gradient_of_each_primitive_kind_matches_autograd_of_the_definition(k):
     prim = _posed(CASES[k], seed=k)

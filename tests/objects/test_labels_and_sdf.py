@@ -135,7 +135,8 @@ def test_bad_queries_are_refused(objects):
 @pytest.mark.parametrize("family", ["bottle", "stapler"])
 def test_sdf_cutoff_keeps_penetration_and_its_gradient(objects, family):
     """With cutoff 0 the far points read their bounding-box distance, so the sum of depths
-    inside the object, and its gradient, are those of the full lookup; near points are exact."""
+    inside the object, and its gradient, are those of the full lookup; near points are exact.
+    depth_inside gives the same sum and gradient."""
     obj = objects(family, 0)
     g = torch.Generator().manual_seed(3)
     pts = (torch.rand(4, 3000, 3, generator=g) - 0.5) * 0.4 + torch.tensor([0, 0, 0.08])
@@ -151,6 +152,16 @@ def test_sdf_cutoff_keeps_penetration_and_its_gradient(objects, family):
     assert (cut <= full + 1e-6).all()  # a lower bound everywhere
     near = cut <= 0.0
     torch.testing.assert_close(cut[near], full[near])
+    # depth_inside: the same sum and gradient, from a second lookup of the inside points only.
+    c = pts.clone().requires_grad_(True)
+    depth = obj.depth_inside(c, q)
+    torch.testing.assert_close(depth, pen_full)
+    (gc,) = torch.autograd.grad(depth.sum(), c)
+    torch.testing.assert_close(gc, ga)
+    far = pts + 1.0  # nothing inside: zeros that still backpropagate
+    far.requires_grad_(True)
+    zero = obj.depth_inside(far, q)
+    assert zero.tolist() == [0.0] * 4 and torch.autograd.grad(zero.sum(), far)[0].abs().sum() == 0
 
 
 @pytest.mark.parametrize("family", ["bottle", "spray_press"])
