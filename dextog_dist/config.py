@@ -128,9 +128,14 @@ class SynthesisConfig:
         default_factory=lambda: {"cap_twist": {"w_spen": 100.0, "w_task": 300.0}})
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
+    # Processes that synthesise objects side by side (``dextog synthesize``), each with
+    # cores / workers torch threads. The energy is many small ops, which two threads share
+    # poorly: on 2 cores two 1-thread processes make 1.35x the grasps per second of one
+    # 2-thread process. 1 = everything in this process.
+    workers: int = 1
 
     def __post_init__(self):
-        for k in ("batch", "steps", "n_contacts", "object_points", "annealing_period"):
+        for k in ("batch", "steps", "n_contacts", "object_points", "annealing_period", "workers"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"synthesis.{k} must be positive, got {getattr(self, k)}")
         if not 0 < self.temperature_decay <= 1 or not 0 <= self.switch_prob <= 1:
@@ -173,13 +178,15 @@ class LiftConfig:
     max_slip_m: float = 0.02  # pass: the object moved with the hand to within this distance
     spacing_m: float = 1.0  # grasps tested together stand this far apart in one scene
     batch: int = 32  # grasps per scene load
-    # PhysX settings of the lift test's scenes: SAPIEN's own defaults, which every lift figure
-    # was measured with. The test sets them itself (sim.lift): ManiSkill rewrites PhysX's
-    # process-wide defaults whenever it builds an env (DexTOG-v1: 5 mm, 50 iterations), and a
-    # lift test run after one in the same process inherited them (session 11: 29 instead of 18
-    # of the 86 spray_trigger_000 candidates passed in bench_ppo).
-    solver_position_iterations: int = 10
-    contact_offset_m: float = 0.01
+    # PhysX settings of the lift test's scenes: those of the task envs that verify the grasps
+    # later (sim.envs, DexTOG-v1: 50 position iterations, 5 mm), so the filter does not drop
+    # grasps that hold there. At SAPIEN's defaults (10, 1 cm; every lift figure before session
+    # 12) the test passed fewer of the energy-accepted grasps of object 0 (256 attempts): spray
+    # press 34 vs 50 of 76, bottle 59 vs 68 of 91, stapler 10 vs 19 of 63, trigger 37 vs 41 of
+    # 79, for about twice the test's time (a tenth of the synthesis). The test sets them itself
+    # (sim.lift.physx_defaults): PhysX's defaults are process-wide and ManiSkill rewrites them.
+    solver_position_iterations: int = 50
+    contact_offset_m: float = 0.005
 
     def __post_init__(self):
         for k in ("timestep", "lift_m", "lift_s", "finger_stiffness", "max_slip_m", "spacing_m",

@@ -62,6 +62,15 @@ def test_lift_physics_does_not_depend_on_what_the_process_built_before(shadow, o
     assert again.slip_m.tolist() == first.slip_m.tolist()
 
 
+def test_lift_physics_defaults_are_the_task_envs():
+    """The lift test filters grasps for the task envs: it solves contacts as they do."""
+    from dextog_dist.sim import envs
+
+    cfg = LiftConfig()
+    assert cfg.solver_position_iterations == envs.SOLVER_POSITION_ITERATIONS
+    assert cfg.contact_offset_m == envs.CONTACT_OFFSET_M
+
+
 def test_squeeze_targets_move_pads_along_normals(shadow):
     from dextog_dist.sim.lift import squeeze_targets
 
