@@ -1,21 +1,30 @@
 """Analytic synthesis throughput and quality per family (the issue's targets).
 
-    python bench/bench_synthesis.py [--families ...] [--n 256] [--steps 1500] [--seed 0] [--set FIELD=VALUE]
+    python bench/bench_synthesis.py [--families ...] [--n 256] [--steps 1500] [--seed 0]
+                                    [--workers 2] [--set FIELD=VALUE] [--lift-set FIELD=VALUE]
 
 Prints, per family (object seed 0): grasps accepted by the energy thresholds and the share of
 them that pass the lift test (SAPIEN CPU); the final grasps (accepted and lifted, what
-``dextog synthesize`` keeps with the default ``synthesis.lift_filter``) per second of synthesis
-plus lift test; the accepted grasps per second of synthesis alone (the issue's literal figure);
-their mean Q1, mean penetration (cm) and eta_f. Targets (2 CPU cores): >= 1 accepted grasp per
-second averaged over families (reported both ways); mean Q1 >= 0.10; mean penetration <= 0.2
-cm; lift pass >= 70% (of the energy-accepted grasps: the final ones lift by construction).
-n grasps run as one batch (``--n 256`` = the default ``synthesis.batch``).
+``dextog synthesize`` keeps with the default ``synthesis.lift_filter``); their mean Q1, mean
+penetration (cm) and eta_f. Targets (2 CPU cores): >= 1 accepted grasp per second averaged over
+families; mean Q1 >= 0.10; mean penetration <= 0.2 cm; lift pass >= 70% (of the energy-accepted
+grasps: the final ones lift by construction). n grasps run as one batch (``--n 256`` = the
+default ``synthesis.batch``).
+
+Families run in ``--workers`` processes side by side, one torch thread each when there are as
+many cores as workers (what ``dextog synthesize --set synthesis.workers=2`` does). Throughput:
+"acc/s" is a family's accepted grasps per second of its own synthesis on its core, times the
+workers (the machine's rate when every core runs such a job; measured with the other worker
+busy beside it, except for a last odd job); "wall" lines divide the totals by the wall time of
+the whole run. ``--workers 1`` runs everything in this process with all threads (the figures
+of sessions before 12).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import platform
 import time
 
@@ -24,11 +33,40 @@ import yaml
 from _timing import Results
 
 from dextog_dist.config import LiftConfig, SynthesisConfig
-from dextog_dist.grasp.metrics import collision_free_rate
-from dextog_dist.grasp.synthesis import synthesize_object
-from dextog_dist.hand.model import HandModel
-from dextog_dist.objects.model import ObjectModel
-from dextog_dist.sim.lift import lift_test
+
+
+def _replace(cfg, items: list[str]):
+    for item in items:
+        key, _, value = item.partition("=")
+        cfg = dataclasses.replace(cfg, **{key: type(getattr(cfg, key))(yaml.safe_load(value))})
+    return cfg
+
+
+def run_family(fam: str, n: int, cfg: SynthesisConfig, lift_cfg: LiftConfig, seed: int, threads: int) -> dict:
+    """Synthesis, then the lift test, of object 0 of ``fam``: counts, seconds and the metrics."""
+    from dextog_dist.grasp.synthesis import synthesize_object
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.sim.lift import lift_test
+
+    torch.set_num_threads(threads)
+    hand = HandModel.from_name("shadow")
+    obj = ObjectModel.generated(fam, 0)
+    obj.sdf_grids()  # built (or read from the cache) outside the timing
+    t = time.perf_counter()
+    rec, _, _ = synthesize_object(hand, obj, n, cfg, seed=seed, progress=False)
+    t_syn = time.perf_counter() - t
+    m = 0 if rec is None else rec.batch_size[0]
+    lifted = lift_test(hand, obj.folder, rec.pose, lift_cfg).success if m else torch.zeros(0, dtype=torch.bool)
+    out = {"family": fam, "accepted": m, "t_syn": t_syn, "t_all": time.perf_counter() - t,
+           "lifted": int(lifted.sum()), "lift_share": float(lifted.float().mean()) if m else float("nan")}
+    if out["lifted"]:
+        from dextog_dist.grasp.metrics import collision_free_rate
+
+        pen, q1 = rec.metrics["penetration_cm"][lifted], rec.metrics["q1"][lifted]
+        out.update(q1=float(q1.mean()), q1_pos=float((q1 > 0).float().mean()), pen=float(pen.mean()),
+                   eta_f=collision_free_rate(pen))
+    return out
 
 
 def main() -> None:
@@ -37,46 +75,57 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=256)
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                     help="a synthesis config field, e.g. annealing_period=11 (repeatable)")
+    ap.add_argument("--lift-set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a lift config field, e.g. solver_position_iterations=50 (repeatable)")
     ap.add_argument("--no-save", action="store_true", help="study runs: leave bench/results alone")
     args = ap.parse_args()
-    hand = HandModel.from_name("shadow")
-    cfg = SynthesisConfig(batch=args.n, steps=args.steps)
-    for item in args.set:
-        key, _, value = item.partition("=")
-        cfg = dataclasses.replace(cfg, **{key: type(getattr(cfg, key))(yaml.safe_load(value))})
-    print(f"machine: {platform.machine()}, torch {torch.__version__}, threads {torch.get_num_threads()}, "
-          f"batch {args.n}, steps {args.steps}, period {cfg.annealing_period}" + "".join(f", {x}" for x in args.set))
+    if args.workers < 1:
+        ap.error("--workers must be at least 1")
+    cfg = _replace(SynthesisConfig(batch=args.n, steps=args.steps), args.set)
+    lift_cfg = _replace(LiftConfig(), args.lift_set)
+    workers = min(args.workers, len(args.families))
+    threads = torch.get_num_threads() if workers == 1 else max(1, (os.cpu_count() or 1) // workers)
+    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, {workers} workers x "
+          f"{threads} threads, batch {args.n}, steps {args.steps}, period {cfg.annealing_period}, lift "
+          f"{lift_cfg.solver_position_iterations} iterations / {lift_cfg.contact_offset_m * 1e3:g} mm"
+          + "".join(f", {x}" for x in args.set + args.lift_set))
+    t0 = time.perf_counter()
+    jobs = [(fam, args.n, cfg, lift_cfg, args.seed, threads) for fam in args.families]
+    if workers == 1:
+        rows = [run_family(*job) for job in jobs]
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+            rows = list(pool.map(run_family, *zip(*jobs)))
+    wall = time.perf_counter() - t0
     print(f"{'family':14s} {'accepted':>8s} {'acc/s':>6s} {'lift':>5s} {'final':>5s} {'seconds':>8s} {'final/s':>7s} "
           f"{'Q1':>7s} {'Q1>0':>5s} {'pen cm':>7s} {'eta_f':>6s}")
-    rates, acc_rates = [], []
-    for fam in args.families:
-        obj = ObjectModel.generated(fam, 0)
-        obj.sdf_grids()  # built (or read from the cache) outside the timing
-        t = time.perf_counter()
-        rec, _, _ = synthesize_object(hand, obj, args.n, cfg, seed=args.seed, progress=False)
-        t_syn = time.perf_counter() - t
-        m = 0 if rec is None else rec.batch_size[0]
-        acc_rates.append(m / t_syn)
-        lifted = lift_test(hand, obj.folder, rec.pose, LiftConfig()).success if m else torch.zeros(0, dtype=torch.bool)
-        dt = time.perf_counter() - t
-        k = int(lifted.sum())
-        rates.append(k / dt)
-        if k == 0:
-            print(f"{fam:14s} {m:8d} {m / t_syn:6.3f} {'-':>5s} {0:5d} {dt:8.1f} {0.0:7.3f}")
-            continue
-        pen, q1 = rec.metrics["penetration_cm"][lifted], rec.metrics["q1"][lifted]
-        print(f"{fam:14s} {m:8d} {m / t_syn:6.3f} {float(lifted.float().mean()):5.2f} {k:5d} {dt:8.1f} {k / dt:7.3f} "
-              f"{float(q1.mean()):7.4f} {float((q1 > 0).float().mean()):5.2f} {float(pen.mean()):7.3f} "
-              f"{collision_free_rate(pen):6.2f}")
+    acc_rates, rates = [], []
+    for r in rows:
+        acc_rates.append(workers * r["accepted"] / r["t_syn"])
+        rates.append(workers * r["lifted"] / r["t_all"])
+        line = (f"{r['family']:14s} {r['accepted']:8d} {acc_rates[-1]:6.3f} {r['lift_share']:5.2f} {r['lifted']:5d} "
+                f"{r['t_all']:8.1f} {rates[-1]:7.3f}")
+        if r["lifted"]:
+            line += f" {r['q1']:7.4f} {r['q1_pos']:5.2f} {r['pen']:7.3f} {r['eta_f']:6.2f}"
+        print(line)
+    total_acc, total_final = sum(r["accepted"] for r in rows), sum(r["lifted"] for r in rows)
+    print(f"mean accepted grasps per second over families ({workers} cores busy): {sum(acc_rates) / len(acc_rates):.3f}")
     print(f"mean final (accepted and lifted) grasps per second over families: {sum(rates) / len(rates):.3f}")
-    print(f"mean accepted grasps per second of synthesis over families: {sum(acc_rates) / len(acc_rates):.3f}")
+    print(f"wall: {total_acc} accepted, {total_final} final in {wall:.0f} s: {total_acc / wall:.3f} accepted/s, "
+          f"{total_final / wall:.3f} final/s (synthesis and lift tests, including process start-up)")
     res = Results("synthesis")
-    res.add(f"analytic synthesis, accepted, batch {args.n}, {args.steps} steps (mean over families)",
+    res.add(f"analytic synthesis, accepted, batch {args.n}, {args.steps} steps, {workers} workers (mean over families)",
             sum(acc_rates) / len(acc_rates), "grasps/s", ">= 1/s")
-    res.add(f"analytic synthesis + lift test, batch {args.n}, {args.steps} steps (mean over families)",
+    res.add(f"analytic synthesis + lift test, batch {args.n}, {args.steps} steps, {workers} workers (mean over families)",
             sum(rates) / len(rates), "grasps/s", ">= 1/s")
+    res.add(f"analytic synthesis + lift test, wall clock of {len(rows)} families, {workers} workers",
+            total_final / wall, "grasps/s")
     if not args.no_save:
         res.save()
 

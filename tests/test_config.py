@@ -41,6 +41,7 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["ppo.residual=sum"], "ppo.residual must be one of"),
     (["ppo.residual_scale=0"], "ppo.residual_scale must be positive"),
     (["lift.solver_position_iterations=0"], "lift.solver_position_iterations must be positive"),
+    (["synthesis.workers=0"], "synthesis.workers must be positive"),
 ])
 def test_bad_values_name_the_field(overrides, match):
     with pytest.raises(ConfigError, match=match):

@@ -275,6 +275,66 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
     return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history, counts
 
 
+def _synthesize_in_worker(hand_cfg, folder: Path, seed: int, n: int, cfg, task: str | None):
+    """One object in a worker process: (grasp columns or None, history, counts, seconds)."""
+    import time
+
+    from dextog_dist.dataset import records_to_arrays
+    from dextog_dist.hand.model import HandModel
+    from dextog_dist.objects.model import ObjectModel
+
+    t = time.perf_counter()
+    hand, obj = HandModel.from_config(hand_cfg), ObjectModel.load(folder, seed=seed)
+    rec, history, counts = synthesize_object(hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=False,
+                                             lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
+    return None if rec is None else records_to_arrays(rec), history, counts, time.perf_counter() - t
+
+
+def _set_threads(n: int) -> None:
+    torch.set_num_threads(n)
+
+
+def _object_results(hand, todo: list, n: int, cfg, task: str | None, progress: bool):
+    """Yield (object, grasp columns or None, history, counts) for the objects of ``todo`` as they
+    finish: in this process, or in ``cfg.synthesis.workers`` spawned processes (objects in
+    completion order then; each object's grasps depend only on it and the seed)."""
+    import os
+
+    from dextog_dist.dataset import records_to_arrays
+
+    workers = min(cfg.synthesis.workers, len(todo))
+    if workers <= 1:
+        for obj in todo:
+            rec, history, counts = synthesize_object(
+                hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=progress,
+                lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
+            yield obj, None if rec is None else records_to_arrays(rec), history, counts
+        return
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from tqdm import tqdm
+
+    from dextog_dist.hand.model import HandModel
+
+    # The workers build the hand from the config: it must be the hand given here.
+    if HandModel.from_config(cfg.hand).spec.name != hand.spec.name:
+        raise ValueError(f"synthesis.workers > 1 builds the hand from hand.name={cfg.hand.name!r}, "
+                         f"which is not the hand given ({hand.spec.name!r})")
+    threads = max(1, (os.cpu_count() or 1) // workers)
+    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_set_threads,
+                             initargs=(threads,)) as pool:
+        futures = {pool.submit(_synthesize_in_worker, cfg.hand, obj.folder, obj.seed, n, cfg, task): obj for obj in todo}
+        try:
+            for fut in tqdm(as_completed(futures), total=len(futures), desc=f"synthesis ({workers} workers)",
+                            unit="object", disable=not progress):
+                cols, history, counts, _ = fut.result()
+                yield futures[fut], cols, history, counts
+        except BaseException:
+            pool.shutdown(cancel_futures=True)
+            raise
+
+
 def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: str | None = None,
                        resume: bool = False, overwrite: bool = False, progress: bool = True,
                        report=print) -> dict:
@@ -284,12 +344,14 @@ def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: 
     after every object, so a run cut off after k objects leaves a valid dataset of those k;
     ``resume`` continues such a run: objects already in ``out`` keep their grasps and logs and
     are not synthesised again. ``out`` existing without ``resume`` or ``overwrite`` fails before
-    any work. Returns {"objects", "grasps", "seconds" (this run's synthesis), "resumed"}.
+    any work. ``cfg.synthesis.workers`` > 1 synthesises that many objects at a time in worker
+    processes. Returns {"objects", "grasps", "seconds" (wall time of this run's synthesis),
+    "resumed"}.
     """
     import json
     import time
 
-    from dextog_dist.dataset import DatasetError, read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.dataset import DatasetError, read_dataset, write_dataset
     from dextog_dist.io import atomic_write_bytes
     from dextog_dist.language.templates import TASK_AGNOSTIC
     from dextog_dist.objects.library import UNSEEN_SEEDS
@@ -325,18 +387,16 @@ def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: 
                 if (log := out / "logs" / f"{o['id']}_synthesis.csv").is_file():
                     old_logs[o["id"]] = log.read_bytes()
     objects = [(obj, "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen") for obj in targets]
-    resumed, seconds = len(done), 0.0
+    resumed = len(done)
     for obj in targets:
         if obj.id in done:
             report(f"{obj.id}: already in {out} ({len(grasps.get(obj.id, {}).get('trans', ()))} grasps), skipped")
-            continue
-        t = time.perf_counter()
-        rec, histories[obj.id], counts = synthesize_object(
-            hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=progress,
-            lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
-        seconds += time.perf_counter() - t
-        if rec is not None:
-            grasps[obj.id] = records_to_arrays(rec)
+    t = time.perf_counter()
+    todo = [obj for obj in targets if obj.id not in done]
+    for obj, cols, history, counts in _object_results(hand, todo, n, cfg, task, progress):
+        histories[obj.id] = history
+        if cols is not None:
+            grasps[obj.id] = cols
         done.add(obj.id)
         # The whole folder again, in the asked order: a crash from here on keeps this object.
         have = [(o, s) for o, s in objects if o.id in done]
@@ -348,6 +408,6 @@ def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: 
             atomic_write_bytes(out / "logs" / f"{oid}_synthesis.csv", data)
         lifted = f", {counts['lifted']} of them lift the object" if counts["lifted"] >= 0 else ""
         report(f"{obj.id}: {counts['accepted']} of {n} accepted{lifted}; "
-               f"{0 if rec is None else rec.batch_size[0]} kept ({len(have)}/{len(targets)} objects in {out})")
+               f"{0 if cols is None else len(cols['trans'])} kept ({len(have)}/{len(targets)} objects in {out})")
     return {"objects": len(targets), "grasps": sum(len(g["trans"]) for g in grasps.values()),
-            "seconds": seconds, "resumed": resumed}
+            "seconds": time.perf_counter() - t if todo else 0.0, "resumed": resumed}

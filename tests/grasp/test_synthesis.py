@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import pytest
 import torch
 
 from dextog_dist.config import SynthesisConfig
@@ -170,3 +172,38 @@ def test_synthesis_run_cut_off_keeps_finished_objects_and_resumes(shadow, object
     parts.write_text(parts.read_text().replace('"seed": 0', '"seed": 99'))
     with pytest.raises(DatasetError, match="bottle_000 differs"):
         synthesis.synthesize_dataset(shadow, targets, 3, cfg, out, resume=True, progress=False, report=lambda s: None)
+
+
+def test_worker_processes_write_the_dataset_one_process_writes(shadow, objects, tmp_path):
+    """synthesis.workers=2: two spawned processes with one torch thread each give the grasps
+    this process gives with one thread, object for object (only the order they finish in may
+    differ); the dataset lists the objects in the asked order."""
+    import os
+
+    import torch
+
+    from dextog_dist.config import load_config
+    from dextog_dist.dataset import read_dataset
+    from dextog_dist.grasp.synthesis import synthesize_dataset
+
+    if (os.cpu_count() or 1) // 2 != 1:
+        pytest.skip("the workers' thread count (cores // 2) must be 1 to compare with a 1-thread run here")
+    sets = ["synthesis.steps=15", "synthesis.batch=4", "synthesis.accept_fc=100", "synthesis.accept_contact_mm=1000",
+            "synthesis.accept_pen_sum_mm=1000", "synthesis.accept_spen_mm=1000", "synthesis.lift_filter=false"]
+    targets = [objects("bottle", 0), objects("spray_press", 0)]
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        one = synthesize_dataset(shadow, targets, 4, load_config(None, sets), tmp_path / "one", progress=False,
+                                 report=lambda s: None)
+    finally:
+        torch.set_num_threads(threads)
+    two = synthesize_dataset(shadow, targets, 4, load_config(None, sets + ["synthesis.workers=2"]), tmp_path / "two",
+                             progress=False, report=lambda s: None)
+    assert one["grasps"] == two["grasps"] > 0
+    a, b = read_dataset(tmp_path / "one"), read_dataset(tmp_path / "two")
+    assert [o["id"] for o in b.objects] == ["bottle_000", "spray_press_000"]
+    for oid in ("bottle_000", "spray_press_000"):
+        for k in ("trans", "rot", "qpos", "q1"):
+            np.testing.assert_array_equal(a.grasps(oid)[k], b.grasps(oid)[k])
+    assert (tmp_path / "two" / "logs" / "spray_press_000_synthesis.csv").is_file()
