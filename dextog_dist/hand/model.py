@@ -153,7 +153,13 @@ class HandModel:
             raise AssertionError("self-collision mask differs between samples of one primitive")
         self.selfcol_pairs = torch.nonzero(by_prim[:, 0])  # Np,2: (a, k)
         self._selfcol_by_prim = self.selfcol_local.reshape(K, n, 3)
-        self.selfcol_reach = (self._selfcol_by_prim - self.prim_t[:, None]).norm(dim=-1).amax(-1)  # K
+        # Largest distance of each primitive's samples from its core segment (pair_penetration).
+        local = (self._selfcol_by_prim - self.prim_t[:, None]) @ self.prim_R  # K,n,3 in the primitive frame
+        A = self.prim_table.n_axial
+        h = torch.cat((self.prim_table.params[:A, 1], self.prim_table.params.new_zeros(K - A)))[:, None]
+        z = local[..., 2]
+        self.selfcol_reach = torch.sqrt(local[..., 0] ** 2 + local[..., 1] ** 2
+                                        + (z - torch.maximum(torch.minimum(z, h), -h)) ** 2).amax(-1)  # K
 
     # ------------------------------------------------------------------ construction helpers
     @classmethod

@@ -294,20 +294,51 @@ def _primitive_sdf_sparse(local: torch.Tensor, prm: torch.Tensor, kind: torch.Te
     return d
 
 
+def segment_distance(p1: torch.Tensor, d1: torch.Tensor, p2: torch.Tensor, d2: torch.Tensor) -> torch.Tensor:
+    """Distance between the segments p1 + s d1 and p2 + t d2 (s, t in [0, 1]); ...,3 each -> ...
+
+    The clamped closest-point solution (as in Ericson, Real-Time Collision Detection, 5.1.9),
+    branch-free: degenerate segments (points) and parallel ones included."""
+    r = p1 - p2
+    a, e = (d1 * d1).sum(-1), (d2 * d2).sum(-1)
+    b, c, f = (d1 * d2).sum(-1), (d1 * r).sum(-1), (d2 * r).sum(-1)
+    tiny = 1e-12
+    denom = a * e - b * b
+    # s from the infinite lines (0 when parallel or when segment 1 is a point), then t from s,
+    # then s again from the clamped t.
+    s = torch.where(denom > tiny * (a * e).clamp(min=tiny), (b * f - c * e) / denom.clamp(min=tiny), torch.zeros_like(a))
+    s = torch.where(a > tiny, s.clamp(0, 1), torch.zeros_like(a))
+    t = torch.where(e > tiny, ((b * s + f) / e.clamp(min=tiny)).clamp(0, 1), torch.zeros_like(e))
+    s = torch.where(a > tiny, ((b * t - c) / a.clamp(min=tiny)).clamp(0, 1), torch.zeros_like(a))
+    return (r + s[..., None] * d1 - t[..., None] * d2).norm(dim=-1)
+
+
+def primitive_segments(R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable):
+    """Each primitive's core segment (start ...,K,3 and direction ...,K,3: the axis from -h to
+    h for capsules and cylinders, the centre for boxes) and the radius about it that holds the
+    whole primitive (K)."""
+    A, prm = table.n_axial, table.params
+    h = torch.cat((prm[:A, 1], prm.new_zeros(len(table) - A)))
+    u = R[..., :, 2]
+    radius = torch.cat((prm[:A, 0], prm[A:].norm(dim=-1)))
+    return t - h[:, None] * u, 2 * h[:, None] * u, radius
+
+
 def pair_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
                      pairs: torch.Tensor, reach: torch.Tensor) -> torch.Tensor:
     """B: summed depth of each primitive's surface samples inside the primitives it is paired with.
 
     points: B,K,n,3 (n samples on each of the K primitives, world frame); R B,K,3,3 and t B,K,3
     the primitive frames; pairs: Np,2 (sample primitive a, tested primitive k); reach: K, the
-    largest distance of a's samples from a's centre.
+    largest distance of a's samples from a's core segment (``primitive_segments``).
 
     The same sum as the dense pass over every (sample, primitive) pair allowed by the pairs
-    (``primitive_sdf`` then relu(-d), masked), computed sparsely: a sample
-    of a can only be inside k when the spheres about the two centres (reach[a], the bounding
-    radius of k) overlap, and in a hand pose only a few percent of the pairs do (fingertips next
-    to each other, the thumb over the palm). The broad phase is conservative, so the sum is
-    exact. The candidates' narrow phase runs without autograd; only the samples found inside
+    (``primitive_sdf`` then relu(-d), masked), computed sparsely: a sample of a can only be
+    inside k when the two core segments are nearer than reach[a] plus k's radius about its
+    segment (for two phalanx capsules: when the capsules themselves overlap), and in a hand pose
+    few pairs do (fingertips pressed together, the thumb over the palm). Segments rather than
+    bounding spheres, which every pair of neighbouring phalanges overlaps, cut the pairs the
+    narrow phase visits several-fold. The broad phase is conservative, so the sum is exact. The candidates' narrow phase runs without autograd; only the samples found inside
     (a fraction of a percent in synthesis) are evaluated again through autograd, which gives
     the same sum and the same gradient (relu(-d) has none outside) at a fraction of the cost.
     """
@@ -315,7 +346,8 @@ def pair_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, tab
     a, k = pairs.unbind(1)
     Rf, tf = R.reshape(B * K, 3, 3), t.reshape(B * K, 3)
     with torch.no_grad():
-        gap = (t[:, a] - t[:, k]).norm(dim=-1) - (reach[a] + bounding_radii(table)[k])[None]
+        start, along, radius = primitive_segments(R, t, table)
+        gap = segment_distance(start[:, a], along[:, a], start[:, k], along[:, k]) - (reach[a] + radius[k])[None]
         b, j = torch.nonzero(gap < 1e-6, as_tuple=True)
         ia, ik = b * K + a[j], b * K + k[j]
         local = (points.reshape(B * K, n, 3).index_select(0, ia) - tf.index_select(0, ik)[:, None]) @ Rf.index_select(0, ik)
@@ -366,11 +398,13 @@ def depth_inside(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: 
         return (pts - tf.index_select(0, bk))[:, None] @ Rf.index_select(0, bk)
 
     with torch.no_grad():
-        # |p - c|^2 = |p|^2 - 2 p.c + |c|^2 as one batched GEMM, B,K,P.
-        pb = points.expand(B, -1, -1) if shared else points
-        d2 = torch.baddbmm((t * t).sum(-1, keepdim=True) + (pb * pb).sum(-1)[:, None, :],
-                           t, pb.transpose(1, 2), alpha=-2.0)
-        b, k, p = torch.nonzero(d2 <= (bounding_radii(table) ** 2 + 1e-9)[None, :, None], as_tuple=True)
+        # r^2 - |p - c|^2 = [2c, -1, r^2 - |c|^2] . [p, |p|^2, 1]: one GEMM gives it for every
+        # (hand, primitive, point), B,K,P, with nothing else of that size written.
+        r2 = bounding_radii(table) ** 2 + 1e-9
+        ca = torch.cat((2 * t, -torch.ones_like(t[..., :1]), (r2 - (t * t).sum(-1))[..., None]), -1)  # B,K,5
+        pa = torch.cat((points, (points * points).sum(-1, keepdim=True), torch.ones_like(points[..., :1])), -1)
+        near = (ca @ pa.transpose(-1, -2) if shared else torch.bmm(ca, pa.transpose(1, 2))) >= 0
+        b, k, p = torch.nonzero(near, as_tuple=True)
         d = _primitive_sdf_sparse(local(b, k, p), table.params[k], table.kind[k])[:, 0]
         inside = torch.nonzero(d < 0).squeeze(1)
         b, k, p, d = b[inside], k[inside], p[inside], d[inside]

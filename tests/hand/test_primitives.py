@@ -175,6 +175,27 @@ def test_fast_sdf_value_and_gradient_equal_the_plain_definition(hand_models, nam
         torch.testing.assert_close(hand.signed_distance(pts, lp), fast.detach(), atol=0, rtol=0)
 
 
+def test_segment_distance_matches_dense_sampling():
+    """Random segments, parallel ones, crossing ones and points against the minimum over 400 x
+    400 samples of the two segments (which can only read higher, by at most a sample step)."""
+    from dextog_dist.hand.primitives import segment_distance
+
+    g = torch.Generator().manual_seed(4)
+    p1, d1, p2, d2 = (torch.randn(64, 3, generator=g, dtype=torch.float64) for _ in range(4))
+    d2[:8] = 0.5 * d1[:8]  # parallel
+    d1[8:12] = 0.0  # a point and a segment
+    d1[12:14], d2[12:14] = 0.0, 0.0  # two points
+    p2[14:18] = p1[14:18] + 0.5 * d1[14:18] - 0.5 * d2[14:18]  # crossing at their midpoints: 0
+    d = segment_distance(p1, d1, p2, d2)
+    s = torch.linspace(0, 1, 400, dtype=torch.float64)
+    a = p1[:, None] + s[None, :, None] * d1[:, None]  # 64,400,3
+    b = p2[:, None] + s[None, :, None] * d2[:, None]
+    dense = torch.cdist(a, b).flatten(1).amin(1)
+    step = (d1.norm(dim=-1) + d2.norm(dim=-1)) / 399
+    assert (d <= dense + 1e-9).all() and (dense - d <= step + 1e-9).all()
+    torch.testing.assert_close(d[14:18], torch.zeros(4, dtype=torch.float64), atol=1e-9, rtol=0)
+
+
 @pytest.mark.parametrize("name", HANDS)
 def test_depth_inside_equals_the_penetration_of_the_plain_definition(hand_models, name):
     """hand.depth_inside (broad phase on bounding spheres, deepest primitive per point) against
