@@ -69,8 +69,10 @@ class TextConfig:
 class SynthesisConfig:
     """The analytic synthesiser (DexGraspNet's defaults where it has them)."""
 
-    # Grasps optimised together per object. Per grasp-step on 2 cores (bottle, one process):
-    # 0.67 ms at 64, 0.58 at 128, 0.48 at 256, 0.47 at 512 (the per-call overheads amortise).
+    # Grasps optimised together per object. Per grasp-step on 2 cores (bottle, one process,
+    # session 5): 0.67 ms at 64, 0.58 at 128, 0.48 at 256, 0.47 at 512 (the per-call overheads
+    # amortise). Session 12 (sparse penetration terms, spray press, 1 thread, first 60 steps):
+    # 1.23 ms at 16, 0.49 at 256, 0.40 at 512, 0.43 at 1024 (~14 ms per step is fixed).
     batch: int = 256
     steps: int = 1500  # DexGraspNet runs 6000; fewer suffice for the small objects here
     n_contacts: int = 4
