@@ -1,6 +1,6 @@
 """Analytic synthesis throughput and quality per family (the issue's targets).
 
-    python bench/bench_synthesis.py [--families ...] [--n 256] [--steps 1500] [--seed 0]
+    python bench/bench_synthesis.py [--families ...] [--n 512] [--steps 1500] [--seed 0]
                                     [--workers 2] [--set FIELD=VALUE] [--lift-set FIELD=VALUE]
 
 Prints, per family (object seed 0): grasps accepted by the energy thresholds and the share of
@@ -8,7 +8,7 @@ them that pass the lift test (SAPIEN CPU); the final grasps (accepted and lifted
 ``dextog synthesize`` keeps with the default ``synthesis.lift_filter``); their mean Q1, mean
 penetration (cm) and eta_f. Targets (2 CPU cores): >= 1 accepted grasp per second averaged over
 families; mean Q1 >= 0.10; mean penetration <= 0.2 cm; lift pass >= 70% (of the energy-accepted
-grasps: the final ones lift by construction). n grasps run as one batch (``--n 256`` = the
+grasps: the final ones lift by construction). n grasps run as one batch (``--n 512`` = the
 default ``synthesis.batch``).
 
 Families run in ``--workers`` processes side by side, one torch thread each when there are as
@@ -72,7 +72,7 @@ def run_family(fam: str, n: int, cfg: SynthesisConfig, lift_cfg: LiftConfig, see
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--families", nargs="+", default=["stapler", "spray_press", "spray_trigger", "bottle", "pen"])
-    ap.add_argument("--n", type=int, default=256)
+    ap.add_argument("--n", type=int, default=512)
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))

@@ -71,9 +71,9 @@ class SynthesisConfig:
 
     # Grasps optimised together per object. Per grasp-step on 2 cores (bottle, one process,
     # session 5): 0.67 ms at 64, 0.58 at 128, 0.48 at 256, 0.47 at 512 (the per-call overheads
-    # amortise). Session 12 (sparse penetration terms, spray press, 1 thread, first 60 steps):
-    # 1.23 ms at 16, 0.49 at 256, 0.40 at 512, 0.43 at 1024 (~14 ms per step is fixed).
-    batch: int = 256
+    # amortise). Session 12 (sparse penetration terms and broad phases, spray press, 1 thread
+    # as in a worker, first 60 steps): 1.03 ms at 16, 0.29 at 256, 0.24 at 512, 0.28 at 1024.
+    batch: int = 512
     steps: int = 1500  # DexGraspNet runs 6000; fewer suffice for the small objects here
     n_contacts: int = 4
     # Torques in E_fc are (point - centre) x normal / this length: 1 m as DexGraspNet (torque
