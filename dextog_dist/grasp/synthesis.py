@@ -275,19 +275,22 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
     return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history, counts
 
 
-def _synthesize_in_worker(hand_cfg, folder: Path, seed: int, n: int, cfg, task: str | None):
-    """One object in a worker process: (grasp columns or None, history, counts, seconds)."""
-    import time
-
+def _synthesize_columns(hand, obj, n: int, cfg, task: str | None, progress: bool):
+    """One object as ``synthesize_dataset`` needs it: (grasp columns or None, history, counts)."""
     from dextog_dist.dataset import records_to_arrays
+
+    rec, history, counts = synthesize_object(hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=progress,
+                                             lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
+    return None if rec is None else records_to_arrays(rec), history, counts
+
+
+def _synthesize_in_worker(hand_cfg, folder: Path, seed: int, n: int, cfg, task: str | None):
+    """``_synthesize_columns`` in a worker process, which loads the hand and the object itself."""
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.model import ObjectModel
 
-    t = time.perf_counter()
-    hand, obj = HandModel.from_config(hand_cfg), ObjectModel.load(folder, seed=seed)
-    rec, history, counts = synthesize_object(hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=False,
-                                             lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
-    return None if rec is None else records_to_arrays(rec), history, counts, time.perf_counter() - t
+    return _synthesize_columns(HandModel.from_config(hand_cfg), ObjectModel.load(folder, seed=seed), n, cfg, task,
+                               progress=False)
 
 
 def _set_threads(n: int) -> None:
@@ -300,25 +303,20 @@ def _object_results(hand, todo: list, n: int, cfg, task: str | None, progress: b
     completion order then; each object's grasps depend only on it and the seed)."""
     import os
 
-    from dextog_dist.dataset import records_to_arrays
-
     workers = min(cfg.synthesis.workers, len(todo))
     if workers <= 1:
         for obj in todo:
-            rec, history, counts = synthesize_object(
-                hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=progress,
-                lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
-            yield obj, None if rec is None else records_to_arrays(rec), history, counts
+            yield obj, *_synthesize_columns(hand, obj, n, cfg, task, progress)
         return
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from tqdm import tqdm
 
-    from dextog_dist.hand.model import HandModel
+    from dextog_dist.hand.spec import load_spec
 
     # The workers build the hand from the config: it must be the hand given here.
-    if HandModel.from_config(cfg.hand).spec.name != hand.spec.name:
+    if load_spec(cfg.hand.name).name != hand.spec.name:
         raise ValueError(f"synthesis.workers > 1 builds the hand from hand.name={cfg.hand.name!r}, "
                          f"which is not the hand given ({hand.spec.name!r})")
     threads = max(1, (os.cpu_count() or 1) // workers)
@@ -328,8 +326,7 @@ def _object_results(hand, todo: list, n: int, cfg, task: str | None, progress: b
         try:
             for fut in tqdm(as_completed(futures), total=len(futures), desc=f"synthesis ({workers} workers)",
                             unit="object", disable=not progress):
-                cols, history, counts, _ = fut.result()
-                yield futures[fut], cols, history, counts
+                yield futures[fut], *fut.result()
         except BaseException:
             pool.shutdown(cancel_futures=True)
             raise

@@ -27,8 +27,8 @@ from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
 from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
 from dextog_dist.hand.kinematics import LevelFK
-from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, depth_inside, hand_sdf, pair_penetration,
-                                         primitive_sdf, primitives_from_collisions)
+from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, core_half_lengths, depth_inside, hand_sdf,
+                                         pair_penetration, primitive_sdf, primitives_from_collisions)
 from dextog_dist.hand.spec import HandSpec, load_spec
 from dextog_dist.urdf import read_urdf
 
@@ -155,8 +155,7 @@ class HandModel:
         self._selfcol_by_prim = self.selfcol_local.reshape(K, n, 3)
         # Largest distance of each primitive's samples from its core segment (pair_penetration).
         local = (self._selfcol_by_prim - self.prim_t[:, None]) @ self.prim_R  # K,n,3 in the primitive frame
-        A = self.prim_table.n_axial
-        h = torch.cat((self.prim_table.params[:A, 1], self.prim_table.params.new_zeros(K - A)))[:, None]
+        h = core_half_lengths(self.prim_table)[:, None]
         z = local[..., 2]
         self.selfcol_reach = torch.sqrt(local[..., 0] ** 2 + local[..., 1] ** 2
                                         + (z - torch.maximum(torch.minimum(z, h), -h)) ** 2).amax(-1)  # K

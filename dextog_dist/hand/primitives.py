@@ -313,15 +313,21 @@ def segment_distance(p1: torch.Tensor, d1: torch.Tensor, p2: torch.Tensor, d2: t
     return (r + s[..., None] * d1 - t[..., None] * d2).norm(dim=-1)
 
 
+def core_half_lengths(table: PrimitiveTable) -> torch.Tensor:
+    """K: half the length of each primitive's core segment along its local z (0 for boxes)."""
+    A, prm = table.n_axial, table.params
+    return torch.cat((prm[:A, 1], prm.new_zeros(len(table) - A)))
+
+
 def primitive_segments(R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable):
     """Each primitive's core segment (start ...,K,3 and direction ...,K,3: the axis from -h to
     h for capsules and cylinders, the centre for boxes) and the radius about it that holds the
     whole primitive (K)."""
-    A, prm = table.n_axial, table.params
-    h = torch.cat((prm[:A, 1], prm.new_zeros(len(table) - A)))
+    A = table.n_axial
+    h = core_half_lengths(table)[:, None]
     u = R[..., :, 2]
-    radius = torch.cat((prm[:A, 0], prm[A:].norm(dim=-1)))
-    return t - h[:, None] * u, 2 * h[:, None] * u, radius
+    radius = torch.cat((table.params[:A, 0], bounding_radii(table)[A:]))
+    return t - h * u, 2 * h * u, radius
 
 
 def pair_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable,
@@ -338,9 +344,10 @@ def pair_penetration(points: torch.Tensor, R: torch.Tensor, t: torch.Tensor, tab
     segment (for two phalanx capsules: when the capsules themselves overlap), and in a hand pose
     few pairs do (fingertips pressed together, the thumb over the palm). Segments rather than
     bounding spheres, which every pair of neighbouring phalanges overlaps, cut the pairs the
-    narrow phase visits several-fold. The broad phase is conservative, so the sum is exact. The candidates' narrow phase runs without autograd; only the samples found inside
-    (a fraction of a percent in synthesis) are evaluated again through autograd, which gives
-    the same sum and the same gradient (relu(-d) has none outside) at a fraction of the cost.
+    narrow phase visits several-fold. The broad phase is conservative, so the sum is exact.
+    The candidates' narrow phase runs without autograd; only the samples found inside (a
+    fraction of a percent in synthesis) are evaluated again through autograd, which gives the
+    same sum and the same gradient (relu(-d) has none outside) at a fraction of the cost.
     """
     B, K, n, _ = points.shape
     a, k = pairs.unbind(1)
