@@ -93,15 +93,25 @@ def main() -> None:
           f"{lift_cfg.solver_position_iterations} iterations / {lift_cfg.contact_offset_m * 1e3:g} mm"
           + "".join(f", {x}" for x in args.set + args.lift_set))
     t0 = time.perf_counter()
+    from tqdm import tqdm
+
     jobs = [(fam, args.n, cfg, lift_cfg, args.seed, threads) for fam in args.families]
+    bar = tqdm(total=len(jobs), desc="families", unit="family")
     if workers == 1:
-        rows = [run_family(*job) for job in jobs]
+        rows = []
+        for job in jobs:
+            rows.append(run_family(*job))
+            bar.update()
     else:
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            rows = list(pool.map(run_family, *zip(*jobs)))
+            futures = [pool.submit(run_family, *job) for job in jobs]
+            for fut in futures:  # the rows stay in the asked order
+                fut.add_done_callback(lambda _: bar.update())
+            rows = [fut.result() for fut in futures]
+    bar.close()
     wall = time.perf_counter() - t0
     print(f"{'family':14s} {'accepted':>8s} {'acc/s':>6s} {'lift':>5s} {'final':>5s} {'seconds':>8s} {'final/s':>7s} "
           f"{'Q1':>7s} {'Q1>0':>5s} {'pen cm':>7s} {'eta_f':>6s}")
