@@ -128,6 +128,10 @@ class SynthesisConfig:
     # replaces this one whole.
     task_weights: dict[str, dict[str, float]] = field(
         default_factory=lambda: {"cap_twist": {"w_spen": 100.0, "w_task": 300.0}})
+    # Settings that replace the ones above for the objects of one family (any field but the
+    # run-level ones in _NOT_PER_FAMILY), applied before a task's weights. A mapping given in
+    # YAML replaces this one whole.
+    family_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
     # Processes that synthesise objects side by side (``dextog synthesize``), each with
@@ -155,10 +159,40 @@ class SynthesisConfig:
                 if k not in weights or not v >= 0:
                     raise ConfigError(f"synthesis.task_weights.{task}.{k}={v!r}: give energy weights >= 0 of {weights}")
 
+        from dextog_dist.objects.families import FAMILIES
+
+        hints = _type_hints(SynthesisConfig)
+        settable = sorted(f.name for f in dataclasses.fields(self) if f.name not in _NOT_PER_FAMILY)
+        typed = {}
+        for family, over in self.family_settings.items():
+            if family not in FAMILIES:
+                raise ConfigError(f"synthesis.family_settings: {family!r} is not an object family; "
+                                  f"families: {sorted(FAMILIES)}")
+            for k in over:
+                if k not in settable:
+                    raise ConfigError(f"synthesis.family_settings.{family}.{k}: not a per-family setting; "
+                                      f"settable: {settable}")
+            # Typed here (YAML gives lists for tuples) so that for_family only substitutes.
+            typed[family] = {k: _coerce(v, hints[k], f"synthesis.family_settings.{family}.{k}") for k, v in over.items()}
+            try:  # the values pass the checks above
+                dataclasses.replace(self, family_settings={}, **typed[family])
+            except ConfigError as e:
+                raise ConfigError(f"synthesis.family_settings.{family}: {e}") from e
+        self.family_settings = typed
+
+    def for_family(self, family: str) -> SynthesisConfig:
+        """These settings with ``family``'s replacements (``family_settings``) applied."""
+        over = self.family_settings.get(family, {})
+        return dataclasses.replace(self, **over) if over else self
+
     def for_task(self, task: str | None) -> SynthesisConfig:
         """These settings with ``task``'s weight overrides (``task_weights``) applied."""
         over = self.task_weights.get(task, {}) if task is not None else {}
         return dataclasses.replace(self, **over) if over else self
+
+
+# Run-level synthesis settings: one value for every object of a run.
+_NOT_PER_FAMILY = frozenset({"batch", "workers", "lift_filter", "family_settings", "task_weights"})
 
 
 @dataclass

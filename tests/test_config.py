@@ -42,6 +42,10 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["ppo.residual_scale=0"], "ppo.residual_scale must be positive"),
     (["lift.solver_position_iterations=0"], "lift.solver_position_iterations must be positive"),
     (["synthesis.workers=0"], "synthesis.workers must be positive"),
+    (["synthesis.family_settings.teapot.w_pen=1"], "'teapot' is not an object family"),
+    (["synthesis.family_settings.pen.batch=8"], "family_settings.pen.batch: not a per-family setting"),
+    (["synthesis.family_settings.pen.w_pen=heavy"], "family_settings.pen.w_pen: expected a number"),
+    (["synthesis.family_settings.pen.steps=0"], "family_settings.pen: synthesis.steps must be positive"),
 ])
 def test_bad_values_name_the_field(overrides, match):
     with pytest.raises(ConfigError, match=match):
@@ -67,6 +71,17 @@ def test_config_show_command(capsys):
     out = capsys.readouterr().out
     assert "n_surface_points: 256" in out and "seed: 3" in out
     assert main(["config", "show", "--set", "hand.bogus=1"]) == 2
+
+
+def test_family_settings_apply_to_that_family_only():
+    """A family's replacements are typed like the section's own fields (YAML lists become the
+    tuples) and reach that family's configuration only; a task's weights still apply after."""
+    cfg = load_config(None, ["synthesis.family_settings={pen: {contact_links: [thdistal, ffdistal], "
+                             "init_distance: [0.01, 0.03], w_spen: 50}}"]).synthesis
+    pen = cfg.for_family("pen")
+    assert pen.contact_links == ("thdistal", "ffdistal") and pen.init_distance == (0.01, 0.03) and pen.w_spen == 50
+    assert cfg.for_family("bottle") == cfg and cfg.for_family("external") == cfg
+    assert pen.for_task("cap_twist").w_spen == 100.0  # the task's weight overrides the family's
 
 
 def test_task_weights_apply_to_that_task_only():

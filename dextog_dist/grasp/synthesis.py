@@ -104,7 +104,7 @@ class Synthesiser:
         part, the soft rule ``grasp.rules.rule_energy`` joins the energy with weight ``w_task``
         and acceptance also requires the rule)."""
         self.hand, self.obj, self.task = hand, obj, task
-        self.cfg = (cfg or SynthesisConfig()).for_task(task)
+        self.cfg = (cfg or SynthesisConfig()).for_family(obj.family).for_task(task)
         pts, _ = obj.surface_points(0.0, self.cfg.object_points, seed=1)
         self.object_points = pts[0]
         centre, radius = object_frame_info(obj)

@@ -3,6 +3,7 @@ command writes a dataset."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -109,6 +110,9 @@ def test_task_guided_synthesis_grows_rule_passing_grasps(shadow, objects):
     bottle = objects("bottle", 0)
     assert Synthesiser(shadow, bottle, cfg, task="cap_twist").cfg.w_spen == cfg.task_weights["cap_twist"]["w_spen"]
     assert Synthesiser(shadow, bottle, cfg).cfg.w_spen == cfg.w_spen
+    # A family's settings (synthesis.family_settings) reach its objects' synthesisers only.
+    fam = dataclasses.replace(cfg, family_settings={"bottle": {"w_spen": 7.0}})
+    assert Synthesiser(shadow, bottle, fam).cfg.w_spen == 7.0 and Synthesiser(shadow, obj, fam).cfg.w_spen == cfg.w_spen
 
 
 def test_contact_links_restrict_the_selected_contacts(shadow, objects):

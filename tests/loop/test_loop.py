@@ -25,12 +25,22 @@ def _cfg(tmp_path, *extra):
     return load_config("configs/debug.yaml", [f"run_dir={tmp_path}", *extra])
 
 
-def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(ray_cluster, tmp_path):
+@pytest.fixture(scope="module")
+def base_run(ray_cluster, tmp_path_factory):
+    """One undisturbed debug run, shared: the export and resume checks read its folder, the
+    fault test compares its own figures with this run's report (a debug run is ~30 s here)."""
+    from dextog_dist.loop.driver import run
+
+    folder = tmp_path_factory.mktemp("base")
+    return folder, run(_cfg(folder), progress=False)
+
+
+def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(base_run):
     from dextog_dist.dataset import read_dataset
     from dextog_dist.loop.driver import LoopError, run
     from dextog_dist.loop.store import GraspStore
 
-    rep = run(_cfg(tmp_path), progress=False)
+    tmp_path, rep = base_run
     assert rep["store"]["by_source"]["analytic"]["lift_and_hold"] >= 1
     assert rep["rounds"][0]["verified"] >= 1  # the lenient debug rule leaves candidates to verify
     ds = read_dataset(tmp_path / "dataset")
@@ -51,7 +61,7 @@ def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(ray_cluster, t
     assert after.counts()["by_source"]["analytic"] == before.counts()["by_source"]["analytic"]
 
 
-def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, tmp_path):
+def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, base_run, tmp_path):
     """Ray restarts a killed actor and retries the call it was serving: the run finishes with
     the same verified count as an undisturbed run of the same seeds."""
     import threading
@@ -60,7 +70,7 @@ def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, tmp
     from dextog_dist.loop.driver import run, run_id
     from dextog_dist.loop.store import GraspStore
 
-    base = run(_cfg(tmp_path / "base"), progress=False)
+    base = base_run[1]  # the undisturbed run's report, as it finished (a later resume leaves the dict alone)
     cfg = _cfg(tmp_path / "kill")
     prefix = run_id(cfg)
     killed = []
