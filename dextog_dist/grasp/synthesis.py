@@ -96,6 +96,9 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
     return GraspPose(trans=trans, rot6d=matrix_to_rot6d(R), qpos=q, batch_size=[n])
 
 
+OBJECT_POINTS_REF = 512  # the object cloud the energy weights and thresholds were chosen with
+
+
 class Synthesiser:
     """Holds the per-object constants (object points, torque reference); ``run`` is the loop."""
 
@@ -107,6 +110,9 @@ class Synthesiser:
         self.cfg = (cfg or SynthesisConfig()).for_family(obj.family).for_task(task)
         pts, _ = obj.surface_points(0.0, self.cfg.object_points, seed=1)
         self.object_points = pts[0]
+        # The object-in-hand sum counts per OBJECT_POINTS_REF samples, so that its weight and
+        # acceptance threshold mean the same depth whatever the cloud's density.
+        self.object_points_weight = OBJECT_POINTS_REF / self.cfg.object_points
         centre, radius = object_frame_info(obj)
         self.centre = torch.tensor(centre, dtype=torch.float32)
         self.radius = radius
@@ -144,7 +150,7 @@ class Synthesiser:
             "dis": energies.contact_distance(d_c),
             # = object_in_hand(hand.signed_distance(...)) + hand_in_object(obj.signed_distance(...)),
             # value and gradient, evaluated on the few points inside only (2-3x faster).
-            "pen": hand.depth_inside(self.object_points, lp) + obj.depth_inside(hand_pts),
+            "pen": self.object_points_weight * hand.depth_inside(self.object_points, lp) + obj.depth_inside(hand_pts),
             "spen": hand.self_penetration(lp, hand_pts),
             "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
         }

@@ -35,6 +35,23 @@ def test_optimiser_lowers_the_energy(shadow, objects):
     torch.testing.assert_close(again["total"], res.terms["total"], rtol=1e-4, atol=1e-4)
 
 
+def test_object_in_hand_term_does_not_scale_with_the_cloud(shadow, objects):
+    """The object-in-hand sum counts per 512 samples: a cloud 8x as dense estimates the same
+    depth integral (weights and thresholds keep their meaning), where a bare sum would be 8x."""
+    obj = objects("bottle", 0)
+    pose = initial_poses(shadow, obj, 16, SynthesisConfig(), torch.Generator().manual_seed(0))
+    centre, normal = shadow.palm(shadow.link_poses(pose))
+    d = obj.signed_distance(centre[None])[0]
+    pose.trans = pose.trans + (d + 0.015)[:, None] * normal  # the palm 1.5 cm into the bottle
+    lp = shadow.link_poses(pose)
+    sums = []
+    for n in (512, 4096):
+        synth = Synthesiser(shadow, obj, SynthesisConfig(object_points=n))
+        sums.append(synth.object_points_weight * shadow.depth_inside(synth.object_points, lp))
+    assert (sums[0] > 0).all()
+    assert abs(float(sums[1].mean() / sums[0].mean()) - 1) < 0.15
+
+
 def test_acceptance_follows_the_thresholds(shadow, objects):
     synth = Synthesiser(shadow, objects("pen", 0), SynthesisConfig(accept_fc=0.5, accept_contact_mm=5))
     ok = {"fc": torch.tensor([0.4, 0.6, 0.4, 0.4]), "dis": torch.tensor([0.01, 0.01, 0.03, 0.01]),
