@@ -28,7 +28,8 @@ def _cfg(tmp_path, *extra):
 @pytest.fixture(scope="module")
 def base_run(ray_cluster, tmp_path_factory):
     """One undisturbed debug run, shared: the export and resume checks read its folder, the
-    fault test compares its own figures with this run's report (a debug run: 60-80 s with the cluster start on 2 cores, session 13)."""
+    fault test compares its own figures with this run's report (a debug run with the cluster
+    start: 60-80 s on 2 cores, session 13)."""
     from dextog_dist.loop.driver import run
 
     folder = tmp_path_factory.mktemp("base")
