@@ -151,6 +151,9 @@ class SynthesisConfig:
         from dextog_dist.tasks import TASKS
 
         weights = [f.name for f in dataclasses.fields(self) if f.name.startswith("w_")]
+        for k in weights:  # a negative weight would reward the term it names (NaN passes no check)
+            if not getattr(self, k) >= 0:
+                raise ConfigError(f"synthesis.{k} must be >= 0, got {getattr(self, k)!r}")
         for task, over in self.task_weights.items():
             if task not in TASKS or not TASKS[task].task_oriented:
                 raise ConfigError(f"synthesis.task_weights: {task!r} is not a task-oriented task; "
@@ -159,6 +162,11 @@ class SynthesisConfig:
                 if k not in weights or not v >= 0:
                     raise ConfigError(f"synthesis.task_weights.{task}.{k}={v!r}: give energy weights >= 0 of {weights}")
 
+        if self.family_settings:
+            self.family_settings = self._typed_family_settings()
+
+    def _typed_family_settings(self) -> dict[str, dict[str, Any]]:
+        """family_settings checked, with values typed like the fields they replace."""
         from dextog_dist.objects.families import FAMILIES
 
         hints = _type_hints(SynthesisConfig)
@@ -178,7 +186,7 @@ class SynthesisConfig:
                 dataclasses.replace(self, family_settings={}, **typed[family])
             except ConfigError as e:
                 raise ConfigError(f"synthesis.family_settings.{family}: {e}") from e
-        self.family_settings = typed
+        return typed
 
     def for_family(self, family: str) -> SynthesisConfig:
         """These settings with ``family``'s replacements (``family_settings``) applied."""

@@ -46,6 +46,8 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["synthesis.family_settings.pen.batch=8"], "family_settings.pen.batch: not a per-family setting"),
     (["synthesis.family_settings.pen.w_pen=heavy"], "family_settings.pen.w_pen: expected a number"),
     (["synthesis.family_settings.pen.steps=0"], "family_settings.pen: synthesis.steps must be positive"),
+    (["synthesis.w_pen=-1"], "synthesis.w_pen must be >= 0"),
+    (["synthesis.family_settings.pen.w_spen=-0.5"], "family_settings.pen: synthesis.w_spen must be >= 0"),
 ])
 def test_bad_values_name_the_field(overrides, match):
     with pytest.raises(ConfigError, match=match):
