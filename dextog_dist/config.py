@@ -80,6 +80,15 @@ class SynthesisConfig:
     # balance weighs little next to force balance); the object radius would weigh them equally.
     fc_torque_length: float = 1.0
     object_points: int = 512  # object samples for the object-in-hand penetration term
+    # The object-in-hand term counts object points within this margin (mm) of the hand's
+    # primitives (their radii and half extents grown by it), not only those inside: the hand
+    # then keeps off the samples, and with them off the surface between the samples that
+    # a sparse cloud leaves open. Acceptance still counts the points inside the real hand.
+    # bench_synthesis --families spray_press stapler --n 128 (session 14), margin 0 / 1 / 2 mm:
+    # mean penetration 0.187 / 0.106 / 0.077 cm and 0.203 / 0.141 / 0.110 cm, but accepted
+    # 45 / 37 / 32 and 39 / 32 / 29, lift 0.56 / 0.51 / 0.56 and 0.46 / 0.25 / 0.24 (a hand
+    # held off the surface squeezes less): a trade, so off by default.
+    pen_margin_mm: float = 0.0
     table: bool = True  # the object stands on a table at z = 0: penalise the hand below it
     w_dis: float = 100.0
     w_pen: float = 100.0
@@ -146,6 +155,8 @@ class SynthesisConfig:
                 raise ConfigError(f"synthesis.{k} must be positive, got {getattr(self, k)}")
         if not 0 < self.temperature_decay <= 1 or not 0 <= self.switch_prob <= 1:
             raise ConfigError("synthesis.temperature_decay must be in (0, 1] and switch_prob in [0, 1]")
+        if not 0 <= self.pen_margin_mm <= 10:
+            raise ConfigError(f"synthesis.pen_margin_mm must be in [0, 10] mm, got {self.pen_margin_mm!r}")
         if not 0 <= self.init_distance[0] <= self.init_distance[1]:
             raise ConfigError("synthesis.init_distance must be (low, high) with 0 <= low <= high")
         from dextog_dist.tasks import TASKS

@@ -24,6 +24,7 @@ from dextog_dist.config import SynthesisConfig
 from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import object_frame_info
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
+from dextog_dist.hand.primitives import depth_inside, inflated
 
 
 @dataclass
@@ -113,6 +114,9 @@ class Synthesiser:
         # The object-in-hand sum counts per OBJECT_POINTS_REF samples, so that its weight and
         # acceptance threshold mean the same depth whatever the cloud's density.
         self.object_points_weight = OBJECT_POINTS_REF / self.cfg.object_points
+        # The hand the object-in-hand energy sees: grown by pen_margin_mm (acceptance: the real one).
+        self.pen_table = (inflated(hand.prim_table, self.cfg.pen_margin_mm * 1e-3) if self.cfg.pen_margin_mm > 0
+                          else hand.prim_table)
         centre, radius = object_frame_info(obj)
         self.centre = torch.tensor(centre, dtype=torch.float32)
         self.radius = radius
@@ -150,7 +154,8 @@ class Synthesiser:
             "dis": energies.contact_distance(d_c),
             # = object_in_hand(hand.signed_distance(...)) + hand_in_object(obj.signed_distance(...)),
             # value and gradient, evaluated on the few points inside only (2-3x faster).
-            "pen": self.object_points_weight * hand.depth_inside(self.object_points, lp) + obj.depth_inside(hand_pts),
+            "pen": self.object_points_weight * depth_inside(self.object_points, *hand.primitive_frames(lp), self.pen_table)
+                   + obj.depth_inside(hand_pts),
             "spen": hand.self_penetration(lp, hand_pts),
             "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
         }
@@ -214,6 +219,11 @@ class Synthesiser:
                 history.append(row)
                 bar.set_postfix(E=f"{row['mean_total']:.3f}", acc=f"{row['acceptance']:.2f}")
         pose = GraspPose(trans=x[0], rot6d=x[1], qpos=x[2], batch_size=[n])
+        if self.pen_table is not self.hand.prim_table:  # acceptance counts the real hand's penetration
+            with torch.no_grad():
+                lp = self.hand.link_poses(pose)
+                terms["pen"] = (self.object_points_weight * self.hand.depth_inside(self.object_points, lp)
+                                + self.obj.depth_inside(self.hand.collision_points(lp)))
         ok = self.accepted(terms)
         if self.task is not None:
             from dextog_dist.grasp.rules import rule_pass

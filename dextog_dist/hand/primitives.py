@@ -274,6 +274,18 @@ class _HandSDF(torch.autograd.Function):
         return (*grads, None, None)
 
 
+def inflated(table: PrimitiveTable, margin: float) -> PrimitiveTable:
+    """The same primitives grown by ``margin`` (m): capsule and cylinder radii, box half extents.
+    A point within ``margin`` of a capsule (or a cylinder's side, a box's face) is inside the
+    grown one by margin minus its distance; at a box's edges and corners the grown box reaches
+    a little further than an exact offset surface would."""
+    prm, A = table.params.clone(), table.n_axial
+    prm[:A, 0] += margin
+    prm[A:] += margin
+    name = {0: "capsule", 1: "cylinder", 2: "box"}  # PrimitiveTable's codes
+    return PrimitiveTable([name[c] for c in table.kind.tolist()], prm)
+
+
 def bounding_radii(table: PrimitiveTable) -> torch.Tensor:
     """K: the radius about each primitive's centre of a sphere holding the whole primitive."""
     prm, A = table.params, table.n_axial

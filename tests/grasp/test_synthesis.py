@@ -52,6 +52,21 @@ def test_object_in_hand_term_does_not_scale_with_the_cloud(shadow, objects):
     assert abs(float(sums[1].mean() / sums[0].mean()) - 1) < 0.15
 
 
+def test_pen_margin_counts_near_points_and_acceptance_reads_the_real_hand(shadow, objects):
+    """With pen_margin_mm the energy also counts object points near the hand; the final terms
+    (what acceptance reads) hold the penetration of the real hand at the final pose."""
+    obj = objects("spray_press", 0)
+    synth = Synthesiser(shadow, obj, SynthesisConfig(batch=8, steps=20, pen_margin_mm=2.0))
+    res = synth.run(8, seed=1, progress=False)
+    pose = res.pose
+    grown = synth.energy(pose.trans, pose.rot6d, pose.qpos, res.contacts)["pen"]
+    lp = shadow.link_poses(pose)
+    real = shadow.depth_inside(synth.object_points, lp) + obj.depth_inside(shadow.collision_points(lp))
+    torch.testing.assert_close(res.terms["pen"], real, rtol=1e-5, atol=1e-7)
+    assert (grown >= real - 1e-7).all() and (grown > real).any()
+    assert synth.object_points_weight == 1.0  # 512 samples: no reweighting in this comparison
+
+
 def test_acceptance_follows_the_thresholds(shadow, objects):
     synth = Synthesiser(shadow, objects("pen", 0), SynthesisConfig(accept_fc=0.5, accept_contact_mm=5))
     ok = {"fc": torch.tensor([0.4, 0.6, 0.4, 0.4]), "dis": torch.tensor([0.01, 0.01, 0.03, 0.01]),

@@ -232,3 +232,25 @@ def test_gradient_of_each_primitive_kind_matches_autograd_of_the_definition(k):
     ref = (_reference_sdf(P, R, t, table) * w).sum()
     for a, b in zip(torch.autograd.grad(fast, (P, T)), torch.autograd.grad(ref, (P, T))):
         torch.testing.assert_close(a, b, atol=1e-8, rtol=1e-6)
+
+
+def test_inflated_primitives_count_the_points_within_the_margin():
+    """Grown by 1 mm, each kind holds a point 0.4 mm off its side by 0.6 mm and one 1.5 mm off
+    not at all; the real primitives hold neither."""
+    from dextog_dist.hand.primitives import depth_inside, inflated
+
+    table = PrimitiveTable(["capsule", "cylinder", "box"],
+                           torch.tensor([[0.01, 0.02, 0.0], [0.015, 0.025, 0.0], [0.03, 0.011, 0.05]],
+                                        dtype=torch.float64))
+    grown = inflated(table, 1e-3)
+    torch.testing.assert_close(grown.params, table.params + torch.tensor([[1e-3, 0, 0], [1e-3, 0, 0], [1e-3] * 3],
+                                                                          dtype=torch.float64))
+    assert grown.kind.tolist() == table.kind.tolist() and table.params[0, 0] == 0.01  # a copy
+    # Each primitive alone at the origin; its side along +x: capsule/cylinder radius, box half x.
+    R, t = torch.eye(3, dtype=torch.float64)[None, None], torch.zeros(1, 1, 3, dtype=torch.float64)
+    for k, side in enumerate((0.01, 0.015, 0.03)):
+        one = PrimitiveTable([["capsule", "cylinder", "box"][k]], table.params[k:k + 1])
+        pts = torch.tensor([[side + 4e-4, 0, 0], [side + 1.5e-3, 0, 0]], dtype=torch.float64)
+        assert float(depth_inside(pts, R, t, one)) == 0.0
+        torch.testing.assert_close(depth_inside(pts, R, t, inflated(one, 1e-3)),
+                                   torch.tensor([6e-4], dtype=torch.float64), atol=1e-9, rtol=0)

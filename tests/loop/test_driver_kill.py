@@ -36,15 +36,16 @@ def test_driver_sigkill_then_resume_loses_and_duplicates_nothing(tmp_path):
         time.sleep(0.05)
     assert proc.poll() is None, "the run ended before it could be killed: " + proc.stderr.read().decode()[-2000:]
     children = psutil.Process(proc.pid).children(recursive=True)  # its private Ray cluster
-    os.kill(proc.pid, signal.SIGKILL)
-    proc.wait(timeout=30)
     # The cluster's core (GCS, raylet, workers) dies with the driver; Ray's dashboard and
     # runtime-env agents notice their raylet is gone only after a timeout (~60-90 s here), so
-    # they are checked once more after the resumed run.
-    _, alive = psutil.wait_procs(children, timeout=30)
-    agents = {"ray::DashboardAgent", "ray::RuntimeEnvAgent"}
-    core = [p for p in alive if _name(p) not in agents]
-    assert not core, f"Ray processes outlived their killed driver: {[(p.pid, _name(p)) for p in core]}"
+    # they are checked once more after the resumed run (waiting for them here would add that).
+    agent_names = {"ray::DashboardAgent", "ray::RuntimeEnvAgent"}
+    agents = [p for p in children if _name(p) in agent_names]
+    core = [p for p in children if p not in agents]
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    _, core_alive = psutil.wait_procs(core, timeout=30)
+    assert not core_alive, f"Ray processes outlived their killed driver: {[(p.pid, _name(p)) for p in core_alive]}"
     assert not (run_dir / "report.json").exists()  # it really died mid-run
 
     before = GraspStore(run_dir / "store").query()
@@ -65,7 +66,7 @@ def test_driver_sigkill_then_resume_loses_and_duplicates_nothing(tmp_path):
     assert state["rounds_done"] == 2 and [row["round"] for row in state["log"]] == [0, 1]
     rep = json.loads((run_dir / "report.json").read_text())
     assert set(rep["ledger"]["roles"]) >= {"sampler", "verifier"}
-    _, lingering = psutil.wait_procs(alive, timeout=120)
+    _, lingering = psutil.wait_procs(agents, timeout=120)
     assert not lingering, f"Ray agents of the killed run never exited: {[p.pid for p in lingering]}"
 
 
