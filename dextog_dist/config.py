@@ -113,7 +113,8 @@ class SynthesisConfig:
     # Joints named init_preshape_prefix* start at the named pose init_preshape ("" = none).
     init_preshape: str = ""
     init_preshape_prefix: str = "TH"
-    # Links whose contact candidates the optimiser may select (empty = every candidate).
+    # Links whose contact candidates the optimiser may select (empty = every candidate); a
+    # finger role (thumb, index, middle, ring, little) stands for that finger's distal link.
     contact_links: tuple[str, ...] = ()
     # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
     # Chosen on the lift test (192 grasps, 3 families): E_fc <= 0.5 and spen <= 1 mm accepted 7%
@@ -139,8 +140,13 @@ class SynthesisConfig:
         default_factory=lambda: {"cap_twist": {"w_spen": 100.0, "w_task": 300.0}})
     # Settings that replace the ones above for the objects of one family (any field but the
     # run-level ones in _NOT_PER_FAMILY), applied before a task's weights. A mapping given in
-    # YAML replaces this one whole.
-    family_settings: dict[str, dict[str, Any]] = field(default_factory=dict)
+    # YAML replaces this one whole. The built-in ones (these defaults) step aside for any
+    # setting this section changes from its default: synthesis.accept_fc=100 reaches pens too.
+    # Pen: a three-finger pinch (distal pads only, the hand's "pinch" pose to start from,
+    # E_fc <= 3). bench_synthesis --families pen --n 256, seeds 0 and 1 (session 14): accepted
+    # 50 and 41, of which 7 and 6 lift the pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the plain
+    # settings accept 1-8 of 256-512 and none lifts.
+    family_settings: dict[str, dict[str, Any]] = field(default_factory=lambda: _builtin_family_settings())
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
     # Processes that synthesise objects side by side (``dextog synthesize``), each with
@@ -173,6 +179,12 @@ class SynthesisConfig:
                 if k not in weights or not v >= 0:
                     raise ConfigError(f"synthesis.task_weights.{task}.{k}={v!r}: give energy weights >= 0 of {weights}")
 
+        if self.family_settings == _builtin_family_settings():
+            changed = {f.name for f in dataclasses.fields(self) if f.name not in _NOT_PER_FAMILY
+                       and getattr(self, f.name) != (f.default if f.default_factory is dataclasses.MISSING
+                                                     else f.default_factory())}
+            self.family_settings = {fam: {k: v for k, v in over.items() if k not in changed}
+                                    for fam, over in self.family_settings.items()}
         if self.family_settings:
             self.family_settings = self._typed_family_settings()
 
@@ -212,6 +224,12 @@ class SynthesisConfig:
 
 # Run-level synthesis settings: one value for every object of a run.
 _NOT_PER_FAMILY = frozenset({"batch", "workers", "lift_filter", "family_settings", "task_weights"})
+
+
+def _builtin_family_settings() -> dict[str, dict[str, Any]]:
+    """synthesis.family_settings by default (see SynthesisConfig.family_settings)."""
+    return {"pen": {"contact_links": ("thumb", "index", "middle"), "init_preshape": "pinch", "init_preshape_prefix": "",
+                    "accept_fc": 3.0}}
 
 
 @dataclass

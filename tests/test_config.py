@@ -86,6 +86,19 @@ def test_family_settings_apply_to_that_family_only():
     assert pen.for_task("cap_twist").w_spen == 100.0  # the task's weight overrides the family's
 
 
+def test_builtin_family_settings_step_aside_for_the_sections_own_changes():
+    """Pens get the built-in pinch settings; a setting the section changes reaches pens too
+    (the built-in value steps aside, the others stay); a family_settings given replaces them."""
+    default = Config().synthesis
+    pen = default.for_family("pen")
+    assert pen.accept_fc == 3.0 and pen.contact_links == ("thumb", "index", "middle") and pen.init_preshape == "pinch"
+    assert default.for_family("bottle") == default
+    loose = load_config(None, ["synthesis.accept_fc=100"]).synthesis.for_family("pen")
+    assert loose.accept_fc == 100 and loose.init_preshape == "pinch"
+    plain = load_config(None, ["synthesis.family_settings={}"]).synthesis
+    assert plain.for_family("pen") == plain and plain.accept_fc == 2.0
+
+
 def test_task_weights_apply_to_that_task_only():
     """Guided synthesis of a task takes its weight overrides (cap twisting's by default); the
     task-agnostic synthesiser and other tasks keep the section's weights."""

@@ -123,10 +123,13 @@ class Synthesiser:
         # The contact candidates the optimiser may select (config ``contact_links``; all by default).
         allowed = torch.ones(hand.contact_local.shape[0], dtype=torch.bool)
         if self.cfg.contact_links:
-            unknown = sorted(set(self.cfg.contact_links) - set(hand.link_names))
+            # A finger role (thumb, index, ...) names that finger's distal link on any hand.
+            links = [hand.spec.fingers[n].link if n in hand.spec.fingers else n for n in self.cfg.contact_links]
+            unknown = sorted(set(links) - set(hand.link_names))
             if unknown:
-                raise ValueError(f"synthesis.contact_links: {unknown} are not links of hand {hand.spec.name!r}")
-            ids = torch.tensor([hand.link_names.index(n) for n in self.cfg.contact_links])
+                raise ValueError(f"synthesis.contact_links: {unknown} are neither links nor finger roles "
+                                 f"({', '.join(hand.spec.finger_roles)}) of hand {hand.spec.name!r}")
+            ids = torch.tensor([hand.link_names.index(n) for n in links])
             allowed = torch.isin(hand.contact_link.cpu(), ids)
             if not allowed.any():
                 raise ValueError(f"synthesis.contact_links {list(self.cfg.contact_links)} carry no contact candidates")

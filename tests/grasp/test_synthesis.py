@@ -155,8 +155,24 @@ def test_contact_links_restrict_the_selected_contacts(shadow, objects):
     res = Synthesiser(shadow, objects("pen", 0), cfg).run(4, seed=0, progress=False)
     on = {shadow.link_names[int(k)] for k in shadow.contact_link[res.contacts.reshape(-1)]}
     assert on and on <= set(links)
-    with pytest.raises(ValueError, match="not links"):
+    with pytest.raises(ValueError, match="'nolink'.* neither links nor finger roles"):
         Synthesiser(shadow, objects("pen", 0), SynthesisConfig(contact_links=("nolink",)))
+
+
+def test_pens_default_to_a_pinch_of_three_finger_pads_on_any_hand(hand_models, objects):
+    """The built-in pen settings name finger roles, which each hand maps to its own distal
+    links, and start from the hand's pinch pose (both hands have one)."""
+    for name in ("shadow", "allegro"):
+        hand = hand_models(name)
+        synth = Synthesiser(hand, objects("pen", 0), SynthesisConfig())
+        tips = {hand.spec.fingers[r].link for r in ("thumb", "index", "middle")}
+        assert {hand.link_names[int(k)] for k in hand.contact_link[synth.candidates]} == tips
+        assert synth.cfg.init_preshape == "pinch" and synth.cfg.accept_fc == 3.0
+        pose = initial_poses(hand, objects("pen", 0), 4, synth.cfg, torch.Generator().manual_seed(0))
+        pinch = hand.named_pose("pinch").qpos[0]
+        span = hand.joint_upper - hand.joint_lower
+        # every joint starts at the pinch, within the jitter (clamped into the limits)
+        assert ((pose.qpos - pinch).abs() <= synth.cfg.init_jitter * span + 1e-6).all()
 
 
 def test_synthesis_run_cut_off_keeps_finished_objects_and_resumes(shadow, objects, tmp_path: Path, monkeypatch):

@@ -39,3 +39,8 @@ named_poses:
          "joint_5.0": 0.9, "joint_6.0": 0.9, "joint_7.0": 0.9,
          "joint_9.0": 0.9, "joint_10.0": 0.9, "joint_11.0": 0.9,
          "joint_12.0": 1.3, "joint_13.0": 0.5, "joint_14.0": 0.6, "joint_15.0": 0.6}
+  # A pinch for thin objects: index and middle half flexed, ring curled away, thumb opposed.
+  pinch: {"joint_1.0": 0.6, "joint_2.0": 0.4, "joint_3.0": 0.2,
+          "joint_5.0": 0.6, "joint_6.0": 0.4, "joint_7.0": 0.2,
+          "joint_9.0": 1.2, "joint_10.0": 1.2, "joint_11.0": 0.9,
+          "joint_12.0": 1.3, "joint_13.0": 0.3, "joint_14.0": 0.3, "joint_15.0": 0.3}
