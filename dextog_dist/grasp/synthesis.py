@@ -139,6 +139,13 @@ class Synthesiser:
         """Random contact candidate indices (into the hand's candidates) of the given shape."""
         return self.candidates[torch.randint(len(self.candidates), shape, generator=generator)]
 
+    def penetration(self, lp, hand_pts: torch.Tensor, table) -> torch.Tensor:
+        """B: E_pen, the object samples inside the hand's primitives ``table`` (the real ones or
+        the grown ``pen_table``; counted per OBJECT_POINTS_REF samples) plus the hand's
+        collision points ``hand_pts`` inside the object."""
+        inside = depth_inside(self.object_points, *self.hand.primitive_frames(lp), table)
+        return self.object_points_weight * inside + self.obj.depth_inside(hand_pts)
+
     def energy(self, trans, rot6d, qpos, contact_idx) -> dict[str, torch.Tensor]:
         """All terms (B each) and the weighted total, differentiable in the pose."""
         cfg, hand, obj = self.cfg, self.hand, self.obj
@@ -157,8 +164,7 @@ class Synthesiser:
             "dis": energies.contact_distance(d_c),
             # = object_in_hand(hand.signed_distance(...)) + hand_in_object(obj.signed_distance(...)),
             # value and gradient, evaluated on the few points inside only (2-3x faster).
-            "pen": self.object_points_weight * depth_inside(self.object_points, *hand.primitive_frames(lp), self.pen_table)
-                   + obj.depth_inside(hand_pts),
+            "pen": self.penetration(lp, hand_pts, self.pen_table),
             "spen": hand.self_penetration(lp, hand_pts),
             "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
         }
@@ -225,8 +231,7 @@ class Synthesiser:
         if self.pen_table is not self.hand.prim_table:  # acceptance counts the real hand's penetration
             with torch.no_grad():
                 lp = self.hand.link_poses(pose)
-                terms["pen"] = (self.object_points_weight * self.hand.depth_inside(self.object_points, lp)
-                                + self.obj.depth_inside(self.hand.collision_points(lp)))
+                terms["pen"] = self.penetration(lp, self.hand.collision_points(lp), self.hand.prim_table)
         ok = self.accepted(terms)
         if self.task is not None:
             from dextog_dist.grasp.rules import rule_pass
