@@ -14,6 +14,17 @@ os.environ.setdefault("DEXTOG_CACHE", tempfile.mkdtemp(prefix="dextog-test-cache
 HANDS = ("shadow", "allegro")
 
 
+def pytest_configure(config):
+    """Under pytest-xdist (the README's ``-n 2``), each worker takes its share of the cores
+    for torch: two workers each running 2-thread torch on 2 cores slow each other down far more
+    than the parallelism gains (torch's default is one thread per core per process)."""
+    workers = os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+    if workers:
+        import torch
+
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(workers)))
+
+
 @pytest.fixture(scope="session")
 def hand_models():
     from dextog_dist.hand.model import HandModel

@@ -15,6 +15,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray")
+# One xdist worker runs every Ray test, one after another: `ray stop` (the job test) stops every
+# Ray process it can see, and the kill test classifies the machine's Ray processes by name.
+pytestmark = pytest.mark.xdist_group("ray")
 psutil = pytest.importorskip("psutil")
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -10,6 +10,9 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray")
+# One xdist worker runs every Ray test, one after another: `ray stop` (the job test) stops every
+# Ray process it can see, and the kill test classifies the machine's Ray processes by name.
+pytestmark = pytest.mark.xdist_group("ray")
 ROOT = Path(__file__).resolve().parents[2]
 
 

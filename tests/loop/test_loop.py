@@ -9,6 +9,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray")
+# One xdist worker runs every Ray test, one after another: `ray stop` (the job test) stops every
+# Ray process it can see, and the kill test classifies the machine's Ray processes by name.
+pytestmark = pytest.mark.xdist_group("ray")
 
 
 @pytest.fixture(scope="module")
