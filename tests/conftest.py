@@ -25,6 +25,13 @@ def pytest_configure(config):
         torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(workers)))
 
 
+def pytest_collection_modifyitems(config, items):
+    """The grouped Ray tests first (a stable sort): they run on one worker, one after another,
+    and are the longest stretch of the suite, so the other worker fills in beside them instead
+    of idling once they start late."""
+    items.sort(key=lambda item: item.get_closest_marker("xdist_group") is None)
+
+
 @pytest.fixture(scope="session")
 def hand_models():
     from dextog_dist.hand.model import HandModel
