@@ -8,8 +8,9 @@ them that pass the lift test (SAPIEN CPU); the final grasps (accepted and lifted
 ``dextog synthesize`` keeps with the default ``synthesis.lift_filter``); their mean Q1, mean
 penetration (cm) and eta_f. Targets (2 CPU cores): >= 1 accepted grasp per second averaged over
 families; mean Q1 >= 0.10; mean penetration <= 0.2 cm; lift pass >= 70% (of the energy-accepted
-grasps: the final ones lift by construction). n grasps run as one batch (``--n 512`` = the
-default ``synthesis.batch``).
+grasps: the final ones lift by construction). The failed lifts are counted by mode
+(``sim.lift.failure_modes``: pressed into the table, loose, slipped). n grasps run as one
+batch (``--n 512`` = the default ``synthesis.batch``).
 
 Families run in ``--workers`` processes side by side, one torch thread each when there are as
 many cores as workers (what ``dextog synthesize --set synthesis.workers=2`` does). Throughput:
@@ -47,7 +48,7 @@ def run_family(fam: str, n: int, cfg: SynthesisConfig, lift_cfg: LiftConfig, see
     from dextog_dist.grasp.synthesis import synthesize_object
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.model import ObjectModel
-    from dextog_dist.sim.lift import lift_test
+    from dextog_dist.sim.lift import FAILURE_MODES, failure_modes, lift_test
 
     torch.set_num_threads(threads)
     hand = HandModel.from_name("shadow")
@@ -57,9 +58,12 @@ def run_family(fam: str, n: int, cfg: SynthesisConfig, lift_cfg: LiftConfig, see
     rec, _, _ = synthesize_object(hand, obj, n, cfg, seed=seed, progress=False)
     t_syn = time.perf_counter() - t
     m = 0 if rec is None else rec.batch_size[0]
-    lifted = lift_test(hand, obj.folder, rec.pose, lift_cfg).success if m else torch.zeros(0, dtype=torch.bool)
+    res = lift_test(hand, obj.folder, rec.pose, lift_cfg) if m else None
+    lifted = res.success if m else torch.zeros(0, dtype=torch.bool)
+    modes = failure_modes(res) if m else []
     out = {"family": fam, "accepted": m, "t_syn": t_syn, "t_all": time.perf_counter() - t,
-           "lifted": int(lifted.sum()), "lift_share": float(lifted.float().mean()) if m else float("nan")}
+           "lifted": int(lifted.sum()), "lift_share": float(lifted.float().mean()) if m else float("nan"),
+           **{k: modes.count(k) for k in FAILURE_MODES[1:]}}
     if out["lifted"]:
         from dextog_dist.grasp.metrics import collision_free_rate
 
@@ -114,13 +118,13 @@ def main() -> None:
     bar.close()
     wall = time.perf_counter() - t0
     print(f"{'family':14s} {'accepted':>8s} {'acc/s':>6s} {'lift':>5s} {'final':>5s} {'seconds':>8s} {'final/s':>7s} "
-          f"{'Q1':>7s} {'Q1>0':>5s} {'pen cm':>7s} {'eta_f':>6s}")
+          f"{'pressed':>7s} {'loose':>5s} {'slipped':>7s} {'Q1':>7s} {'Q1>0':>5s} {'pen cm':>7s} {'eta_f':>6s}")
     acc_rates, rates = [], []
     for r in rows:
         acc_rates.append(workers * r["accepted"] / r["t_syn"])
         rates.append(workers * r["lifted"] / r["t_all"])
         line = (f"{r['family']:14s} {r['accepted']:8d} {acc_rates[-1]:6.3f} {r['lift_share']:5.2f} {r['lifted']:5d} "
-                f"{r['t_all']:8.1f} {rates[-1]:7.3f}")
+                f"{r['t_all']:8.1f} {rates[-1]:7.3f} {r['pressed']:7d} {r['loose']:5d} {r['slipped']:7d}")
         if r["lifted"]:
             line += f" {r['q1']:7.4f} {r['q1_pos']:5.2f} {r['pen']:7.3f} {r['eta_f']:6.2f}"
         print(line)

@@ -95,6 +95,16 @@ class SynthesisConfig:
     w_spen: float = 10.0
     w_joints: float = 1.0
     w_ground: float = 100.0
+    # E_press (grasp.energies.table_press): the downward pad normals of the fingertips within
+    # press_near_mm of the object. Most lift-test failures are "pressed" (sim.lift.failure_modes:
+    # the squeeze pushes the object into the table and the grip lets go on the way up). Session
+    # 15, n 128 per run, paired seeds (w_press 0 -> 1), lifted / accepted: stapler 18/39 -> 16/36,
+    # spray press 25/45 -> 30/42 and 16/35 -> 22/37 (seed 1), trigger 14/34 -> 24/38 and 19/38
+    # -> 18/38 (seed 1), bottle 32/45 -> 32/46, pen (n 256) 7/50 -> 10/52; in all 131/286 (0.46)
+    # -> 152/289 (0.53), pressed failures 86 -> 58, as many accepted. w_press 3 on stapler and
+    # trigger: 16/35, 22/36 (no better than 1).
+    w_press: float = 1.0
+    press_near_mm: float = 10.0
     step_size: float = 0.005
     temperature: float = 18.0
     temperature_decay: float = 0.95
@@ -161,6 +171,8 @@ class SynthesisConfig:
                 raise ConfigError(f"synthesis.{k} must be positive, got {getattr(self, k)}")
         if not 0 < self.temperature_decay <= 1 or not 0 <= self.switch_prob <= 1:
             raise ConfigError("synthesis.temperature_decay must be in (0, 1] and switch_prob in [0, 1]")
+        if not self.press_near_mm > 0:
+            raise ConfigError(f"synthesis.press_near_mm must be positive, got {self.press_near_mm!r}")
         if not 0 <= self.pen_margin_mm <= 10:
             raise ConfigError(f"synthesis.pen_margin_mm must be in [0, 10] mm, got {self.pen_margin_mm!r}")
         if not 0 <= self.init_distance[0] <= self.init_distance[1]:

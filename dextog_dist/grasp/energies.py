@@ -29,6 +29,16 @@ def force_closure(points: torch.Tensor, normals: torch.Tensor, centre: torch.Ten
     return torch.sqrt((force ** 2).sum(-1) + (torque ** 2).sum(-1) + _EPS)
 
 
+def table_press(pad_normals: torch.Tensor, near: torch.Tensor) -> torch.Tensor:
+    """B,F outward fingertip pad normals (world, unit) and B,F weights (1 for the pads near the
+    object, 0 for the others) -> B: relu(-sum of the near pads' normal z).
+
+    The lift test squeezes every pad along its normal; pads that point down press the object
+    into the table, and the grip lets go once the hand rises (its "pressed" failures). This is
+    the downward part of the squeeze the near pads would apply, in unit forces."""
+    return torch.relu(-(near * pad_normals[..., 2]).sum(-1))
+
+
 def contact_distance(object_sdf_at_contacts: torch.Tensor) -> torch.Tensor:
     """B,C object signed distance at the selected contact points -> B: sum of |d| (m)."""
     return object_sdf_at_contacts.abs().sum(-1)

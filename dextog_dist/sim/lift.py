@@ -12,6 +12,13 @@ Protocol, on SAPIEN's CPU backend without a render device:
 * pass when the object moved with the hand: its displacement relative to the hand root, from
   the grasp to the end, is at most ``max_slip_m``.
 
+At the end of the settling the test also reads the contact forces on each object: the
+ground's (``ground_n``) and the hand's (``grip_n``). ``failure_modes`` sorts the failures by
+them: ``pressed`` (the ground carried more than twice the object's weight: the grip pushes it
+into the table, which only the table balances, and lets go once the hand rises), ``loose`` (the
+hand touched it with less than three times its weight in all), ``slipped`` (held at the
+settling but lost or moved more than ``max_slip_m`` on the way up).
+
 Many grasps run in one scene at once, ``spacing_m`` apart (they never touch), one scene per
 ``batch`` grasps: SAPIEN's CPU cost is per body, so this amortises the loads and Python calls.
 """
@@ -19,6 +26,7 @@ Many grasps run in one scene at once, ``spacing_m`` apart (they never touch), on
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +44,23 @@ class LiftResult:
     success: torch.Tensor  # B bool
     rise_m: torch.Tensor  # B: how far the object base rose
     slip_m: torch.Tensor  # B: object displacement relative to the hand root
+    # B each, N, at the end of the settling: the ground's and the hand's contact forces on the
+    # object (sums of contact impulse magnitudes over the timestep), and the object's weight.
+    ground_n: torch.Tensor | None = None
+    grip_n: torch.Tensor | None = None
+    weight_n: torch.Tensor | None = None
+
+
+FAILURE_MODES = ("lifted", "pressed", "loose", "slipped")
+
+
+def failure_modes(res: LiftResult) -> list[str]:
+    """Per grasp one of FAILURE_MODES (the module docstring says what each means)."""
+    out = []
+    for ok, ground, grip, w in zip(res.success.tolist(), res.ground_n.tolist(), res.grip_n.tolist(),
+                                   res.weight_n.tolist()):
+        out.append("lifted" if ok else "pressed" if ground > 2 * w else "loose" if grip < 3 * w else "slipped")
+    return out
 
 
 def squeeze_targets(hand, pose: GraspPose, distance, iters: int = 3, damping: float = 1e-4,
@@ -76,7 +101,7 @@ def _object_joint_drives(art, stiffness: float | None) -> None:
 def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, progress: bool = False) -> LiftResult:
     """Run the lift test for B grasps of one object (poses in the object's base frame at rest)."""
     cfg = cfg or LiftConfig()
-    succ, rise, slip = [], [], []
+    parts = []
     B = pose.batch_size[0]
     targets = squeeze_targets(hand, pose, cfg.squeeze_m) if cfg.squeeze_m > 0 else pose.qpos.detach()
     from tqdm import tqdm
@@ -84,9 +109,8 @@ def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, 
     with physx_defaults(cfg):
         for s in tqdm(range(0, B, cfg.batch), desc="lift test", unit="scene", disable=not progress, leave=False):
             e = min(B, s + cfg.batch)
-            r = _lift_scene(hand, obj_folder, pose[s:e], targets[s:e], cfg)
-            succ.append(r.success), rise.append(r.rise_m), slip.append(r.slip_m)
-    return LiftResult(torch.cat(succ), torch.cat(rise), torch.cat(slip))
+            parts.append(_lift_scene(hand, obj_folder, pose[s:e], targets[s:e], cfg))
+    return LiftResult(*(torch.cat([getattr(r, f.name) for r in parts]) for f in dataclasses.fields(LiftResult)))
 
 
 @contextlib.contextmanager
@@ -117,7 +141,7 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     B = pose.batch_size[0]
     scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
     scene.set_timestep(cfg.timestep)
-    scene.add_ground(0.0, render=False)
+    ground = scene.add_ground(0.0, render=False)
     hand_urdf = str(floating_urdf(hand))
     obj_urdf = str(Path(obj_folder) / "object_novisual.urdf")
     from dextog_dist.sim.envs import stated_stiffness
@@ -176,6 +200,7 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     n_hold = int(round(cfg.hold_s / cfg.timestep))
     for _ in range(n_settle):
         scene.step()
+    ground_n, grip_n = _object_forces(scene, objects, hands, ground, cfg.timestep)
     for k in range(n_lift + n_hold):
         frac = min(1.0, (k + 1) / n_lift)
         for i, j in enumerate(z_joints):
@@ -185,5 +210,28 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     slip = np.linalg.norm((obj1 - hand1) - (obj0 - hand0), axis=1)
     rise = obj1[:, 2] - obj0[:, 2]
     ok = (slip <= cfg.max_slip_m) & np.isfinite(slip)
-    return LiftResult(torch.as_tensor(ok), torch.as_tensor(rise, dtype=torch.float32),
-                      torch.as_tensor(slip, dtype=torch.float32))
+    weight = [9.81 * sum(link.get_mass() for link in o.get_links()) for o in objects]
+    f32 = dict(dtype=torch.float32)
+    return LiftResult(torch.as_tensor(ok), torch.as_tensor(rise, **f32), torch.as_tensor(slip, **f32),
+                      torch.as_tensor(ground_n, **f32), torch.as_tensor(grip_n, **f32), torch.as_tensor(weight, **f32))
+
+
+def _object_forces(scene, objects, hands, ground, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per grasp: the ground's and the hand's contact forces on the object now (N)."""
+    owner = {}  # entity id -> (grasp, "object" | "hand")
+    for i, (o, h) in enumerate(zip(objects, hands)):
+        owner.update({link.entity.per_scene_id: (i, "object") for link in o.get_links()})
+        owner.update({link.entity.per_scene_id: (i, "hand") for link in h.get_links()})
+    ground_id = ground.per_scene_id
+    g, h = np.zeros(len(objects)), np.zeros(len(objects))
+    for c in scene.get_contacts():
+        a, b = (body.entity.per_scene_id for body in c.bodies)
+        for x, y in ((a, b), (b, a)):
+            if owner.get(x, (None, ""))[1] != "object":
+                continue
+            force = sum(np.linalg.norm(p.impulse) for p in c.points) / dt
+            if y == ground_id:
+                g[owner[x][0]] += force
+            elif owner.get(y, (None, ""))[1] == "hand":
+                h[owner[x][0]] += force
+    return g, h

@@ -106,6 +106,14 @@ def test_energies_on_analytic_cases():
     torch.testing.assert_close(energies.joint_limit_violation(q, torch.zeros(3), torch.ones(3)), torch.tensor([0.3]))
     torch.testing.assert_close(energies.ground_penetration(torch.tensor([[[0, 0, -0.01], [0, 0, 0.2]]])),
                                torch.tensor([0.01]))
+    # Table press: near pads pointing down count their downward part; an opposing pinch across
+    # the object (pads horizontal), a pad pointing up and far pads do not; up cancels down.
+    s = 0.5 ** 0.5
+    pads = torch.tensor([[[0, 0, -1.0], [s, 0, -s], [1, 0, 0]],    # two near pads pointing down
+                         [[1.0, 0, 0], [-1, 0, 0], [0, 0, -1]],    # a pinch; the down pad is far
+                         [[0, 0, -1.0], [0, 0, 1], [0, 0, -1]]])   # down and up cancel
+    near = torch.tensor([[1.0, 1, 1], [1, 1, 0], [1, 1, 0]])
+    torch.testing.assert_close(energies.table_press(pads, near), torch.tensor([1 + s, 0.0, 0.0]))
 
 
 def test_force_closure_gradient_balances_the_normals():
