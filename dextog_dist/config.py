@@ -102,7 +102,8 @@ class SynthesisConfig:
     # spray press 25/45 -> 30/42 and 16/35 -> 22/37 (seed 1), trigger 14/34 -> 24/38 and 19/38
     # -> 18/38 (seed 1), bottle 32/45 -> 32/46, pen (n 256) 7/50 -> 10/52; in all 131/286 (0.46)
     # -> 152/289 (0.53), pressed failures 86 -> 58, as many accepted. w_press 3 on stapler and
-    # trigger: 16/35, 22/36 (no better than 1).
+    # trigger: 16/35, 22/36 (no better than 1). bench_synthesis --n 256 at w_press 1 against
+    # session 14's w_press 0: pooled lift share 0.49 -> 0.50 (within one run's noise).
     w_press: float = 1.0
     press_near_mm: float = 10.0
     step_size: float = 0.005
