@@ -6,6 +6,9 @@ bottle's side (palm normal -> world -x, fingers -> world +y), palm centre 4 cm f
 steps pulling every distal and middle phalanx onto the surface from a thumb-opposed preshape.
 It touches the bottle with 15 links, the fingers wrap past the far side and the thumb holds the
 near side; it passes the lift test and the scripted verifier's lift.
+
+``palm_down_over_top``: an open hand palm-down over an object's top (e.g. bottle_000's cap),
+its finger pads pointing straight down: the table-pressing case of E_press and the lift test.
 """
 
 from __future__ import annotations
@@ -28,3 +31,20 @@ def bottle_side_wrap(n: int = 1, jitter_m: float = 0.0, jitter_rad: float = 0.0,
     t = torch.tensor(BOTTLE_WRAP_T) + jitter_m * torch.randn(n, 3, generator=g)
     q = torch.tensor(BOTTLE_WRAP_Q) + jitter_rad * torch.randn(n, len(BOTTLE_WRAP_Q), generator=g)
     return GraspPose.from_matrix(R, t, q)
+
+
+def palm_down_over_top(hand, obj, height_m: float, fingers: tuple[int, ...]) -> GraspPose:
+    """One open-hand pose, palm facing down, with the mean of the fingertips ``fingers``
+    (indices into the hand's finger roles) at ``height_m`` above the object's highest surface
+    sample (negative: into it), over the centre of the samples within 5 mm of that top."""
+    from dextog_dist.grasp.pose import matrix_to_rot6d
+    from dextog_dist.grasp.synthesis import _rotation_facing
+
+    pts, _ = obj.surface_points(0.0, 2048, seed=0)
+    top = float(pts[0][:, 2].max())
+    centre = pts[0][pts[0][:, 2] > top - 0.005].mean(0)
+    rot6d = matrix_to_rot6d(_rotation_facing(torch.tensor([[0.0, 0, 1]]), hand.palm_normal_local, torch.zeros(1)))
+    q = torch.zeros(1, hand.num_joints)
+    tips = hand.fingertips(hand.link_poses(GraspPose(trans=torch.zeros(1, 3), rot6d=rot6d, qpos=q, batch_size=[1])))[0]
+    t = torch.tensor([centre[0], centre[1], top + height_m]) - tips[0, list(fingers)].mean(0)
+    return GraspPose(trans=t[None], rot6d=rot6d, qpos=q, batch_size=[1])

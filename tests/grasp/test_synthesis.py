@@ -11,7 +11,6 @@ import pytest
 import torch
 
 from dextog_dist.config import SynthesisConfig
-from dextog_dist.grasp.pose import GraspPose
 from dextog_dist.grasp.synthesis import Synthesiser, initial_poses
 
 
@@ -73,21 +72,12 @@ def test_press_term_counts_the_near_fingertip_pads_pointing_down(shadow, objects
     fingertips 5 mm above it, pads pointing straight down, the others 2+ cm away) gives 2; the
     side wrap (pads facing the bottle's side) little; the total carries w_press x E_press, and
     the term is absent at weight 0 or without the table."""
-    from dextog_dist.grasp.examples import bottle_side_wrap
-    from dextog_dist.grasp.pose import matrix_to_rot6d
-    from dextog_dist.grasp.synthesis import _rotation_facing
+    from dextog_dist.grasp.examples import bottle_side_wrap, palm_down_over_top
 
     bottle = objects("bottle", 0)
-    pts, _ = bottle.surface_points(0.0, 2048, seed=0)
-    top = float(pts[0][:, 2].max())
-    cap = pts[0][pts[0][:, 2] > top - 0.005].mean(0)
-    R = _rotation_facing(torch.tensor([[0.0, 0, 1]]), shadow.palm_normal_local, torch.zeros(1))
-    q = torch.zeros(1, shadow.num_joints)
-    at0 = shadow.link_poses(GraspPose(trans=torch.zeros(1, 3), rot6d=matrix_to_rot6d(R), qpos=q, batch_size=[1]))
-    tips0, pads0 = shadow.fingertips(at0)
-    assert torch.allclose(pads0[0, 1:, 2], torch.tensor(-1.0))  # the open fingers' pads point down
-    t = torch.tensor([cap[0], cap[1], top + 0.005]) - tips0[0, 1:].mean(0)
-    over = GraspPose(trans=t[None], rot6d=matrix_to_rot6d(R), qpos=q, batch_size=[1])
+    over = palm_down_over_top(shadow, bottle, 0.005, fingers=(1, 2, 3, 4))
+    pads = shadow.fingertips(shadow.link_poses(over))[1]
+    assert torch.allclose(pads[0, 1:, 2], torch.tensor(-1.0))  # the open fingers' pads point down
     pose = torch.cat([over, bottle_side_wrap()])
     d = bottle.signed_distance(shadow.fingertips(shadow.link_poses(pose))[0])
     assert ((d[0] < 0.01) == torch.tensor([False, False, True, True, False])).all()  # middle and ring

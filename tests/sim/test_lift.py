@@ -40,20 +40,11 @@ def test_failure_modes_tell_a_press_into_the_table_from_a_loose_hand(shadow, obj
     """The wrap lifts; the open hand beside the bottle barely touches it (loose); an open hand
     palm-down on the cap, its pads 2 mm into it, squeezes the bottle into the ground and lets
     go on the way up (pressed: the ground carried several times the bottle's weight)."""
-    from dextog_dist.grasp.pose import matrix_to_rot6d
-    from dextog_dist.grasp.synthesis import _rotation_facing
+    from dextog_dist.grasp.examples import palm_down_over_top
     from dextog_dist.sim.lift import failure_modes, lift_test
 
     bottle = objects("bottle", 0)
-    pts, _ = bottle.surface_points(0.0, 2048, seed=0)
-    top = float(pts[0][:, 2].max())
-    cap = pts[0][pts[0][:, 2] > top - 0.005].mean(0)
-    R = _rotation_facing(torch.tensor([[0.0, 0, 1]]), shadow.palm_normal_local, torch.zeros(1))
-    q = torch.zeros(1, shadow.num_joints)
-    tips = shadow.fingertips(shadow.link_poses(GraspPose(trans=torch.zeros(1, 3), rot6d=matrix_to_rot6d(R),
-                                                         qpos=q, batch_size=[1])))[0]
-    t = torch.tensor([cap[0], cap[1], top - 0.002]) - tips[0, 2:4].mean(0)  # middle and ring on the cap
-    on_cap = GraspPose(trans=t[None], rot6d=matrix_to_rot6d(R), qpos=q, batch_size=[1])
+    on_cap = palm_down_over_top(shadow, bottle, -0.002, fingers=(2, 3))  # middle and ring 2 mm into the cap
     wrap = _pose(_WRAP_R, _WRAP_T, _WRAP_Q)
     beside = _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)
     res = lift_test(shadow, bottle.folder, torch.cat([wrap, beside, on_cap]), LiftConfig())
