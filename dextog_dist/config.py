@@ -127,6 +127,10 @@ class SynthesisConfig:
     # Links whose contact candidates the optimiser may select (empty = every candidate); a
     # finger role (thumb, index, middle, ring, little) stands for that finger's distal link.
     contact_links: tuple[str, ...] = ()
+    # Links (or finger roles) the first selected contacts must lie on, one per slot: ("thumb",)
+    # keeps one of the n_contacts on the thumb's distal pad, so E_fc balances the fingers
+    # against an opposing thumb. Empty: every slot draws from contact_links.
+    contact_slots: tuple[str, ...] = ()
     # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
     # Chosen on the lift test (192 grasps, 3 families): E_fc <= 0.5 and spen <= 1 mm accepted 7%
     # (64% of them lift); <= 1.0 and <= 2 mm accept 17% (62% lift), so 2.3x the lifting grasps.
@@ -153,10 +157,13 @@ class SynthesisConfig:
     # run-level ones in _NOT_PER_FAMILY), applied before a task's weights. A mapping given in
     # YAML replaces this one whole. The built-in ones (these defaults) step aside for any
     # setting this section changes from its default: synthesis.accept_fc=100 reaches pens too.
-    # Pen: a three-finger pinch (distal pads only, the hand's "pinch" pose to start from,
-    # E_fc <= 3). bench_synthesis --families pen --n 256, seeds 0 and 1 (session 14): accepted
-    # 50 and 41, of which 7 and 6 lift the pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the plain
-    # settings accept 1-8 of 256-512 and none lifts.
+    # Pen: a three-finger pinch (distal pads only, one contact always on the thumb, the hand's
+    # "pinch" pose to start from, E_fc <= 3). bench_synthesis --families pen --n 256, seeds 0
+    # and 1 (session 14, before the thumb slot): accepted 50 and 41, of which 7 and 6 lift the
+    # pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the plain settings accept 1-8 of 256-512 and none
+    # lifts. The thumb slot (session 16, same seed each): 128 grasps seed 0, 24 -> 33 accepted,
+    # 2 -> 6 lifting; 256 grasps seed 1, 29 -> 49 accepted, 5 -> 7 lifting (without it half
+    # the pinches selected no thumb contact and the thumb stayed ~14 mm off the pen).
     family_settings: dict[str, dict[str, Any]] = field(default_factory=lambda: _builtin_family_settings())
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
@@ -241,8 +248,8 @@ _NOT_PER_FAMILY = frozenset({"batch", "workers", "lift_filter", "family_settings
 
 def _builtin_family_settings() -> dict[str, dict[str, Any]]:
     """synthesis.family_settings by default (see SynthesisConfig.family_settings)."""
-    return {"pen": {"contact_links": ("thumb", "index", "middle"), "init_preshape": "pinch", "init_preshape_prefix": "",
-                    "accept_fc": 3.0}}
+    return {"pen": {"contact_links": ("thumb", "index", "middle"), "contact_slots": ("thumb",), "init_preshape": "pinch",
+                    "init_preshape_prefix": "", "accept_fc": 3.0}}
 
 
 @dataclass

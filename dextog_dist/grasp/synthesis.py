@@ -120,24 +120,39 @@ class Synthesiser:
         centre, radius = object_frame_info(obj)
         self.centre = torch.tensor(centre, dtype=torch.float32)
         self.radius = radius
-        # The contact candidates the optimiser may select (config ``contact_links``; all by default).
+        # The contact candidates the optimiser may select (config ``contact_links``; all by
+        # default), and per slot where ``contact_slots`` pins the first slots to given links.
+        self.candidates = self._candidates(self.cfg.contact_links, "contact_links")
+        slots = list(self.cfg.contact_slots)
+        if len(slots) > self.cfg.n_contacts:
+            raise ValueError(f"synthesis.contact_slots names {len(slots)} slots, more than "
+                             f"synthesis.n_contacts={self.cfg.n_contacts}")
+        self.slot_candidates = [self._candidates((s,), "contact_slots") for s in slots]
+
+    def _candidates(self, names, what: str) -> torch.Tensor:
+        """Indices of the hand's contact candidates on the links ``names`` (every one if empty)."""
+        hand = self.hand
         allowed = torch.ones(hand.contact_local.shape[0], dtype=torch.bool)
-        if self.cfg.contact_links:
+        if names:
             # A finger role (thumb, index, ...) names that finger's distal link on any hand.
-            links = [hand.spec.fingers[n].link if n in hand.spec.fingers else n for n in self.cfg.contact_links]
+            links = [hand.spec.fingers[n].link if n in hand.spec.fingers else n for n in names]
             unknown = sorted(set(links) - set(hand.link_names))
             if unknown:
-                raise ValueError(f"synthesis.contact_links: {unknown} are neither links nor finger roles "
+                raise ValueError(f"synthesis.{what}: {unknown} are neither links nor finger roles "
                                  f"({', '.join(hand.spec.finger_roles)}) of hand {hand.spec.name!r}")
             ids = torch.tensor([hand.link_names.index(n) for n in links])
             allowed = torch.isin(hand.contact_link.cpu(), ids)
             if not allowed.any():
-                raise ValueError(f"synthesis.contact_links {list(self.cfg.contact_links)} carry no contact candidates")
-        self.candidates = torch.nonzero(allowed).squeeze(1)
+                raise ValueError(f"synthesis.{what} {list(names)} carry no contact candidates")
+        return torch.nonzero(allowed).squeeze(1)
 
     def draw_contacts(self, shape, generator: torch.Generator) -> torch.Tensor:
-        """Random contact candidate indices (into the hand's candidates) of the given shape."""
-        return self.candidates[torch.randint(len(self.candidates), shape, generator=generator)]
+        """Random contact candidate indices (into the hand's candidates) of shape (B, n_contacts):
+        the first slots from their ``contact_slots`` links, the rest from ``contact_links``."""
+        idx = self.candidates[torch.randint(len(self.candidates), shape, generator=generator)]
+        for k, cand in enumerate(self.slot_candidates):
+            idx[:, k] = cand[torch.randint(len(cand), shape[:1], generator=generator)]
+        return idx
 
     def penetration(self, lp, hand_pts: torch.Tensor, table) -> torch.Tensor:
         """B: E_pen, the object samples inside the hand's primitives ``table`` (the real ones or

@@ -184,15 +184,36 @@ def test_contact_links_restrict_the_selected_contacts(shadow, objects):
         Synthesiser(shadow, objects("pen", 0), SynthesisConfig(contact_links=("nolink",)))
 
 
+def test_contact_slots_pin_the_first_contacts_to_their_links_through_every_resampling(shadow, objects):
+    # Slot 0 on the thumb pad (a finger role), slot 1 on the palm (a link); the rest anywhere.
+    cfg = SynthesisConfig(batch=8, steps=30, n_contacts=4, contact_slots=("thumb", "palm"), switch_prob=1.0)
+    synth = Synthesiser(shadow, objects("bottle", 0), cfg)
+    res = synth.run(8, seed=0, progress=False)
+    link_of = shadow.contact_link[res.contacts]  # B,4 link index of each selected contact
+    assert (link_of[:, 0] == shadow.link_names.index(shadow.spec.fingers["thumb"].link)).all()
+    assert (link_of[:, 1] == shadow.link_names.index("palm")).all()
+    # the free slots really draw from the whole hand (64 draws would all hit 2 links by chance
+    # with probability ~1e-40)
+    free = shadow.contact_link[synth.draw_contacts((64, 4), torch.Generator().manual_seed(1))[:, 2:]]
+    assert len(set(free.reshape(-1).tolist())) > 2
+    with pytest.raises(ValueError, match="contact_slots names 5 slots, more than synthesis.n_contacts=4"):
+        Synthesiser(shadow, objects("bottle", 0), dataclasses.replace(cfg, contact_slots=("thumb",) * 5))
+    with pytest.raises(ValueError, match=r"contact_slots: \['nolink'\]"):
+        Synthesiser(shadow, objects("bottle", 0), dataclasses.replace(cfg, contact_slots=("nolink",)))
+
+
 def test_pens_default_to_a_pinch_of_three_finger_pads_on_any_hand(hand_models, objects):
     """The built-in pen settings name finger roles, which each hand maps to its own distal
-    links, and start from the hand's pinch pose (both hands have one)."""
+    links (one contact slot on the thumb's), and start from the hand's pinch pose (both hands
+    have one)."""
     for name in ("shadow", "allegro"):
         hand = hand_models(name)
         synth = Synthesiser(hand, objects("pen", 0), SynthesisConfig())
         tips = {hand.spec.fingers[r].link for r in ("thumb", "index", "middle")}
         assert {hand.link_names[int(k)] for k in hand.contact_link[synth.candidates]} == tips
         assert synth.cfg.init_preshape == "pinch" and synth.cfg.accept_fc == 3.0
+        thumb = {hand.link_names[int(k)] for k in hand.contact_link[synth.slot_candidates[0]]}
+        assert synth.cfg.contact_slots == ("thumb",) and thumb == {hand.spec.fingers["thumb"].link}
         pose = initial_poses(hand, objects("pen", 0), 4, synth.cfg, torch.Generator().manual_seed(0))
         pinch = hand.named_pose("pinch").qpos[0]
         span = hand.joint_upper - hand.joint_lower
