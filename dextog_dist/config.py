@@ -127,10 +127,13 @@ class SynthesisConfig:
     # Links whose contact candidates the optimiser may select (empty = every candidate); a
     # finger role (thumb, index, middle, ring, little) stands for that finger's distal link.
     contact_links: tuple[str, ...] = ()
-    # Links (or finger roles) the first selected contacts must lie on, one per slot: ("thumb",)
-    # keeps one of the n_contacts on the thumb's distal pad, so E_fc balances the fingers
-    # against an opposing thumb. Empty: every slot draws from contact_links.
-    contact_slots: tuple[str, ...] = ()
+    # Links (or finger roles) the first selected contacts must lie on, one per slot (each must be
+    # among contact_links when those are given). ("thumb",) keeps one of the n_contacts on the
+    # thumb's distal pad, so E_fc balances the fingers against an opposing thumb; () lets every
+    # slot draw from contact_links. Session 16, 128 grasps of object 0, seed 0, () -> ("thumb",),
+    # accepted / lifting: stapler 40/18 -> 53/15, spray press 40/29 -> 58/33, spray trigger
+    # 38/25 -> 52/32, bottle 41/28 -> 68/54, pen 24/2 -> 33/6 (in all 183/102 -> 264/140).
+    contact_slots: tuple[str, ...] = ("thumb",)
     # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
     # Chosen on the lift test (192 grasps, 3 families): E_fc <= 0.5 and spen <= 1 mm accepted 7%
     # (64% of them lift); <= 1.0 and <= 2 mm accept 17% (62% lift), so 2.3x the lifting grasps.
@@ -157,8 +160,8 @@ class SynthesisConfig:
     # run-level ones in _NOT_PER_FAMILY), applied before a task's weights. A mapping given in
     # YAML replaces this one whole. The built-in ones (these defaults) step aside for any
     # setting this section changes from its default: synthesis.accept_fc=100 reaches pens too.
-    # Pen: a three-finger pinch (distal pads only, one contact always on the thumb, the hand's
-    # "pinch" pose to start from, E_fc <= 3). bench_synthesis --families pen --n 256, seeds 0
+    # Pen: a three-finger pinch (distal pads only, one of them the thumb's by contact_slots, the
+    # hand's "pinch" pose to start from, E_fc <= 3). bench_synthesis --families pen --n 256, seeds 0
     # and 1 (session 14, before the thumb slot): accepted 50 and 41, of which 7 and 6 lift the
     # pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the plain settings accept 1-8 of 256-512 and none
     # lifts. The thumb slot (session 16, same seed each): 128 grasps seed 0, 24 -> 33 accepted,
@@ -248,8 +251,8 @@ _NOT_PER_FAMILY = frozenset({"batch", "workers", "lift_filter", "family_settings
 
 def _builtin_family_settings() -> dict[str, dict[str, Any]]:
     """synthesis.family_settings by default (see SynthesisConfig.family_settings)."""
-    return {"pen": {"contact_links": ("thumb", "index", "middle"), "contact_slots": ("thumb",), "init_preshape": "pinch",
-                    "init_preshape_prefix": "", "accept_fc": 3.0}}
+    return {"pen": {"contact_links": ("thumb", "index", "middle"), "init_preshape": "pinch", "init_preshape_prefix": "",
+                    "accept_fc": 3.0}}
 
 
 @dataclass

@@ -1,10 +1,12 @@
 """Task-agnostic grasp synthesis: a batched annealed optimiser in the style of DexGraspNet.
 
 State per grasp: the pose (trans, rot6d, qpos) and the indices of ``n_contacts`` selected
-contact candidates on the hand. Each step:
+contact candidates on the hand (the first ones pinned to links by ``contact_slots``: by default
+one on the thumb pad, unlike DexGraspNet). Each step:
   1. a gradient step on the total energy, scaled per coordinate by a running RMS of the
      gradient (RMSProp, DexGraspNet's MALA-like update) and by the current temperature;
-  2. each selected contact is swapped for a random candidate with probability ``switch_prob``;
+  2. each selected contact is swapped for a random candidate (of its slot) with probability
+     ``switch_prob``;
   3. Metropolis: the new state is kept with probability min(1, exp((E_old - E_new) / T)),
      T = T0 * decay ** (step // period).
 Total energy: E_fc + w_dis E_dis + w_pen (object in hand + hand in object) + w_spen E_spen
@@ -128,6 +130,11 @@ class Synthesiser:
             raise ValueError(f"synthesis.contact_slots names {len(slots)} slots, more than "
                              f"synthesis.n_contacts={self.cfg.n_contacts}")
         self.slot_candidates = [self._candidates((s,), "contact_slots") for s in slots]
+        outside = [s for s, c in zip(slots, self.slot_candidates) if not torch.isin(c, self.candidates).all()]
+        if outside:
+            raise ValueError(f"synthesis.contact_slots {outside} are not among synthesis.contact_links "
+                             f"{list(self.cfg.contact_links)}: add them there or leave the slots empty "
+                             f"(synthesis.contact_slots=[])")
 
     def _candidates(self, names, what: str) -> torch.Tensor:
         """Indices of the hand's contact candidates on the links ``names`` (every one if empty)."""

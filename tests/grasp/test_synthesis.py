@@ -200,6 +200,10 @@ def test_contact_slots_pin_the_first_contacts_to_their_links_through_every_resam
         Synthesiser(shadow, objects("bottle", 0), dataclasses.replace(cfg, contact_slots=("thumb",) * 5))
     with pytest.raises(ValueError, match=r"contact_slots: \['nolink'\]"):
         Synthesiser(shadow, objects("bottle", 0), dataclasses.replace(cfg, contact_slots=("nolink",)))
+    # The default thumb slot with contact links that leave the thumb out: said, not ignored.
+    with pytest.raises(ValueError, match=r"contact_slots \['thumb'\] are not among synthesis.contact_links"):
+        Synthesiser(shadow, objects("bottle", 0), SynthesisConfig(contact_links=("index", "middle")))
+    assert SynthesisConfig().contact_slots == ("thumb",)
 
 
 def test_pens_default_to_a_pinch_of_three_finger_pads_on_any_hand(hand_models, objects):
