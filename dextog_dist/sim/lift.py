@@ -103,6 +103,9 @@ def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, 
     cfg = cfg or LiftConfig()
     parts = []
     B = pose.batch_size[0]
+    if B == 0:  # no scene to build (and the squeeze's Jacobian has no rows to shape)
+        empty = torch.zeros(0)
+        return LiftResult(torch.zeros(0, dtype=torch.bool), empty, empty, empty, empty, empty)
     targets = squeeze_targets(hand, pose, cfg.squeeze_m) if cfg.squeeze_m > 0 else pose.qpos.detach()
     from tqdm import tqdm
 

@@ -36,6 +36,13 @@ def test_wrapping_grasp_lifts_and_open_hand_beside_does_not(shadow, objects):
     assert res.slip_m[1] > 0.04
 
 
+def test_no_grasps_give_an_empty_result(shadow, objects):
+    from dextog_dist.sim.lift import failure_modes, lift_test
+
+    res = lift_test(shadow, objects("bottle", 0).folder, _pose(_WRAP_R, _WRAP_T, _WRAP_Q)[:0], LiftConfig())
+    assert res.success.shape == res.grip_n.shape == (0,) and failure_modes(res) == []
+
+
 def test_failure_modes_tell_a_press_into_the_table_from_a_loose_hand(shadow, objects):
     """The wrap lifts; the open hand beside the bottle barely touches it (loose); an open hand
     palm-down on the cap, its pads 2 mm into it, squeezes the bottle into the ground and lets
