@@ -182,6 +182,9 @@ class SynthesisConfig:
                 raise ConfigError(f"synthesis.{k} must be positive, got {getattr(self, k)}")
         if not 0 < self.temperature_decay <= 1 or not 0 <= self.switch_prob <= 1:
             raise ConfigError("synthesis.temperature_decay must be in (0, 1] and switch_prob in [0, 1]")
+        if len(self.contact_slots) > self.n_contacts:
+            raise ConfigError(f"synthesis.contact_slots names {len(self.contact_slots)} slots, more than "
+                              f"synthesis.n_contacts={self.n_contacts}")
         if not self.press_near_mm > 0:
             raise ConfigError(f"synthesis.press_near_mm must be positive, got {self.press_near_mm!r}")
         if not 0 <= self.pen_margin_mm <= 10:

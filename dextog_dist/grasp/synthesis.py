@@ -125,10 +125,7 @@ class Synthesiser:
         # The contact candidates the optimiser may select (config ``contact_links``; all by
         # default), and per slot where ``contact_slots`` pins the first slots to given links.
         self.candidates = self._candidates(self.cfg.contact_links, "contact_links")
-        slots = list(self.cfg.contact_slots)
-        if len(slots) > self.cfg.n_contacts:
-            raise ValueError(f"synthesis.contact_slots names {len(slots)} slots, more than "
-                             f"synthesis.n_contacts={self.cfg.n_contacts}")
+        slots = list(self.cfg.contact_slots)  # no more than n_contacts (SynthesisConfig checks)
         self.slot_candidates = [self._candidates((s,), "contact_slots") for s in slots]
         outside = [s for s, c in zip(slots, self.slot_candidates) if not torch.isin(c, self.candidates).all()]
         if outside:

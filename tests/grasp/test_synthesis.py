@@ -197,7 +197,7 @@ def test_contact_slots_pin_the_first_contacts_to_their_links_through_every_resam
     free = shadow.contact_link[synth.draw_contacts((64, 4), torch.Generator().manual_seed(1))[:, 2:]]
     assert len(set(free.reshape(-1).tolist())) > 2
     with pytest.raises(ValueError, match="contact_slots names 5 slots, more than synthesis.n_contacts=4"):
-        Synthesiser(shadow, objects("bottle", 0), dataclasses.replace(cfg, contact_slots=("thumb",) * 5))
+        dataclasses.replace(cfg, contact_slots=("thumb",) * 5)  # refused with the config, before any synthesis
     with pytest.raises(ValueError, match=r"contact_slots: \['nolink'\]"):
         Synthesiser(shadow, objects("bottle", 0), dataclasses.replace(cfg, contact_slots=("nolink",)))
     # The default thumb slot with contact links that leave the thumb out: said, not ignored.
