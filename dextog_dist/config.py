@@ -106,6 +106,16 @@ class SynthesisConfig:
     # session 14's w_press 0: pooled lift share 0.49 -> 0.50 (within one run's noise).
     w_press: float = 1.0
     press_near_mm: float = 10.0
+    # E_part (grasp.energies.part_push): the near pads' net push along the moving part's joint
+    # motion (pads on the part only; press_near_mm again). The lift test's squeeze that pushes a
+    # part along its joint moves it (a stapler's arm shuts, a sprayer's head goes down) instead
+    # of gripping. Not applied to task-guided synthesis. Session 17, 128 grasps of object 0,
+    # w_part 0 -> 1 on the same seeds, lifted / accepted: stapler 15/53 -> 17/53 (seed 1: 10/37
+    # -> 16/39), spray press 33/58 -> 37/53, 30/52 -> 29/52, 33/63 -> 37/63 (seeds 0-2), trigger
+    # 32/52 -> 36/52, 28/45 -> 29/42, 32/47 -> 32/48, bottle 54/68 -> 59/72, 41/55 -> 41/59, pen
+    # 6/33 -> 7/33: in all 314/563 (0.56) -> 340/566 (0.60). w_part 3: no better (press 33/48,
+    # trigger 32/54, stapler 16/49 on seed 0).
+    w_part: float = 1.0
     step_size: float = 0.005
     temperature: float = 18.0
     temperature_decay: float = 0.95

@@ -39,6 +39,18 @@ def table_press(pad_normals: torch.Tensor, near: torch.Tensor) -> torch.Tensor:
     return torch.relu(-(near * pad_normals[..., 2]).sum(-1))
 
 
+def part_push(pad_normals: torch.Tensor, motion: torch.Tensor, near_part: torch.Tensor) -> torch.Tensor:
+    """B,F outward pad normals, B,F,3 unit directions in which the object's moving part moves at
+    the fingertips as its joint leaves rest (``ObjectModel.joint_motion``), B,F weights (1 for
+    the pads near the object and on the moving part) -> B: relu(net push along the motion).
+
+    The lift test squeezes every pad along its normal. A part rests at its lower joint limit, so
+    a push against the motion meets the limit (rigid), but a net push along it meets only the
+    return spring: a stapler's arm then shuts under the fingers, which lose their grip as it
+    goes (most "loose" stapler failures). In unit forces, like ``table_press``."""
+    return torch.relu((near_part * (pad_normals * motion).sum(-1)).sum(-1))
+
+
 def contact_distance(object_sdf_at_contacts: torch.Tensor) -> torch.Tensor:
     """B,C object signed distance at the selected contact points -> B: sum of |d| (m)."""
     return object_sdf_at_contacts.abs().sum(-1)

@@ -10,7 +10,8 @@ one on the thumb pad, unlike DexGraspNet). Each step:
   3. Metropolis: the new state is kept with probability min(1, exp((E_old - E_new) / T)),
      T = T0 * decay ** (step // period).
 Total energy: E_fc + w_dis E_dis + w_pen (object in hand + hand in object) + w_spen E_spen
-+ w_joints E_joints (+ w_ground E_ground + w_press E_press when the object stands on a table).
++ w_joints E_joints (+ w_ground E_ground + w_press E_press when the object stands on a table)
++ w_part E_part (the squeeze's net push on the moving part along its joint; not for task grasps).
 Grasps are accepted at the end by thresholds (config ``synthesis.accept_*``).
 """
 
@@ -187,19 +188,25 @@ class Synthesiser:
             "spen": hand.self_penetration(lp, hand_pts),
             "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
         }
+        press = cfg.table and cfg.w_press > 0
+        part = cfg.w_part > 0 and self.task is None  # a task's grasp is meant to move its part
+        if press or part:  # which pads are near (and on the part) is a selection, not a variable: detached
+            tips, pads = hand.fingertips(lp)
+            near = (obj.signed_distance(tips.detach()) < cfg.press_near_mm * 1e-3).to(pads.dtype)
         if cfg.table:
             terms["ground"] = energies.ground_penetration(hand_pts)
-            if cfg.w_press > 0:  # which pads are near is a selection, not a variable: detached
-                tips, pads = hand.fingertips(lp)
-                near = (obj.signed_distance(tips.detach()) < cfg.press_near_mm * 1e-3).to(pads.dtype)
+            if press:
                 terms["press"] = energies.table_press(pads, near)
+        if part:
+            on = obj.on_moving_part(tips.detach()).to(pads.dtype)
+            terms["part"] = energies.part_push(pads, obj.joint_motion(tips.detach()), near * on)
         if self.task is not None:
             from dextog_dist.grasp.rules import rule_energy
 
             terms["task"] = rule_energy(self.task, hand, obj, lp)
         total = (terms["fc"] + cfg.w_dis * terms["dis"] + cfg.w_pen * terms["pen"] + cfg.w_spen * terms["spen"]
                  + cfg.w_joints * terms["joints"] + cfg.w_ground * terms.get("ground", 0.0)
-                 + cfg.w_press * terms.get("press", 0.0)
+                 + cfg.w_press * terms.get("press", 0.0) + cfg.w_part * terms.get("part", 0.0)
                  + cfg.w_task * terms.get("task", 0.0))
         terms["total"] = total
         return terms

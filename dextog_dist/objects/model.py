@@ -133,6 +133,17 @@ class ObjectModel:
         v = torch.cross(axis.expand_as(points), points - self._origin.to(points), dim=-1)
         return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
 
+    def on_moving_part(self, points: torch.Tensor, q=0.0) -> torch.Tensor:
+        """points: B,P,3 (base frame) at joint states q -> B,P bool: nearer the moving link's
+        surface than the base's (what a fingertip there would push: the part or the body)."""
+        if points.dim() != 3 or points.shape[-1] != 3:
+            raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")
+        R, t = self.link_poses(self._q(q, points.shape[0]))
+        base, child = (self.sdf_grids()[l] for l in self.links)
+        with torch.no_grad():
+            local = (points - t[:, 1, None]) @ R[:, 1]
+            return child(local.reshape(-1, 3)).view(points.shape[:2]) < base(points.reshape(-1, 3)).view(points.shape[:2])
+
     def _place(self, local: torch.Tensor, link: torch.Tensor, q, normals: torch.Tensor | None = None):
         """Points fixed to links (P,3 in link frames, link indices P) -> B,P,3 at joint states q."""
         R, t = self.link_poses(q)

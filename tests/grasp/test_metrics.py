@@ -114,6 +114,12 @@ def test_energies_on_analytic_cases():
                          [[0, 0, -1.0], [0, 0, 1], [0, 0, -1]]])   # down and up cancel
     near = torch.tensor([[1.0, 1, 1], [1, 1, 0], [1, 1, 0]])
     torch.testing.assert_close(energies.table_press(pads, near), torch.tensor([1 + s, 0.0, 0.0]))
+    # Part push: near pads on the part pushing along its motion count, net of the ones pushing
+    # against it (those meet the joint's rest limit); a net push against the motion is 0.
+    motion = torch.tensor([0, 0, -1.0]).expand(3, 3, 3)  # a button that moves down
+    on = torch.tensor([[1.0, 1, 0], [1, 1, 1], [1, 1, 1]])
+    torch.testing.assert_close(energies.part_push(pads, motion, near * on), torch.tensor([1 + s, 0.0, 0.0]))
+    torch.testing.assert_close(energies.part_push(-pads, motion, near * on), torch.tensor([0.0, 0.0, 0.0]))
 
 
 def test_force_closure_gradient_balances_the_normals():

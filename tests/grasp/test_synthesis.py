@@ -92,6 +92,30 @@ def test_press_term_counts_the_near_fingertip_pads_pointing_down(shadow, objects
     assert "press" not in off and "press" not in terms(w_press=1.0, table=False)
 
 
+def test_part_term_counts_the_near_pads_pushing_the_part_along_its_joint(shadow, objects):
+    """E_part over spray_press_000's head (which moves down): an open hand palm-down 5 mm above
+    it has its pads pointing straight down, so every near pad on the head counts 1; the total
+    carries w_part x E_part; the term is absent at weight 0 and in task-guided synthesis (a
+    task's grasp is meant to move the part)."""
+    from dextog_dist.grasp.examples import palm_down_over_top
+
+    press = objects("spray_press", 0)
+    over = palm_down_over_top(shadow, press, 0.005, fingers=(1, 2))
+    tips, pads = shadow.fingertips(shadow.link_poses(over))
+    assert torch.allclose(pads[0, 1:, 2], torch.tensor(-1.0))
+    on_head = (press.signed_distance(tips) < 0.01) & press.on_moving_part(tips)
+    assert on_head.sum() >= 1
+
+    def terms(task=None, **kw):
+        s = Synthesiser(shadow, press, SynthesisConfig(**kw), task=task)
+        return s.energy(over.trans, over.rot6d, over.qpos, s.draw_contacts((1, 4), torch.Generator().manual_seed(0)))
+
+    on, off = terms(w_part=1.0), terms(w_part=0.0)
+    assert on["part"][0] == pytest.approx(float(on_head.sum()), abs=1e-4)
+    torch.testing.assert_close(on["total"] - off["total"], on["part"])
+    assert "part" not in off and "part" not in terms(task="spray_press", w_part=1.0)
+
+
 def test_acceptance_follows_the_thresholds(shadow, objects):
     synth = Synthesiser(shadow, objects("pen", 0), SynthesisConfig(accept_fc=0.5, accept_contact_mm=5))
     ok = {"fc": torch.tensor([0.4, 0.6, 0.4, 0.4]), "dis": torch.tensor([0.01, 0.01, 0.03, 0.01]),

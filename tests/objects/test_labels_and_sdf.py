@@ -204,3 +204,20 @@ def test_joint_motion_is_the_way_child_points_move(objects, family):
     way = obj.joint_motion(pts)
     assert torch.allclose(way[far], fd[far], atol=2e-3)  # a 1e-3 step: the hinge's arc bends by ~5e-4
     assert torch.allclose(way[far].norm(dim=-1), torch.ones(int(far.sum()), dtype=way.dtype))
+
+
+@pytest.mark.parametrize("family", ["spray_press", "stapler"])
+def test_points_are_told_apart_by_the_part_they_lie_on(objects, family):
+    """on_moving_part: samples of the moving part's label are on it, the base's are not, at rest
+    and (for the part's label) with the part moved to its limit."""
+    obj = objects(family, 0)
+    part = {"spray_press": "button_top_surface", "stapler": "top_surface"}[family]
+    pts, nrm = obj.label_points(part, 0.0)
+    assert obj.on_moving_part(pts - 1e-3 * nrm).all()  # just inside the part
+    moved, mnrm = obj.label_points(part, obj.joint.upper)
+    assert obj.on_moving_part(moved - 1e-3 * mnrm, q=obj.joint.upper).all()
+    if family == "stapler":
+        base, bnrm = obj.label_points("bottom_surface", 0.0)
+        assert not obj.on_moving_part(base - 1e-3 * bnrm).any()
+    with pytest.raises(ValueError, match="B,P,3"):
+        obj.on_moving_part(pts[0])
