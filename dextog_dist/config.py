@@ -114,7 +114,11 @@ class SynthesisConfig:
     # -> 16/39), spray press 33/58 -> 37/53, 30/52 -> 29/52, 33/63 -> 37/63 (seeds 0-2), trigger
     # 32/52 -> 36/52, 28/45 -> 29/42, 32/47 -> 32/48, bottle 54/68 -> 59/72, 41/55 -> 41/59, pen
     # 6/33 -> 7/33: in all 314/563 (0.56) -> 340/566 (0.60). w_part 3: no better (press 33/48,
-    # trigger 32/54, stapler 16/49 on seed 0).
+    # trigger 32/54, stapler 16/49 on seed 0). But bench_synthesis at n 512 (against session
+    # 16's w_part 0): lift share stapler 0.27 -> 0.34, spray press 0.56 -> 0.54, trigger 0.61 ->
+    # 0.55, bottle 0.73 -> 0.70, pen 0.17 -> 0.19, pooled 0.51 -> 0.50: only the stapler's gain
+    # holds up (both sizes together: 70/255 -> 90/258 lifted / accepted). Kept on: it costs no
+    # accepted grasps and nothing measurable per step.
     w_part: float = 1.0
     step_size: float = 0.005
     temperature: float = 18.0
