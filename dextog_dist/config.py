@@ -116,9 +116,10 @@ class SynthesisConfig:
     # 6/33 -> 7/33: in all 314/563 (0.56) -> 340/566 (0.60). w_part 3: no better (press 33/48,
     # trigger 32/54, stapler 16/49 on seed 0). But bench_synthesis at n 512 (against session
     # 16's w_part 0): lift share stapler 0.27 -> 0.34, spray press 0.56 -> 0.54, trigger 0.61 ->
-    # 0.55, bottle 0.73 -> 0.70, pen 0.17 -> 0.19, pooled 0.51 -> 0.50: only the stapler's gain
-    # holds up (both sizes together: 70/255 -> 90/258 lifted / accepted). Kept on: it costs no
-    # accepted grasps and nothing measurable per step.
+    # 0.55, bottle 0.73 -> 0.70, pen 0.17 -> 0.19, pooled 0.51 -> 0.50; and staplers at n 256,
+    # seeds 3 / 4: 20/90 -> 18/89, 27/78 -> 25/78. So noise-level overall (staplers over every
+    # run 117/423 -> 133/425). Kept on: it costs no accepted grasps and nothing measurable per
+    # step, and it removes a push the lift test shows to fail.
     w_part: float = 1.0
     step_size: float = 0.005
     temperature: float = 18.0
