@@ -136,13 +136,18 @@ class ObjectModel:
     def on_moving_part(self, points: torch.Tensor, q=0.0) -> torch.Tensor:
         """points: B,P,3 (base frame) at joint states q -> B,P bool: nearer the moving link's
         surface than the base's (what a fingertip there would push: the part or the body)."""
+        base, child = (self.sdf_grids()[l] for l in self.links)
+        with torch.no_grad():
+            local = self._child_local(points, q)
+            return child(local.reshape(-1, 3)).view(points.shape[:2]) < base(points.reshape(-1, 3)).view(points.shape[:2])
+
+    def _child_local(self, points: torch.Tensor, q) -> torch.Tensor:
+        """B,P,3 base-frame points (checked) -> the same points in the moving link's frame at joint
+        states q (B or scalar)."""
         if points.dim() != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")
         R, t = self.link_poses(self._q(q, points.shape[0]))
-        base, child = (self.sdf_grids()[l] for l in self.links)
-        with torch.no_grad():
-            local = (points - t[:, 1, None]) @ R[:, 1]
-            return child(local.reshape(-1, 3)).view(points.shape[:2]) < base(points.reshape(-1, 3)).view(points.shape[:2])
+        return (points - t[:, 1, None]) @ R[:, 1]  # R^T (p - t) for row vectors
 
     def _place(self, local: torch.Tensor, link: torch.Tensor, q, normals: torch.Tensor | None = None):
         """Points fixed to links (P,3 in link frames, link indices P) -> B,P,3 at joint states q."""
@@ -264,9 +269,7 @@ class ObjectModel:
         penetration energies (relu(-d)) are with cutoff 0; most of a hand's collision samples
         are outside the box.
         """
-        if points.dim() != 3 or points.shape[-1] != 3:
-            raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")
-        R, t = self.link_poses(self._q(q, points.shape[0]))
+        local = self._child_local(points, q)
         base, child = (self.sdf_grids()[l] for l in self.links)
         if cutoff is None:
             d = base(points)  # the base frame is the object frame
@@ -277,7 +280,6 @@ class ObjectModel:
             d = bound.flatten().index_put((look,), base(points.reshape(-1, 3)[look])).view_as(bound)
         # The moving link only matters where its bounding box is nearer than the base surface:
         # a small cap or button is looked up for a small share of the points.
-        local = (points - t[:, 1, None]) @ R[:, 1]  # R^T (p - t) for row vectors
         with torch.no_grad():
             near = child.lower_bound(local) < d
         idx = near.flatten().nonzero().squeeze(1)
