@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
 import tempfile
 
 import pytest
 
 # A private cache, set before any dextog_dist import resolves it: tests exercise the conversion
-# itself and never read a developer's stale cache.
-os.environ.setdefault("DEXTOG_CACHE", tempfile.mkdtemp(prefix="dextog-test-cache-"))
+# itself and never read a developer's stale cache. Made only where none is set (the xdist
+# workers inherit the controller's) and removed when the process that made it exits, the
+# controller, which outlives its workers: each run left ~160 MB in /tmp before.
+if "DEXTOG_CACHE" not in os.environ:
+    os.environ["DEXTOG_CACHE"] = tempfile.mkdtemp(prefix="dextog-test-cache-")
+    atexit.register(shutil.rmtree, os.environ["DEXTOG_CACHE"], ignore_errors=True)
 
 HANDS = ("shadow", "allegro")
 
