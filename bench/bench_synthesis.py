@@ -9,7 +9,8 @@ them that pass the lift test (SAPIEN CPU); the final grasps (accepted and lifted
 penetration (cm) and eta_f. Targets (2 CPU cores): >= 1 accepted grasp per second averaged over
 families; mean Q1 >= 0.10; mean penetration <= 0.2 cm; lift pass >= 70% (of the energy-accepted
 grasps: the final ones lift by construction). The failed lifts are counted by mode
-(``sim.lift.failure_modes``: pressed into the table, loose, slipped). n grasps run as one
+(``sim.lift.failure_modes``: loose, left on the table, slipped), and the
+median horizontal grip force of the lifting and the failing grasps, in object weights. n grasps run as one
 batch (``--n 512`` = the default ``synthesis.batch``).
 
 Families run in ``--workers`` processes side by side, one torch thread each when there are as
@@ -60,10 +61,14 @@ def run_family(fam: str, n: int, cfg: SynthesisConfig, lift_cfg: LiftConfig, see
     m = 0 if rec is None else rec.batch_size[0]
     res = lift_test(hand, obj.folder, rec.pose, lift_cfg) if m else None
     lifted = res.success if m else torch.zeros(0, dtype=torch.bool)
-    modes = failure_modes(res) if m else []
+    modes = failure_modes(res, lift_cfg) if m else []
     out = {"family": fam, "accepted": m, "t_syn": t_syn, "t_all": time.perf_counter() - t,
            "lifted": int(lifted.sum()), "lift_share": float(lifted.float().mean()) if m else float("nan"),
            **{k: modes.count(k) for k in FAILURE_MODES[1:]}}
+    if m:  # what separates lifting from failing grasps (sim.lift's docstring)
+        grip_w = res.grip_xy_n / res.weight_n
+        out.update(grip_xy_lifted=float(grip_w[lifted].median()) if lifted.any() else float("nan"),
+                   grip_xy_failed=float(grip_w[~lifted].median()) if (~lifted).any() else float("nan"))
     if out["lifted"]:
         from dextog_dist.grasp.metrics import collision_free_rate
 
@@ -118,13 +123,14 @@ def main() -> None:
     bar.close()
     wall = time.perf_counter() - t0
     print(f"{'family':14s} {'accepted':>8s} {'acc/s':>6s} {'lift':>5s} {'final':>5s} {'seconds':>8s} {'final/s':>7s} "
-          f"{'pressed':>7s} {'loose':>5s} {'slipped':>7s} {'Q1':>7s} {'Q1>0':>5s} {'pen cm':>7s} {'eta_f':>6s}")
+          f"{'loose':>5s} {'left':>5s} {'slipped':>7s} {'grip W ok/fail':>14s} {'Q1':>7s} {'Q1>0':>5s} {'pen cm':>7s} {'eta_f':>6s}")
     acc_rates, rates = [], []
     for r in rows:
         acc_rates.append(workers * r["accepted"] / r["t_syn"])
         rates.append(workers * r["lifted"] / r["t_all"])
         line = (f"{r['family']:14s} {r['accepted']:8d} {acc_rates[-1]:6.3f} {r['lift_share']:5.2f} {r['lifted']:5d} "
-                f"{r['t_all']:8.1f} {rates[-1]:7.3f} {r['pressed']:7d} {r['loose']:5d} {r['slipped']:7d}")
+                f"{r['t_all']:8.1f} {rates[-1]:7.3f} {r['loose']:5d} {r['left']:5d} {r['slipped']:7d} "
+                f"{r.get('grip_xy_lifted', float('nan')):6.1f}/{r.get('grip_xy_failed', float('nan')):<7.1f}")
         if r["lifted"]:
             line += f" {r['q1']:7.4f} {r['q1_pos']:5.2f} {r['pen']:7.3f} {r['eta_f']:6.2f}"
         print(line)

@@ -104,6 +104,9 @@ class SynthesisConfig:
     # -> 152/289 (0.53), pressed failures 86 -> 58, as many accepted. w_press 3 on stapler and
     # trigger: 16/35, 22/36 (no better than 1). bench_synthesis --n 256 at w_press 1 against
     # session 14's w_press 0: pooled lift share 0.49 -> 0.50 (within one run's noise).
+    # Session 18: the premise does not hold. Most lifting grasps press into the table as much
+    # (the ground over twice the weight under 41-78% of them); failures grip weakly sideways
+    # (sim.lift's docstring). Kept: it costs nothing measurable and lost no grasps.
     w_press: float = 1.0
     press_near_mm: float = 10.0
     # E_part (grasp.energies.part_push): the near pads' net push along the moving part's joint

@@ -34,8 +34,9 @@ def table_press(pad_normals: torch.Tensor, near: torch.Tensor) -> torch.Tensor:
     object, 0 for the others) -> B: relu(-sum of the near pads' normal z).
 
     The lift test squeezes every pad along its normal; pads that point down press the object
-    into the table, and the grip lets go once the hand rises (its "pressed" failures). This is
-    the downward part of the squeeze the near pads would apply, in unit forces."""
+    into the table. This is the downward part of the squeeze the near pads would apply, in unit
+    forces. (It was made against the lift test's former "pressed" failures; pressing turned out
+    not to tell lifting grasps from failing ones: ``sim.lift``'s docstring.)"""
     return torch.relu(-(near * pad_normals[..., 2]).sum(-1))
 
 

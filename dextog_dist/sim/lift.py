@@ -13,11 +13,16 @@ Protocol, on SAPIEN's CPU backend without a render device:
   the grasp to the end, is at most ``max_slip_m``.
 
 At the end of the settling the test also reads the contact forces on each object: the
-ground's (``ground_n``) and the hand's (``grip_n``). ``failure_modes`` sorts the failures by
-them: ``pressed`` (the ground carried more than twice the object's weight: the grip pushes it
-into the table, which only the table balances, and lets go once the hand rises), ``loose`` (the
-hand touched it with less than three times its weight in all), ``slipped`` (held at the
-settling but lost or moved more than ``max_slip_m`` on the way up).
+ground's (``ground_n``), the hand's (``grip_n``, the sum of its contact normal forces) and the
+horizontal part of the hand's (``grip_xy_n``: only horizontal normal forces give the friction
+that carries the weight once the table is gone). ``failure_modes`` sorts the failures: ``loose``
+(the hand touched the object with less than three times its weight in all: it never gripped),
+``left`` (gripped, but the object rose less than half the lift: the hand went up without it) and
+``slipped`` (rose with the hand, but ended more than ``max_slip_m`` off). The ground's force
+sorts nothing: most lifting grasps also press their object into the table at the end of the
+closing (ground over twice the weight in 41-78% of them, five 128-grasp runs, session 18), and
+what separates them from the failures is ``grip_xy_n`` (ROC AUC 0.80-0.89, lifting grasps'
+median 21-50 weights against 1-17 for the failures).
 
 Many grasps run in one scene at once, ``spacing_m`` apart (they never touch), one scene per
 ``batch`` grasps: SAPIEN's CPU cost is per body, so this amortises the loads and Python calls.
@@ -45,21 +50,25 @@ class LiftResult:
     rise_m: torch.Tensor  # B: how far the object base rose
     slip_m: torch.Tensor  # B: object displacement relative to the hand root
     # B each, N, at the end of the settling: the ground's and the hand's contact forces on the
-    # object (sums of contact impulse magnitudes over the timestep), and the object's weight.
+    # object (sums of contact impulse magnitudes over the timestep; PhysX reports the normal
+    # impulses), the object's weight, and the horizontal part of the hand's (summed per contact).
     ground_n: torch.Tensor | None = None
     grip_n: torch.Tensor | None = None
     weight_n: torch.Tensor | None = None
+    grip_xy_n: torch.Tensor | None = None
 
 
-FAILURE_MODES = ("lifted", "pressed", "loose", "slipped")
+FAILURE_MODES = ("lifted", "loose", "left", "slipped")
 
 
-def failure_modes(res: LiftResult) -> list[str]:
-    """Per grasp one of FAILURE_MODES (the module docstring says what each means)."""
+def failure_modes(res: LiftResult, cfg: LiftConfig | None = None) -> list[str]:
+    """Per grasp one of FAILURE_MODES (the module docstring says what each means); ``cfg`` the
+    lift test's settings the result came from (its lift height)."""
+    half = 0.5 * (cfg or LiftConfig()).lift_m
     out = []
-    for ok, ground, grip, w in zip(res.success.tolist(), res.ground_n.tolist(), res.grip_n.tolist(),
-                                   res.weight_n.tolist()):
-        out.append("lifted" if ok else "pressed" if ground > 2 * w else "loose" if grip < 3 * w else "slipped")
+    for ok, rise, grip, w in zip(res.success.tolist(), res.rise_m.tolist(), res.grip_n.tolist(),
+                                 res.weight_n.tolist()):
+        out.append("lifted" if ok else "loose" if grip < 3 * w else "left" if rise < half else "slipped")
     return out
 
 
@@ -105,7 +114,7 @@ def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, 
     B = pose.batch_size[0]
     if B == 0:  # no scene to build (and the squeeze's Jacobian has no rows to shape)
         empty = torch.zeros(0)
-        return LiftResult(torch.zeros(0, dtype=torch.bool), empty, empty, empty, empty, empty)
+        return LiftResult(torch.zeros(0, dtype=torch.bool), empty, empty, empty, empty, empty, empty)
     targets = squeeze_targets(hand, pose, cfg.squeeze_m) if cfg.squeeze_m > 0 else pose.qpos.detach()
     from tqdm import tqdm
 
@@ -203,7 +212,7 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     n_hold = int(round(cfg.hold_s / cfg.timestep))
     for _ in range(n_settle):
         scene.step()
-    ground_n, grip_n = _object_forces(scene, objects, hands, ground, cfg.timestep)
+    ground_n, grip_n, grip_xy_n = _object_forces(scene, objects, hands, ground, cfg.timestep)
     for k in range(n_lift + n_hold):
         frac = min(1.0, (k + 1) / n_lift)
         for i, j in enumerate(z_joints):
@@ -216,17 +225,19 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     weight = [9.81 * sum(link.get_mass() for link in o.get_links()) for o in objects]
     f32 = dict(dtype=torch.float32)
     return LiftResult(torch.as_tensor(ok), torch.as_tensor(rise, **f32), torch.as_tensor(slip, **f32),
-                      torch.as_tensor(ground_n, **f32), torch.as_tensor(grip_n, **f32), torch.as_tensor(weight, **f32))
+                      torch.as_tensor(ground_n, **f32), torch.as_tensor(grip_n, **f32), torch.as_tensor(weight, **f32),
+                      torch.as_tensor(grip_xy_n, **f32))
 
 
-def _object_forces(scene, objects, hands, ground, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per grasp: the ground's and the hand's contact forces on the object now (N)."""
+def _object_forces(scene, objects, hands, ground, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per grasp: the ground's and the hand's contact forces on the object now (N), and the
+    horizontal part of the hand's."""
     owner = {}  # entity id -> (grasp, "object" | "hand")
     for i, (o, h) in enumerate(zip(objects, hands)):
         owner.update({link.entity.per_scene_id: (i, "object") for link in o.get_links()})
         owner.update({link.entity.per_scene_id: (i, "hand") for link in h.get_links()})
     ground_id = ground.per_scene_id
-    g, h = np.zeros(len(objects)), np.zeros(len(objects))
+    g, h, hxy = np.zeros(len(objects)), np.zeros(len(objects)), np.zeros(len(objects))
     for c in scene.get_contacts():
         a, b = (body.entity.per_scene_id for body in c.bodies)
         for x, y in ((a, b), (b, a)):
@@ -237,4 +248,5 @@ def _object_forces(scene, objects, hands, ground, dt: float) -> tuple[np.ndarray
                 g[owner[x][0]] += force
             elif owner.get(y, (None, ""))[1] == "hand":
                 h[owner[x][0]] += force
-    return g, h
+                hxy[owner[x][0]] += np.linalg.norm(sum(np.asarray(p.impulse)[:2] for p in c.points)) / dt
+    return g, h, hxy

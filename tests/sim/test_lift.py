@@ -43,10 +43,11 @@ def test_no_grasps_give_an_empty_result(shadow, objects):
     assert res.success.shape == res.grip_n.shape == (0,) and failure_modes(res) == []
 
 
-def test_failure_modes_tell_a_press_into_the_table_from_a_loose_hand(shadow, objects):
-    """The wrap lifts; the open hand beside the bottle barely touches it (loose); an open hand
-    palm-down on the cap, its pads 2 mm into it, squeezes the bottle into the ground and lets
-    go on the way up (pressed: the ground carried several times the bottle's weight)."""
+def test_failure_modes_tell_a_hand_that_leaves_the_object_from_a_loose_one(shadow, objects):
+    """The wrap lifts, gripping mostly sideways; the open hand beside the bottle barely touches
+    it (loose); an open hand palm-down on the cap, its pads 2 mm into it, grips hard but only
+    downwards (the ground carries several times the bottle's weight, the hand's force is mostly
+    vertical) and goes up without the bottle (left)."""
     from dextog_dist.grasp.examples import palm_down_over_top
     from dextog_dist.sim.lift import failure_modes, lift_test
 
@@ -54,10 +55,15 @@ def test_failure_modes_tell_a_press_into_the_table_from_a_loose_hand(shadow, obj
     on_cap = palm_down_over_top(shadow, bottle, -0.002, fingers=(2, 3))  # middle and ring 2 mm into the cap
     wrap = _pose(_WRAP_R, _WRAP_T, _WRAP_Q)
     beside = _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)
-    res = lift_test(shadow, bottle.folder, torch.cat([wrap, beside, on_cap]), LiftConfig())
-    assert failure_modes(res) == ["lifted", "loose", "pressed"]
+    cfg = LiftConfig()
+    res = lift_test(shadow, bottle.folder, torch.cat([wrap, beside, on_cap]), cfg)
+    assert failure_modes(res, cfg) == ["lifted", "loose", "left"]
     assert res.weight_n.tolist() == pytest.approx([0.3 * 9.81] * 3, rel=1e-3)  # the stated 300 g
     assert res.ground_n[2] > 5 * res.weight_n[2] and res.grip_n[1] < res.weight_n[1]
+    assert res.grip_n[2] > 3 * res.weight_n[2] and res.rise_m[2] < 0.5 * cfg.lift_m
+    # The wrap's grip is mostly horizontal, the press on the cap mostly vertical.
+    assert res.grip_xy_n[0] > 0.5 * res.grip_n[0] and res.grip_xy_n[2] < 0.5 * res.grip_n[2]
+    assert res.grip_xy_n[0] > 3 * res.weight_n[0]
 
 
 def test_lift_physics_does_not_depend_on_what_the_process_built_before(shadow, objects):
