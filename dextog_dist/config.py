@@ -287,7 +287,24 @@ class LiftConfig:
     hold_s: float = 0.5
     # Finger targets move the pads this far along their inward normals beyond the grasp: the
     # grip force is the PD stiffness times this offset (DexGraspNet squeezes along normals).
-    squeeze_m: float = 0.01
+    # With slip_from, chosen (session 18) for agreeing with what the grasps do later: the
+    # scripted lift-and-hold verifier in DexTOG-v1 (3 cm squeeze, 12 cm lift), run on the same
+    # energy-accepted grasps (object 0 of the five families, seeds 0 and 1, 486 grasps; study
+    # script). Share of grasps on which the two agree, seed 0 / seed 1:
+    #   1 cm, slip from the grasp (until session 17): spray press 0.74 / 0.79, trigger 0.73 /
+    #     0.64, bottle 0.88 / 0.85, stapler 0.81 / 0.82, pen 0.79 / 0.81 (pooled 0.79);
+    #   1 cm, from the closing's end: 0.77 / 0.83, 0.77 / 0.67, 0.86 / 0.86, 0.81 / 0.82, 0.82 / 0.77;
+    #   2 cm, from the closing's end: 0.89 / 0.85, 0.71 / 0.67, 0.89 / 0.92, 0.87 / 0.82, 0.88 /
+    #     0.97 (pooled 0.85; the default);
+    #   3 cm, from the closing's end: 0.89 / 0.87, 0.63 / 0.62, 0.93 / 0.93, 0.68 / 0.64, 0.94 / 0.97;
+    #   2 / 3 cm from the grasp: pooled 0.76 / 0.65 (a stronger squeeze moves the object in the
+    #     grip during the closing, by over 2 cm in 4-23 of 31-72 grasps, and then holds it).
+    # Seed 0 chose the setting, seed 1 confirmed it. The old test rejected grasps the verifier
+    # lifts (spray press 11 / 10 of 45 / 38, bottle 6 / 8); the new one 3 / 3 and 6 / 5.
+    squeeze_m: float = 0.02
+    # Where the slip is measured from: "closed" (the end of the closing: does the object stay
+    # with the hand as it rises) or "grasp" (the grasp pose, the closing's movement included).
+    slip_from: str = "closed"
     friction: float = 1.0  # static = dynamic friction of hand and object (rubber on plastic)
     finger_stiffness: float = 30.0  # N m / rad
     finger_damping: float = 1.0
@@ -312,6 +329,8 @@ class LiftConfig:
                 raise ConfigError(f"lift.{k} must be positive, got {getattr(self, k)}")
         if self.batch <= 0 or self.friction < 0 or self.squeeze_m < 0:
             raise ConfigError("lift.batch must be positive and lift.friction, lift.squeeze_m non-negative")
+        if self.slip_from not in ("closed", "grasp"):
+            raise ConfigError(f"lift.slip_from must be 'closed' or 'grasp', got {self.slip_from!r}")
 
 
 SAMPLE_PRECISIONS = ("auto", "fp32", "bf16")

@@ -10,7 +10,9 @@ Protocol, on SAPIEN's CPU backend without a render device:
 * ``settle_s`` of closing with the wrist still, then the wrist's z target rises ``lift_m`` over
   ``lift_s`` and holds for ``hold_s``;
 * pass when the object moved with the hand: its displacement relative to the hand root, from
-  the grasp to the end, is at most ``max_slip_m``.
+  the end of the closing to the end (``slip_from="closed"``; from the grasp, closing included,
+  with ``"grasp"``), is at most ``max_slip_m``. How far the closing itself moved it is
+  ``close_slip_m`` of the result.
 
 At the end of the settling the test also reads the contact forces on each object: the
 ground's (``ground_n``), the hand's (``grip_n``, the sum of its contact normal forces) and the
@@ -48,7 +50,7 @@ _SELF_COLLISION_BIT = 29  # group-2 bit shared by every hand link: PhysX then sk
 class LiftResult:
     success: torch.Tensor  # B bool
     rise_m: torch.Tensor  # B: how far the object base rose
-    slip_m: torch.Tensor  # B: object displacement relative to the hand root
+    slip_m: torch.Tensor  # B: object displacement relative to the hand root (from cfg.slip_from)
     # B each, N, at the end of the settling: the ground's and the hand's contact forces on the
     # object (sums of contact impulse magnitudes over the timestep; PhysX reports the normal
     # impulses), the object's weight, and the horizontal part of the hand's (summed per contact).
@@ -56,6 +58,7 @@ class LiftResult:
     grip_n: torch.Tensor | None = None
     weight_n: torch.Tensor | None = None
     grip_xy_n: torch.Tensor | None = None
+    close_slip_m: torch.Tensor | None = None  # B: the same displacement over the closing alone
 
 
 FAILURE_MODES = ("lifted", "loose", "left", "slipped")
@@ -114,7 +117,7 @@ def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, 
     B = pose.batch_size[0]
     if B == 0:  # no scene to build (and the squeeze's Jacobian has no rows to shape)
         empty = torch.zeros(0)
-        return LiftResult(torch.zeros(0, dtype=torch.bool), empty, empty, empty, empty, empty, empty)
+        return LiftResult(torch.zeros(0, dtype=torch.bool), *[empty] * 7)
     targets = squeeze_targets(hand, pose, cfg.squeeze_m) if cfg.squeeze_m > 0 else pose.qpos.detach()
     from tqdm import tqdm
 
@@ -213,20 +216,23 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     for _ in range(n_settle):
         scene.step()
     ground_n, grip_n, grip_xy_n = _object_forces(scene, objects, hands, ground, cfg.timestep)
+    objc, handc = positions()
     for k in range(n_lift + n_hold):
         frac = min(1.0, (k + 1) / n_lift)
         for i, j in enumerate(z_joints):
             j.set_drive_target(z0[i] + frac * cfg.lift_m)
         scene.step()
     obj1, hand1 = positions()
-    slip = np.linalg.norm((obj1 - hand1) - (obj0 - hand0), axis=1)
+    close_slip = np.linalg.norm((objc - handc) - (obj0 - hand0), axis=1)
+    ref_obj, ref_hand = (objc, handc) if cfg.slip_from == "closed" else (obj0, hand0)
+    slip = np.linalg.norm((obj1 - hand1) - (ref_obj - ref_hand), axis=1)
     rise = obj1[:, 2] - obj0[:, 2]
     ok = (slip <= cfg.max_slip_m) & np.isfinite(slip)
     weight = [9.81 * sum(link.get_mass() for link in o.get_links()) for o in objects]
     f32 = dict(dtype=torch.float32)
     return LiftResult(torch.as_tensor(ok), torch.as_tensor(rise, **f32), torch.as_tensor(slip, **f32),
                       torch.as_tensor(ground_n, **f32), torch.as_tensor(grip_n, **f32), torch.as_tensor(weight, **f32),
-                      torch.as_tensor(grip_xy_n, **f32))
+                      torch.as_tensor(grip_xy_n, **f32), torch.as_tensor(close_slip, **f32))
 
 
 def _object_forces(scene, objects, hands, ground, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -66,6 +66,24 @@ def test_failure_modes_tell_a_hand_that_leaves_the_object_from_a_loose_one(shado
     assert res.grip_xy_n[0] > 3 * res.weight_n[0]
 
 
+def test_slip_is_measured_from_the_closed_grip_or_from_the_grasp(shadow, objects):
+    """The two references differ by the closing's own movement (``close_slip_m``): the
+    displacements obey the triangle inequality, and the physics is the same either way."""
+    from dextog_dist.config import ConfigError
+    from dextog_dist.sim.lift import lift_test
+
+    bottle = objects("bottle", 0)
+    poses = torch.cat([_pose(_WRAP_R, _WRAP_T, _WRAP_Q), _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)])
+    closed = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_from="closed"))
+    grasp = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_from="grasp"))
+    assert torch.allclose(closed.close_slip_m, grasp.close_slip_m) and torch.allclose(closed.rise_m, grasp.rise_m)
+    assert (grasp.slip_m <= closed.slip_m + closed.close_slip_m + 1e-6).all()
+    assert (grasp.slip_m >= (closed.slip_m - closed.close_slip_m).abs() - 1e-6).all()
+    assert closed.success.tolist() == grasp.success.tolist() == [True, False]
+    with pytest.raises(ConfigError, match="slip_from"):
+        LiftConfig(slip_from="start")
+
+
 def test_lift_physics_does_not_depend_on_what_the_process_built_before(shadow, objects):
     """ManiSkill rewrites PhysX's process-wide defaults when it builds an env; the lift test sets
     its own for its scenes, so the same grasp rises and slips the same after such a change, and
