@@ -9,8 +9,8 @@ them that pass the lift test (SAPIEN CPU); the final grasps (accepted and lifted
 penetration (cm) and eta_f. Targets (2 CPU cores): >= 1 accepted grasp per second averaged over
 families; mean Q1 >= 0.10; mean penetration <= 0.2 cm; lift pass >= 70% (of the energy-accepted
 grasps: the final ones lift by construction). The failed lifts are counted by mode
-(``sim.lift.failure_modes``: loose, left on the table, slipped), and the
-median horizontal grip force of the lifting and the failing grasps, in object weights. n grasps run as one
+(``sim.lift.failure_modes``: loose, left on the table, slipped), beside the median horizontal
+grip force of the lifting and of the failing grasps, in object weights. n grasps run as one
 batch (``--n 512`` = the default ``synthesis.batch``).
 
 Families run in ``--workers`` processes side by side, one torch thread each when there are as

@@ -73,7 +73,8 @@ def test_slip_is_measured_from_the_closed_grip_or_from_the_grasp(shadow, objects
     from dextog_dist.sim.lift import lift_test
 
     bottle = objects("bottle", 0)
-    poses = torch.cat([_pose(_WRAP_R, _WRAP_T, _WRAP_Q), _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)])
+    beside = _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)
+    poses = torch.cat([_pose(_WRAP_R, _WRAP_T, _WRAP_Q), beside])
     closed = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_from="closed"))
     grasp = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_from="grasp"))
     assert torch.allclose(closed.close_slip_m, grasp.close_slip_m) and torch.allclose(closed.rise_m, grasp.rise_m)
