@@ -294,12 +294,13 @@ class LiftConfig:
     #   1 cm, slip from the grasp (until session 17): spray press 0.74 / 0.79, trigger 0.73 /
     #     0.64, bottle 0.88 / 0.85, stapler 0.81 / 0.82, pen 0.79 / 0.81 (pooled 0.79);
     #   1 cm, from the closing's end: 0.77 / 0.83, 0.77 / 0.67, 0.86 / 0.86, 0.81 / 0.82, 0.82 / 0.77;
-    #   2 cm, from the closing's end: 0.89 / 0.85, 0.71 / 0.67, 0.89 / 0.92, 0.87 / 0.82, 0.88 /
+    #   2 cm, from the closing's end: 0.89 / 0.85, 0.73 / 0.67, 0.89 / 0.92, 0.87 / 0.82, 0.88 /
     #     0.97 (pooled 0.85; the default);
     #   3 cm, from the closing's end: 0.89 / 0.87, 0.63 / 0.62, 0.93 / 0.93, 0.68 / 0.64, 0.94 / 0.97;
     #   2 / 3 cm from the grasp: pooled 0.76 / 0.65 (a stronger squeeze moves the object in the
     #     grip during the closing, by over 2 cm in 4-23 of 31-72 grasps, and then holds it).
-    # Seed 0 chose the setting, seed 1 confirmed it. The old test rejected grasps the verifier
+    # Seed 0 chose the setting, seed 1 confirmed it. (Seed 0's runs of the variants other than
+    # the default also asked a 4 cm rise; on the default that moved only trigger, 0.71 -> 0.73.) The old test rejected grasps the verifier
     # lifts (spray press 11 / 10 of 45 / 38, bottle 6 / 8); the new one 3 / 3 and 6 / 5.
     squeeze_m: float = 0.02
     # Where the slip is measured from: "closed" (the end of the closing: does the object stay
