@@ -300,8 +300,9 @@ class LiftConfig:
     #   2 / 3 cm from the grasp: pooled 0.76 / 0.65 (a stronger squeeze moves the object in the
     #     grip during the closing, by over 2 cm in 4-23 of 31-72 grasps, and then holds it).
     # Seed 0 chose the setting, seed 1 confirmed it. (Seed 0's runs of the variants other than
-    # the default also asked a 4 cm rise; on the default that moved only trigger, 0.71 -> 0.73.) The old test rejected grasps the verifier
-    # lifts (spray press 11 / 10 of 45 / 38, bottle 6 / 8); the new one 3 / 3 and 6 / 5.
+    # the default also asked a 4 cm rise; on the default that moved only trigger, 0.71 -> 0.73.)
+    # The old test rejected grasps the verifier lifts (spray press 11 / 10 of 45 / 38, bottle
+    # 6 / 8); the new one 3 / 3 and 6 / 5.
     squeeze_m: float = 0.02
     # Where the slip is measured from: "closed" (the end of the closing: does the object stay
     # with the hand as it rises) or "grasp" (the grasp pose, the closing's movement included).
