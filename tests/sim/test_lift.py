@@ -21,14 +21,18 @@ def _pose(R, t, q):
     return GraspPose.from_matrix(torch.tensor([R]), torch.tensor([t]), torch.tensor([q]))
 
 
+def _wrap_and_beside() -> tuple[GraspPose, GraspPose]:
+    """The side wrap, and the same wrist moved 3 cm further from the axis with the fingers open:
+    nothing to hold."""
+    return (_pose(_WRAP_R, _WRAP_T, _WRAP_Q),
+            _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22))
+
+
 def test_wrapping_grasp_lifts_and_open_hand_beside_does_not(shadow, objects):
     from dextog_dist.sim.lift import lift_test
 
     bottle = objects("bottle", 0)
-    wrap = _pose(_WRAP_R, _WRAP_T, _WRAP_Q)
-    # The same wrist, moved 3 cm further away from the axis, fingers open: nothing to hold.
-    beside = _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)
-    pose = torch.cat([wrap, beside])
+    pose = torch.cat(_wrap_and_beside())
     res = lift_test(shadow, bottle.folder, pose, LiftConfig())
     assert res.success.tolist() == [True, False]
     assert res.rise_m[0] > 0.04  # rose with the hand (5 cm lift)
@@ -53,8 +57,7 @@ def test_failure_modes_tell_a_hand_that_leaves_the_object_from_a_loose_one(shado
 
     bottle = objects("bottle", 0)
     on_cap = palm_down_over_top(shadow, bottle, -0.002, fingers=(2, 3))  # middle and ring 2 mm into the cap
-    wrap = _pose(_WRAP_R, _WRAP_T, _WRAP_Q)
-    beside = _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)
+    wrap, beside = _wrap_and_beside()
     cfg = LiftConfig()
     res = lift_test(shadow, bottle.folder, torch.cat([wrap, beside, on_cap]), cfg)
     assert failure_modes(res, cfg) == ["lifted", "loose", "left"]
@@ -73,8 +76,7 @@ def test_slip_is_measured_from_the_closed_grip_or_from_the_grasp(shadow, objects
     from dextog_dist.sim.lift import lift_test
 
     bottle = objects("bottle", 0)
-    beside = _pose(_WRAP_R, [_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]], [0.0] * 22)
-    poses = torch.cat([_pose(_WRAP_R, _WRAP_T, _WRAP_Q), beside])
+    poses = torch.cat(_wrap_and_beside())
     closed = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_from="closed"))
     grasp = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_from="grasp"))
     assert torch.allclose(closed.close_slip_m, grasp.close_slip_m) and torch.allclose(closed.rise_m, grasp.rise_m)
