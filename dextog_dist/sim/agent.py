@@ -19,6 +19,30 @@ ROOT_DELTA_RAD = 0.05
 FINGER_DELTA_RAD = 0.1
 
 
+def _direct_drive_config():
+    """ManiSkill's PD joint position controller config, with drive targets set in one pass on CPU.
+
+    On the CPU backend ManiSkill sets each joint's target through its batched joint wrapper
+    (tensor conversions per joint: ~1 ms for the 28 joints of a control step, a tenth of the
+    step); this sets the same targets on the PhysX joints directly. The GPU backend, where
+    ManiSkill writes one tensor, is left to ManiSkill.
+    """
+    from mani_skill.agents.controllers import PDJointPosControllerConfig
+    from mani_skill.agents.controllers.pd_joint_pos import PDJointPosController
+
+    class DirectPDJointPosController(PDJointPosController):
+        def set_drive_targets(self, targets):
+            if self.scene.gpu_sim_enabled or targets.shape[0] != 1:
+                return super().set_drive_targets(targets)
+            for joint, value in zip(self.joints, targets[0].tolist()):
+                joint._objs[0].set_drive_target(value)
+
+    class DirectPDJointPosControllerConfig(PDJointPosControllerConfig):
+        controller_cls = DirectPDJointPosController
+
+    return DirectPDJointPosControllerConfig
+
+
 def agent_uid(hand) -> str:
     return f"dextog_floating_{hand.spec.name}"
 
@@ -30,9 +54,9 @@ def register_floating_hand(hand, friction: float = 1.0, finger_stiffness: float 
     if uid in _REGISTERED:
         return uid
     from mani_skill.agents.base_agent import BaseAgent
-    from mani_skill.agents.controllers import PDJointPosControllerConfig
     from mani_skill.agents.registration import register_agent
 
+    DriveConfig = _direct_drive_config()
     hand_joints = list(hand.joint_names)
     urdf = str(floating_urdf(hand, visual=visual))
 
@@ -46,11 +70,11 @@ def register_floating_hand(hand, friction: float = 1.0, finger_stiffness: float 
 
         @property
         def _controller_configs(self):
-            root = PDJointPosControllerConfig(
+            root = DriveConfig(
                 list(ROOT_JOINTS), lower=[-ROOT_DELTA_M] * 3 + [-ROOT_DELTA_RAD] * 3,
                 upper=[ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3, stiffness=[1e5] * 3 + [1e4] * 3,
                 damping=[1e3] * 3 + [1e2] * 3, force_limit=1e4, use_delta=True, use_target=True)
-            fingers = PDJointPosControllerConfig(
+            fingers = DriveConfig(
                 hand_joints, lower=-FINGER_DELTA_RAD, upper=FINGER_DELTA_RAD, stiffness=finger_stiffness,
                 damping=finger_damping, force_limit=finger_force_limit, use_delta=True, use_target=True)
             return dict(pd_joint_delta_pos=dict(root=root, hand=fingers, balance_passive_force=False))

@@ -55,6 +55,18 @@ def joint_drive(joint_type: str, stated_stiffness: float | None) -> tuple[float,
     return (REVOLUTE_SPRING if stated_stiffness is None else stated_stiffness), REVOLUTE_DAMPING
 
 
+def quat_rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """Vectors v (..., 3) rotated by unit quaternions q (..., 4; w x y z, SAPIEN's order).
+
+    Two cross products (v + 2w (u x v) + 2 u x (u x v)): a fifth of the small-tensor work of
+    ManiSkill's quaternion_apply, which builds and multiplies pure quaternions; it runs twice in
+    every control step's task state.
+    """
+    w, u = q[..., :1], q[..., 1:]
+    t = 2 * torch.linalg.cross(u, v.expand_as(u))
+    return v + w * t + torch.linalg.cross(u, t)
+
+
 def stated_stiffness(object_folder) -> float | None:
     """The joint stiffness an object folder's parts.json states (None when it states none)."""
     import json
@@ -71,7 +83,6 @@ def register_env() -> str:
         return ENV_ID
     import sapien
     from mani_skill.envs.sapien_env import BaseEnv
-    from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
     from mani_skill.utils.registration import register_env as ms_register
     from mani_skill.utils.structs.pose import Pose
     from mani_skill.utils.structs.types import SceneConfig, SimConfig
@@ -167,9 +178,9 @@ def register_env() -> str:
         # ------------------------------------------------------------------ task state
         def _state(self):
             pose = self.obj.pose
-            centre = pose.p + quaternion_apply(pose.q, self._centre_local.to(pose.p))
+            centre = pose.p + quat_rotate(pose.q, self._centre_local.to(pose.p))
             palm_link = self._palm.pose
-            palm = palm_link.p + quaternion_apply(palm_link.q, self.hand_model.palm_centre_local.to(pose.p))
+            palm = palm_link.p + quat_rotate(palm_link.q, self.hand_model.palm_centre_local.to(pose.p))
             theta = self.object_model.theta(self.obj.qpos[:, 0].cpu()).to(pose.p)
             return {"centre": centre, "palm": palm, "theta": theta, "h": pose.p[:, 2]}
 

@@ -74,3 +74,34 @@ def test_bad_env_arguments_fail_clearly(objects, grasps):
         make_env("juggle", objects("bottle", 0).folder, grasps)
     with pytest.raises(ValueError, match="empty grasp set"):
         make_env("lift_and_hold", objects("bottle", 0).folder, grasps[:0])
+
+
+def test_quat_rotate_matches_a_quarter_turn_and_maniskill():
+    from mani_skill.utils.geometry.rotation_conversions import quaternion_apply
+
+    from dextog_dist.sim.envs import quat_rotate
+
+    s = 0.5**0.5
+    quarter_z = torch.tensor([[s, 0.0, 0.0, s]])  # w x y z: 90 degrees about z takes x to y
+    assert torch.allclose(quat_rotate(quarter_z, torch.tensor([1.0, 0.0, 0.0])), torch.tensor([[0.0, 1.0, 0.0]]),
+                          atol=1e-6)
+    g = torch.Generator().manual_seed(0)
+    q = torch.randn(64, 4, generator=g)
+    q = q / q.norm(dim=-1, keepdim=True)
+    v = torch.randn(64, 3, generator=g)
+    assert torch.allclose(quat_rotate(q, v), quaternion_apply(q, v), atol=1e-5)
+
+
+def test_an_action_sets_the_physx_drive_targets_it_asks(lift_env):
+    # The CPU controller writes the PhysX joints' targets itself (agent._direct_drive_config):
+    # after a step each joint's target is the controller's accumulated delta target.
+    lift_env.reset(seed=0, options={"grasp_index": 0})
+    u = lift_env.unwrapped
+    a = torch.linspace(-0.5, 0.5, lift_env.action_space.shape[0])[None]
+    lift_env.step(a)
+    lift_env.step(a)
+    for ctrl in u.agent.controller.controllers.values():
+        set_now = torch.tensor([j._objs[0].get_drive_target()[0] for j in ctrl.joints])
+        assert torch.allclose(set_now, ctrl._target_qpos[0].float(), atol=1e-5)
+        start = ctrl._start_qpos[0]
+        assert (ctrl._target_qpos[0] - start).abs().max() > 1e-3  # the action moved the targets
