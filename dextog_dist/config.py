@@ -307,6 +307,16 @@ class LiftConfig:
     # Where the slip is measured from: "closed" (the end of the closing: does the object stay
     # with the hand as it rises) or "grasp" (the grasp pose, the closing's movement included).
     slip_from: str = "closed"
+    # The object point whose movement in the hand is the slip: "centre" (the bounding-box centre
+    # at rest, grasp.metrics.object_frame_info) or "origin" (the base frame's origin, until
+    # session 18). A sprayer's origin sits ~13 cm below its centre, under the grip, so a few
+    # degrees of turn in a grip that holds read as 2 cm there. Agreement with the verifier as
+    # above (2 cm squeeze, from the closing's end), origin -> centre, seeds 0 / 1 / 2 (study
+    # script; seed 2 without pens): spray press 0.89 -> 0.92 / 0.85 -> 0.85 / 0.90 -> 0.89,
+    # trigger 0.73 -> 0.75 / 0.67 -> 0.83 / 0.69 -> 0.73, bottle 0.89 -> 0.85 / 0.92 -> 0.97 /
+    # 0.89 -> 0.98, stapler 0.87 -> 0.87 / 0.82 -> 0.82 / 0.86 -> 0.88, pen unchanged (its
+    # centre is 0.7 cm up); pooled 0.853 -> 0.852 / 0.846 -> 0.889 / 0.843 -> 0.876.
+    slip_point: str = "centre"
     friction: float = 1.0  # static = dynamic friction of hand and object (rubber on plastic)
     finger_stiffness: float = 30.0  # N m / rad
     finger_damping: float = 1.0
@@ -333,6 +343,8 @@ class LiftConfig:
             raise ConfigError("lift.batch must be positive and lift.friction, lift.squeeze_m non-negative")
         if self.slip_from not in ("closed", "grasp"):
             raise ConfigError(f"lift.slip_from must be 'closed' or 'grasp', got {self.slip_from!r}")
+        if self.slip_point not in ("centre", "origin"):
+            raise ConfigError(f"lift.slip_point must be 'centre' or 'origin', got {self.slip_point!r}")
 
 
 SAMPLE_PRECISIONS = ("auto", "fp32", "bf16")

@@ -9,10 +9,11 @@ Protocol, on SAPIEN's CPU backend without a render device:
   on the fingertip Jacobian from our FK), so the grip force is the PD stiffness times that;
 * ``settle_s`` of closing with the wrist still, then the wrist's z target rises ``lift_m`` over
   ``lift_s`` and holds for ``hold_s``;
-* pass when the object moved with the hand: its displacement relative to the hand root, from
-  the end of the closing to the end (``slip_from="closed"``; from the grasp, closing included,
-  with ``"grasp"``), is at most ``max_slip_m``. How far the closing itself moved it is
-  ``close_slip_m`` of the result.
+* pass when the object moved with the hand: the displacement of its bounding-box centre at
+  rest (``slip_point="centre"``; its base origin with ``"origin"``) relative to the hand root,
+  from the end of the closing to the end (``slip_from="closed"``; from the grasp, closing
+  included, with ``"grasp"``), is at most ``max_slip_m``. How far the closing itself moved that
+  point is ``close_slip_m`` of the result.
 
 At the end of the settling the test also reads the contact forces on each object: the
 ground's (``ground_n``), the hand's (``grip_n``, the sum of its contact normal forces) and the
@@ -50,7 +51,7 @@ _SELF_COLLISION_BIT = 29  # group-2 bit shared by every hand link: PhysX then sk
 class LiftResult:
     success: torch.Tensor  # B bool
     rise_m: torch.Tensor  # B: how far the object base rose
-    slip_m: torch.Tensor  # B: object displacement relative to the hand root (from cfg.slip_from)
+    slip_m: torch.Tensor  # B: the slip point's displacement in the hand root's frame (cfg.slip_from)
     # B each, N, at the end of the settling: the ground's and the hand's contact forces on the
     # object (sums of contact impulse magnitudes over the timestep; PhysX reports the normal
     # impulses), the object's weight, and the horizontal part of the hand's (summed per contact).
@@ -119,13 +120,24 @@ def lift_test(hand, obj_folder, pose: GraspPose, cfg: LiftConfig | None = None, 
         empty = torch.zeros(0)
         return LiftResult(torch.zeros(0, dtype=torch.bool), *[empty] * 7)
     targets = squeeze_targets(hand, pose, cfg.squeeze_m) if cfg.squeeze_m > 0 else pose.qpos.detach()
+    point = slip_point(obj_folder, cfg)
     from tqdm import tqdm
 
     with physx_defaults(cfg):
         for s in tqdm(range(0, B, cfg.batch), desc="lift test", unit="scene", disable=not progress, leave=False):
             e = min(B, s + cfg.batch)
-            parts.append(_lift_scene(hand, obj_folder, pose[s:e], targets[s:e], cfg))
+            parts.append(_lift_scene(hand, obj_folder, pose[s:e], targets[s:e], cfg, point))
     return LiftResult(*(torch.cat([getattr(r, f.name) for r in parts]) for f in dataclasses.fields(LiftResult)))
+
+
+def slip_point(obj_folder, cfg: LiftConfig) -> np.ndarray:
+    """The object point (its base frame) whose movement in the hand is the slip."""
+    if cfg.slip_point == "origin":
+        return np.zeros(3)
+    from dextog_dist.grasp.metrics import object_frame_info
+    from dextog_dist.objects.model import ObjectModel
+
+    return object_frame_info(ObjectModel.load(obj_folder))[0]
 
 
 @contextlib.contextmanager
@@ -148,7 +160,8 @@ def physx_defaults(cfg: LiftConfig):
         physx.set_default_material(mat.static_friction, mat.dynamic_friction, mat.restitution)
 
 
-def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: LiftConfig) -> LiftResult:
+def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: LiftConfig,
+                point: np.ndarray) -> LiftResult:
     import sapien
 
     from pathlib import Path
@@ -205,10 +218,15 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
         hands.append(h), objects.append(o)
     hand_root = [h.find_link_by_name(hand.spec.root_link) for h in hands]
 
-    def positions():
-        return (np.array([o.get_root_pose().p for o in objects]), np.array([lk.get_pose().p for lk in hand_root]))
+    at_point = sapien.Pose(np.asarray(point, dtype=np.float64))
 
-    obj0, hand0 = positions()
+    def in_hand():  # B,3: the slip point in each hand root's frame
+        return np.array([(lk.get_pose().inv() * o.get_root_pose() * at_point).p for o, lk in zip(objects, hand_root)])
+
+    def rises():
+        return np.array([o.get_root_pose().p[2] for o in objects])
+
+    p0, z_obj0 = in_hand(), rises()
     z0 = root6[:, 2]
     n_settle = int(round(cfg.settle_s / cfg.timestep))
     n_lift = max(1, int(round(cfg.lift_s / cfg.timestep)))
@@ -216,17 +234,16 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     for _ in range(n_settle):
         scene.step()
     ground_n, grip_n, grip_xy_n = _object_forces(scene, objects, hands, ground, cfg.timestep)
-    objc, handc = positions()
+    pc = in_hand()
     for k in range(n_lift + n_hold):
         frac = min(1.0, (k + 1) / n_lift)
         for i, j in enumerate(z_joints):
             j.set_drive_target(z0[i] + frac * cfg.lift_m)
         scene.step()
-    obj1, hand1 = positions()
-    close_slip = np.linalg.norm((objc - handc) - (obj0 - hand0), axis=1)
-    ref_obj, ref_hand = (objc, handc) if cfg.slip_from == "closed" else (obj0, hand0)
-    slip = np.linalg.norm((obj1 - hand1) - (ref_obj - ref_hand), axis=1)
-    rise = obj1[:, 2] - obj0[:, 2]
+    p1 = in_hand()
+    close_slip = np.linalg.norm(pc - p0, axis=1)
+    slip = np.linalg.norm(p1 - (pc if cfg.slip_from == "closed" else p0), axis=1)
+    rise = rises() - z_obj0
     ok = (slip <= cfg.max_slip_m) & np.isfinite(slip)
     weight = [9.81 * sum(link.get_mass() for link in o.get_links()) for o in objects]
     f32 = dict(dtype=torch.float32)

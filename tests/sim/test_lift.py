@@ -87,6 +87,29 @@ def test_slip_is_measured_from_the_closed_grip_or_from_the_grasp(shadow, objects
         LiftConfig(slip_from="start")
 
 
+def test_slip_is_read_at_the_objects_centre_or_at_its_base_origin(shadow, objects):
+    """The centre is the bounding-box centre of the object at rest (half a standing bottle's
+    height up); the open hand rises 5 cm past a bottle that stays put, so every point of the
+    bottle slips by the lift in the hand's frame, whichever point is read."""
+    from dextog_dist.config import ConfigError
+    from dextog_dist.sim.lift import lift_test, slip_point
+
+    bottle = objects("bottle", 0)
+    pts = bottle.surface_points(0.0, 4096, seed=1)[0][0]
+    centre = slip_point(bottle.folder, LiftConfig())
+    assert centre[2] == pytest.approx(float(pts[:, 2].max() + pts[:, 2].min()) / 2, abs=2e-3)
+    assert centre[2] > 0.05 and abs(centre[0]) < 2e-3 and abs(centre[1]) < 2e-3  # a round bottle on its axis
+    assert slip_point(bottle.folder, LiftConfig(slip_point="origin")).tolist() == [0.0, 0.0, 0.0]
+    poses = torch.cat(_wrap_and_beside())
+    at_centre = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_point="centre"))
+    at_origin = lift_test(shadow, bottle.folder, poses, LiftConfig(slip_point="origin"))
+    assert at_centre.success.tolist() == at_origin.success.tolist() == [True, False]
+    assert float(at_centre.slip_m[1]) == pytest.approx(0.05, abs=3e-3)
+    assert float(at_origin.slip_m[1]) == pytest.approx(0.05, abs=3e-3)
+    with pytest.raises(ConfigError, match="slip_point"):
+        LiftConfig(slip_point="top")
+
+
 def test_lift_physics_does_not_depend_on_what_the_process_built_before(shadow, objects):
     """ManiSkill rewrites PhysX's process-wide defaults when it builds an env; the lift test sets
     its own for its scenes, so the same grasp rises and slips the same after such a change, and
