@@ -130,13 +130,43 @@ class ScriptedPlan:
         self.press_step = torch.zeros(n, J)
         self.twist_step = torch.zeros(n, max(self.p.act, 1), 6)
         self.n_act = torch.full((n,), self.p.act, dtype=torch.long)  # the task phase's length per env
+        # Plans by grasp index: a plan depends only on the starting grasp, and planning one
+        # (squeeze targets by damped least squares on the fingertip Jacobian) costs ~0.2 s, a
+        # tenth of a PPO episode's collection when every reset replans.
+        self._cache: dict[int, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
 
     def plan(self, env_idx: torch.Tensor | None = None) -> None:
         """Plan the envs ``env_idx`` (all by default) from their current starting grasps."""
+        u = self.u
+        idx = torch.arange(u.num_envs) if env_idx is None else torch.as_tensor(env_idx).reshape(-1).cpu()
+        grasps = u.grasp_index[idx].cpu().tolist()
+        new = [(row, g) for row, g in zip(idx.tolist(), grasps) if g not in self._cache]
+        if new:
+            rows = torch.tensor([row for row, _ in new])
+            self._plan(rows)
+            for row, g in new:
+                n_act = int(self.n_act[row])
+                self._cache[g] = (self.close_step[row].clone(), self.press_step[row].clone(),
+                                  self.twist_step[row, :n_act].clone())
+        for row, g in zip(idx.tolist(), grasps):
+            close, press, twist = self._cache[g]
+            self.close_step[row], self.press_step[row] = close, press
+            if self.u.task.id == "cap_twist":
+                self._set_twist(row, twist)
+
+    def _set_twist(self, row: int, a: torch.Tensor) -> None:
+        if len(a) > self.twist_step.shape[1]:
+            grown = torch.zeros(self.twist_step.shape[0], len(a), 6)
+            grown[:, : self.twist_step.shape[1]] = self.twist_step
+            self.twist_step = grown
+        self.twist_step[row] = 0.0
+        self.twist_step[row, : len(a)] = a
+        self.n_act[row] = len(a)
+
+    def _plan(self, idx: torch.Tensor) -> None:
         from dextog_dist.grasp.rules import actuating_fingers
 
         u, p = self.u, self.p
-        idx = torch.arange(u.num_envs) if env_idx is None else torch.as_tensor(env_idx).reshape(-1).cpu()
         start = u.goal[idx].detach().cpu().double()
         R, t = root_pose(start[:, :6].numpy())
         hand, task = u.hand_model, u.task
@@ -150,14 +180,7 @@ class ScriptedPlan:
         if task.id == "cap_twist":
             centre = u.object_model.label_point("cap_centre", 0.0)[0].double().numpy()
             for row, s6 in zip(idx.tolist(), start[:, :6].numpy()):
-                a = torch.as_tensor(twist_actions(s6, centre, p.twist_rad, p.act), dtype=torch.float32)
-                if len(a) > self.twist_step.shape[1]:
-                    grown = torch.zeros(self.twist_step.shape[0], len(a), 6)
-                    grown[:, : self.twist_step.shape[1]] = self.twist_step
-                    self.twist_step = grown
-                self.twist_step[row] = 0.0
-                self.twist_step[row, : len(a)] = a
-                self.n_act[row] = len(a)
+                self._set_twist(row, torch.as_tensor(twist_actions(s6, centre, p.twist_rad, p.act), dtype=torch.float32))
         else:
             fingers = actuating_fingers(task.id, hand, u.object_model, pose)
             if p.press_along == "travel" and task.id != "stapler_click":

@@ -105,3 +105,28 @@ def test_an_action_sets_the_physx_drive_targets_it_asks(lift_env):
         assert torch.allclose(set_now, ctrl._target_qpos[0].float(), atol=1e-5)
         start = ctrl._start_qpos[0]
         assert (ctrl._target_qpos[0] - start).abs().max() > 1e-3  # the action moved the targets
+
+
+def test_a_replanned_grasp_gets_the_plan_it_got_first(objects, grasps):
+    # ScriptedPlan keeps each grasp's plan: a reset to a grasp planned before reuses it, and it
+    # equals what a fresh plan computes (cap twisting: the finger close and the wrist's twist).
+    from dextog_dist.sim.envs import make_env
+    from dextog_dist.sim.scripted import ScriptedPlan
+
+    env = make_env("cap_twist", objects("bottle", 0).folder, grasps)
+    plan = ScriptedPlan(env)
+    seen = []
+    for g in (0, 1, 0):
+        env.reset(seed=0, options={"grasp_index": g})
+        plan.plan()
+        n = int(plan.n_act[0])
+        seen.append((plan.close_step[0].clone(), plan.twist_step[0, :n].clone()))
+    fresh = ScriptedPlan(env)
+    fresh.plan()
+    env.close()
+    assert sorted(plan._cache) == [0, 1]
+    assert not torch.equal(seen[0][0], seen[1][0])  # the two grasps close differently
+    assert torch.equal(seen[2][0], seen[0][0]) and torch.equal(seen[2][1], seen[0][1])
+    n = int(fresh.n_act[0])
+    assert torch.allclose(fresh.close_step[0], seen[0][0]) and torch.allclose(fresh.twist_step[0, :n], seen[0][1])
+    assert seen[0][1].abs().sum() > 0  # a twist was planned
