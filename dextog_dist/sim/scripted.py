@@ -164,6 +164,7 @@ class ScriptedPlan:
         self.n_act[row] = len(a)
 
     def _plan(self, idx: torch.Tensor) -> None:
+        """Compute the plans of the envs ``idx`` from their starting grasps (``plan`` keeps them)."""
         from dextog_dist.grasp.rules import actuating_fingers
 
         u, p = self.u, self.p
