@@ -92,6 +92,7 @@ def test_builtin_family_settings_step_aside_for_the_sections_own_changes():
     default = Config().synthesis
     pen = default.for_family("pen")
     assert pen.accept_fc == 3.0 and pen.contact_links == ("thumb", "index", "middle") and pen.init_preshape == "pinch"
+    assert pen.contact_slots == ("thumb", "index", "middle") and pen.n_contacts == 3
     assert default.for_family("bottle") == default
     loose = load_config(None, ["synthesis.accept_fc=100"]).synthesis.for_family("pen")
     assert loose.accept_fc == 100 and loose.init_preshape == "pinch"

@@ -232,16 +232,21 @@ def test_contact_slots_pin_the_first_contacts_to_their_links_through_every_resam
 
 def test_pens_default_to_a_pinch_of_three_finger_pads_on_any_hand(hand_models, objects):
     """The built-in pen settings name finger roles, which each hand maps to its own distal
-    links (one contact slot on the thumb's), and start from the hand's pinch pose (both hands
-    have one)."""
+    links (three contacts, one slot on each finger's), and start from the hand's pinch pose
+    (both hands have one)."""
     for name in ("shadow", "allegro"):
         hand = hand_models(name)
         synth = Synthesiser(hand, objects("pen", 0), SynthesisConfig())
         tips = {hand.spec.fingers[r].link for r in ("thumb", "index", "middle")}
         assert {hand.link_names[int(k)] for k in hand.contact_link[synth.candidates]} == tips
         assert synth.cfg.init_preshape == "pinch" and synth.cfg.accept_fc == 3.0
-        thumb = {hand.link_names[int(k)] for k in hand.contact_link[synth.slot_candidates[0]]}
-        assert synth.cfg.contact_slots == ("thumb",) and thumb == {hand.spec.fingers["thumb"].link}
+        assert synth.cfg.contact_slots == ("thumb", "index", "middle") and synth.cfg.n_contacts == 3
+        for role, cand in zip(synth.cfg.contact_slots, synth.slot_candidates):
+            assert {hand.link_names[int(k)] for k in hand.contact_link[cand]} == {hand.spec.fingers[role].link}
+        # every drawn contact sits on its slot's finger: one per finger
+        drawn = hand.contact_link[synth.draw_contacts((64, 3), torch.Generator().manual_seed(0))]
+        for k, role in enumerate(synth.cfg.contact_slots):
+            assert (drawn[:, k] == hand.link_names.index(hand.spec.fingers[role].link)).all()
         pose = initial_poses(hand, objects("pen", 0), 4, synth.cfg, torch.Generator().manual_seed(0))
         pinch = hand.named_pose("pinch").qpos[0]
         span = hand.joint_upper - hand.joint_lower
