@@ -99,8 +99,18 @@ class ScriptParams:
 
     squeeze_m: float = 0.03
     close: int = 10
-    lift: int = 40
-    lift_m: float = 0.12
+    # The wrist rises 15 cm (the reward's h_max) over 50 steps (3 mm a step). Until session 20
+    # 12 cm over 40: a held stapler lagged the hand by 2-5 cm and ended 7-9.8 cm up, short of
+    # the 10 cm of success (11 of the 25 failures of stapler_000's 55 candidates, 8 dropped, 6
+    # never clicked or let go). Scripted success on bench_ppo's candidates (rule and lift test
+    # passed; study script), 12 cm / 40 -> 15 cm / 50: stapler_000 0.55 -> 0.75, stapler_001
+    # 0.64 -> 0.72, spray_trigger_000 0.54 -> 0.57, spray_trigger_001 0.50 -> 0.52,
+    # spray_press_000 0.47 -> 0.46, spray_press_001 0.42 -> 0.39, lift-and-hold (25 bottle
+    # grasps) 0.88 -> 0.88; pooled 229 -> 242 of 436 episodes. On object 0
+    # 15 cm / 40 gave stapler 0.67, trigger 0.43; 12 cm / 50 0.64, 0.50; 15 cm / 60 0.76, 0.46
+    # (a trigger's share moves by +-0.05 with the timing alone).
+    lift: int = 50
+    lift_m: float = 0.15
     act: int = 20
     press_m: float = 0.02
     twist_rad: float = 2.2
