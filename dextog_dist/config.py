@@ -295,9 +295,9 @@ class LiftConfig:
     # Finger targets move the pads this far along their inward normals beyond the grasp: the
     # grip force is the PD stiffness times this offset (DexGraspNet squeezes along normals).
     # With slip_from, chosen (session 18) for agreeing with what the grasps do later: the
-    # scripted lift-and-hold verifier in DexTOG-v1 (3 cm squeeze, 12 cm lift until session 20), run on the same
-    # energy-accepted grasps (object 0 of the five families, seeds 0 and 1, 486 grasps; study
-    # script). Share of grasps on which the two agree, seed 0 / seed 1:
+    # scripted lift-and-hold verifier in DexTOG-v1 (3 cm squeeze, 12 cm lift until session 20),
+    # run on the same energy-accepted grasps (object 0 of the five families, seeds 0 and 1, 486
+    # grasps; study script). Share of grasps on which the two agree, seed 0 / seed 1:
     #   1 cm, slip from the grasp (until session 17): spray press 0.74 / 0.79, trigger 0.73 /
     #     0.64, bottle 0.88 / 0.85, stapler 0.81 / 0.82, pen 0.79 / 0.81 (pooled 0.79);
     #   1 cm, from the closing's end: 0.77 / 0.83, 0.77 / 0.67, 0.86 / 0.86, 0.81 / 0.82, 0.82 / 0.77;
