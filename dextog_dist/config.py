@@ -182,8 +182,8 @@ class SynthesisConfig:
     # middle finger's by contact_slots, the hand's "pinch" pose to start from, E_fc <= 3).
     # bench_synthesis --families pen --n 256, seeds 0 and 1 (session 14, before the thumb slot):
     # accepted 50 and 41, of which 7 and 6 lift the pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the
-    # plain settings accept 1-8 of 256-512 and none lifts. The thumb slot (session 16, same seed each): 128 grasps seed 0, 24 -> 33 accepted,
-    # 2 -> 6 lifting; 256 grasps seed 1, 29 -> 49 accepted, 5 -> 7 lifting (without it half
+    # plain settings accept 1-8 of 256-512 and none lifts. The thumb slot (session 16, same seed
+    # each): 128 grasps seed 0, 24 -> 33 accepted, 2 -> 6 lifting; 256 grasps seed 1, 29 -> 49 accepted, 5 -> 7 lifting (without it half
     # the pinches selected no thumb contact and the thumb stayed ~14 mm off the pen). One slot
     # per finger, three contacts (session 20): with one thumb slot the accepted pinches often
     # held the pen with one or two fingers while the rest hovered (the acceptance asks a mean
