@@ -181,16 +181,16 @@ class SynthesisConfig:
     # Pen: a three-finger pinch (distal pads only, one contact on each of the thumb's, index's and
     # middle finger's by contact_slots, the hand's "pinch" pose to start from, E_fc <= 3).
     # bench_synthesis --families pen --n 256, seeds 0 and 1 (session 14, before the thumb slot):
-    # accepted 50 and 41, of which 7 and 6 lift the pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the
-    # plain settings accept 1-8 of 256-512 and none lifts. The thumb slot (session 16, same seed
-    # each): 128 grasps seed 0, 24 -> 33 accepted, 2 -> 6 lifting; 256 grasps seed 1, 29 -> 49 accepted, 5 -> 7 lifting (without it half
-    # the pinches selected no thumb contact and the thumb stayed ~14 mm off the pen). One slot
-    # per finger, three contacts (session 20): with one thumb slot the accepted pinches often
-    # held the pen with one or two fingers while the rest hovered (the acceptance asks a mean
-    # contact distance: the thumb's nearest candidate was a median 10 mm off, some index or
-    # middle pads 4-9 cm). 128 grasps of pen_000, seeds 0-3, lift test of session 19, lifted /
-    # accepted: one thumb slot of four contacts 4/33, 1/31, 0/26, 4/31 (9/121); three slots of
-    # four 5/22, 5/28, 1/21 (seeds 0-2); three slots of three 5/26, 7/34, 2/28, 4/29 (18/117).
+    # accepted 50 and 41, of which 7 and 6 lift the pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the plain
+    # settings accept 1-8 of 256-512 and none lifts. The thumb slot (session 16, same seed each):
+    # 128 grasps seed 0, 24 -> 33 accepted, 2 -> 6 lifting; 256 grasps seed 1, 29 -> 49 accepted, 5
+    # -> 7 lifting (without it half the pinches selected no thumb contact and the thumb stayed ~14
+    # mm off the pen). One slot per finger, three contacts (session 20): with one thumb slot the
+    # accepted pinches often held the pen with one or two fingers while the rest hovered (the
+    # acceptance asks a mean contact distance: the thumb's nearest candidate was a median 10 mm off,
+    # some index or middle pads 4-9 cm). 128 grasps of pen_000, seeds 0-3, lift test of session 19,
+    # lifted / accepted: one thumb slot of four contacts 4/33, 1/31, 0/26, 4/31 (9/121); three slots
+    # of four 5/22, 5/28, 1/21 (seeds 0-2); three slots of three 5/26, 7/34, 2/28, 4/29 (18/117).
     # w_dis 300 on top accepts 5-6 of 128.
     family_settings: dict[str, dict[str, Any]] = field(default_factory=lambda: _builtin_family_settings())
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
