@@ -118,10 +118,33 @@ class ScriptParams:
     # part under the tip (ObjectModel.joint_motion; staplers keep their pads), or "normal", along
     # the pad normal (the verifier until session 10).
     press_along: str = "travel"
+    # The squeeze of the pads that only hold while others actuate the part, per task-oriented task
+    # (task id, metres; squeeze_m for the tasks not named and for the actuating pads; in cap
+    # twisting every pad holds). A pump's head pressed fully on the ground (the closing's squeeze does
+    # it) springs back as the sprayer is lifted: the finger's push, no longer carried by the
+    # ground, slides the body down a weak grip. Session 21, spray_press candidates of bench_ppo
+    # (study script), holding pads 3 -> 5 cm (the pad on the head stays at 3 cm): object 0 50
+    # -> 70 of 108, object 1 (held out) 39 -> 51 of 99; the lifted-but-released failures 26 ->
+    # 10 on object 0. 4 cm: 60 of 108; every pad at 5 cm: 61. Triggers lose (26 -> 23 at 4 cm,
+    # 20 at 5 cm, of 46) and keep squeeze_m.
+    grip_squeeze: tuple[tuple[str, float], ...] = (("spray_press", 0.05),)
 
     def __post_init__(self):
         if self.press_along not in ("travel", "normal"):
             raise ValueError(f"press_along must be 'travel' or 'normal', got {self.press_along!r}")
+        from dextog_dist.tasks import TASKS
+
+        for task, m in self.grip_squeeze:
+            if task not in TASKS or not TASKS[task].task_oriented:
+                # Lift-and-hold keeps squeeze_m: the lift test's squeeze was chosen by agreement with it.
+                raise ValueError(f"grip_squeeze: {task!r} is not a task-oriented task; "
+                                 f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
+            if not 0 <= m <= 0.1:
+                raise ValueError(f"grip_squeeze: {task}'s squeeze must be in [0, 0.1] m, got {m!r}")
+
+    def grip_squeeze_m(self, task_id: str) -> float:
+        """The holding pads' squeeze (m) in task ``task_id``."""
+        return dict(self.grip_squeeze).get(task_id, self.squeeze_m)
 
 
 class ScriptedPlan:
@@ -184,7 +207,13 @@ class ScriptedPlan:
         pose = GraspPose(trans=torch.as_tensor(t, dtype=torch.float32),
                          rot6d=matrix_to_rot6d(torch.as_tensor(R, dtype=torch.float32)),
                          qpos=start[:, 6:].float(), batch_size=[len(idx)])
-        q_goal = squeeze_targets(hand, pose, p.squeeze_m) if p.squeeze_m > 0 else pose.qpos
+        fingers = (actuating_fingers(task.id, hand, u.object_model, pose)
+                   if task.task_oriented and task.id != "cap_twist" else None)
+        grip = p.grip_squeeze_m(task.id)
+        # Per pad: the actuating ones squeeze_m, the holding ones the task's grip squeeze (every
+        # pad holds in cap twisting, which turns the wrist).
+        squeeze = grip if fingers is None or grip == p.squeeze_m else torch.where(fingers, p.squeeze_m, grip)
+        q_goal = squeeze_targets(hand, pose, squeeze) if max(p.squeeze_m, grip) > 0 else pose.qpos
         self.close_step[idx] = (q_goal - pose.qpos) / p.close / FINGER_DELTA_RAD
         if not task.task_oriented or p.act <= 0:
             return
@@ -193,16 +222,15 @@ class ScriptedPlan:
             for row, s6 in zip(idx.tolist(), start[:, :6].numpy()):
                 self._set_twist(row, torch.as_tensor(twist_actions(s6, centre, p.twist_rad, p.act), dtype=torch.float32))
         else:
-            fingers = actuating_fingers(task.id, hand, u.object_model, pose)
             if p.press_along == "travel" and task.id != "stapler_click":
                 # The way the button or trigger moves at the fingertip: a pad normal tilted off
                 # the head's axis pushes it sideways and tips the sprayer in the grip.
                 tips, _ = hand.fingertips(hand.link_poses(pose))
                 way = u.object_model.joint_motion(tips.detach())
                 offset = torch.where(fingers[..., None], p.press_m * way, torch.zeros_like(way))
-                q_press = squeeze_targets(hand, pose, p.squeeze_m, offset=offset)
+                q_press = squeeze_targets(hand, pose, squeeze, offset=offset)
             else:  # a stapler: thumb and index / middle close on each other along their pads
-                q_press = squeeze_targets(hand, pose, torch.where(fingers, p.squeeze_m + p.press_m, p.squeeze_m))
+                q_press = squeeze_targets(hand, pose, torch.where(fingers, p.squeeze_m + p.press_m, grip))
             self.press_step[idx] = (q_press - q_goal) / p.act / FINGER_DELTA_RAD
 
     def action(self, k: torch.Tensor) -> torch.Tensor:

@@ -130,3 +130,41 @@ def test_a_replanned_grasp_gets_the_plan_it_got_first(objects, grasps):
     n = int(fresh.n_act[0])
     assert torch.allclose(fresh.close_step[0], seen[0][0]) and torch.allclose(fresh.twist_step[0, :n], seen[0][1])
     assert seen[0][1].abs().sum() > 0  # a twist was planned
+
+
+def test_holding_pads_squeeze_by_the_tasks_grip_and_the_actuating_pad_by_squeeze_m(objects, grasps, shadow):
+    # Spray pressing: the pad on the pump head closes squeeze_m along its normal, the holding
+    # pads the task's grip squeeze (ScriptParams.grip_squeeze); the plan's closing targets are
+    # exactly the per-pad squeeze targets, and they differ from a uniform squeeze's.
+    from dextog_dist.grasp.rules import actuating_fingers
+    from dextog_dist.sim.agent import FINGER_DELTA_RAD
+    from dextog_dist.sim.envs import make_env
+    from dextog_dist.sim.lift import squeeze_targets
+    from dextog_dist.sim.scripted import ScriptedPlan, ScriptParams
+
+    obj = objects("spray_press", 0)
+    env = make_env("spray_press", obj.folder, grasps[:1])
+    env.reset(seed=0, options={"grasp_index": 0})
+    goals = {}
+    for name, p in (("grip", ScriptParams(grip_squeeze=(("spray_press", 0.05),))), ("uniform", ScriptParams(grip_squeeze=()))):
+        plan = ScriptedPlan(env, p)
+        plan.plan()
+        goals[name] = grasps.qpos[0] + plan.close_step[0] * p.close * FINGER_DELTA_RAD
+    env.close()
+    fingers = actuating_fingers("spray_press", shadow, obj, grasps[:1])
+    assert int(fingers.sum()) == 1
+    want = squeeze_targets(shadow, grasps[:1], torch.where(fingers, 0.03, 0.05))[0]
+    torch.testing.assert_close(goals["grip"], want, atol=1e-4, rtol=0)
+    torch.testing.assert_close(goals["uniform"], squeeze_targets(shadow, grasps[:1], 0.03)[0], atol=1e-4, rtol=0)
+    assert (goals["grip"] - goals["uniform"]).abs().max() > 0.05  # the holding fingers close further
+
+
+def test_grip_squeeze_names_only_task_oriented_tasks():
+    from dextog_dist.sim.scripted import ScriptParams
+
+    assert ScriptParams().grip_squeeze_m("spray_press") == 0.05
+    assert ScriptParams().grip_squeeze_m("spray_trigger") == ScriptParams().squeeze_m
+    assert ScriptParams(grip_squeeze=(("cap_twist", 0.04),)).grip_squeeze_m("cap_twist") == 0.04
+    for bad in ((("lift_and_hold", 0.05),), (("spray_pres", 0.05),), (("spray_press", -0.01),)):
+        with pytest.raises(ValueError, match="grip_squeeze"):
+            ScriptParams(grip_squeeze=bad)
