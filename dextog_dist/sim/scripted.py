@@ -4,7 +4,8 @@ pre-filter before PPO and the baseline reported beside it.
 Phases, in control steps of the DexTOG-v1 env (actions are the normalised delta targets of the
 agent's controllers):
 1. ``close`` steps moving the finger targets to the squeeze targets (every pad ``squeeze_m``
-   along its normal, ``sim.lift.squeeze_targets``);
+   along its normal, ``sim.lift.squeeze_targets``; the pads that only hold while others act go
+   the task's ``grip_squeeze``);
 2. the wrist rises ``lift_m`` over ``lift`` steps (skipped when the task holds the object's
    base fixed);
 3. the task's action over ``act`` steps: the actuating fingers (``grasp.rules.actuating_fingers``:
@@ -12,7 +13,7 @@ agent's controllers):
    ``press_m``: a button or trigger the way it moves under the fingertip (``press_along``), a
    stapler's pads along their normals; for cap twisting the wrist turns ``twist_rad``
    about the object's vertical axis through the cap centre, fingers holding, over as many steps
-   as the root's rotation limit needs (``twist_actions``: 63 for 2.2 rad);
+   as the root's rotation limit needs (``twist_actions``: 86 for 3 rad);
 4. hold until the horizon (or success: ManiSkill ends the episode on it).
 
 The squeeze sets the grip force (the finger drives' stiffness times the joint offset it asks
@@ -72,17 +73,17 @@ def _twist_path(start6: np.ndarray, centre: np.ndarray, angle: float, steps: int
 # The twist turns the wrist at this share of the root's per-step rotation limit: the Euler-angle
 # steps of a turn about z through the cap are not all the turn's own size.
 TWIST_RATE = 0.7
-_MAX_TWIST_STEPS = 80  # the horizon is 100 control steps; closing takes 10
+_MAX_TWIST_STEPS = 90  # the horizon is 100 control steps; closing takes 10
 
 
 def twist_actions(start6: np.ndarray, centre: np.ndarray, angle: float, min_steps: int) -> np.ndarray:
     """n,6 normalised root actions turning the wrist ``angle`` about world z through ``centre``,
-    in as many steps as the root's delta limits need (at least ``min_steps``, at most 80): every
+    in as many steps as the root's delta limits need (at least ``min_steps``, at most 90): every
     entry is within [-1, 1], so the controller's clamp leaves the path as planned (except right
     at gimbal lock, where the clipped steps are what the controller would do). (Until session 6 the
     turn took the press phase's 20 steps: 2.2 rad asked 0.11 rad a step of a 0.05 rad limit, and
     the clamped wrist turned ~1 rad, short of the 1.9 rad a cap needs for theta 0.6.)"""
-    steps = max(min_steps, int(np.ceil(abs(angle) / (TWIST_RATE * ROOT_DELTA_RAD))))
+    steps = min(_MAX_TWIST_STEPS, max(min_steps, int(np.ceil(abs(angle) / (TWIST_RATE * ROOT_DELTA_RAD)))))
     scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
     for _ in range(3):  # Euler steps near gimbal lock can exceed the turn's own: lengthen, at most 3 times
         a = np.diff(_twist_path(start6, centre, angle, steps), axis=0) / scale
@@ -113,7 +114,11 @@ class ScriptParams:
     lift_m: float = 0.15
     act: int = 20
     press_m: float = 0.02
-    twist_rad: float = 2.2
+    # The wrist's turn. A cap needs 1.9 rad for theta 0.6 and slips in the pads: 12 of the 33 cap
+    # candidates of bench_ppo (bottle_000) failed at 2.2 rad, four of them at theta 0.52-0.60.
+    # Session 21 (study script), successes of 33: 2.2 rad 21, 2.8 rad 23, 3.0 rad 24, 3.3 rad 24
+    # (the horizon cuts it at 90 steps).
+    twist_rad: float = 3.0
     # Which way the actuating fingertips press: "travel", the way the object's joint moves the
     # part under the tip (ObjectModel.joint_motion; staplers keep their pads), or "normal", along
     # the pad normal (the verifier until session 10).
@@ -125,9 +130,11 @@ class ScriptParams:
     # ground, slides the body down a weak grip. Session 21, spray_press candidates of bench_ppo
     # (study script), holding pads 3 -> 5 cm (the pad on the head stays at 3 cm): object 0 50
     # -> 70 of 108, object 1 (held out) 39 -> 51 of 99; the lifted-but-released failures 26 ->
-    # 10 on object 0. 4 cm: 60 of 108; every pad at 5 cm: 61. Triggers lose (26 -> 23 at 4 cm,
-    # 20 at 5 cm, of 46) and keep squeeze_m.
-    grip_squeeze: tuple[tuple[str, float], ...] = (("spray_press", 0.05),)
+    # 10 on object 0. 4 cm: 60 of 108; every pad at 5 cm: 61. Staplers (ring and little pads
+    # hold) gain a little: 41 -> 45 of 55, 38 -> 39 of 53 (object 1). Triggers lose (26 -> 23
+    # at 4 cm, 20 at 5 cm, of 46), and so do caps, whose pads all hold (21 -> 17 of 33 at 5 cm,
+    # 21 at 2 cm): both keep squeeze_m.
+    grip_squeeze: tuple[tuple[str, float], ...] = (("spray_press", 0.05), ("stapler_click", 0.05))
 
     def __post_init__(self):
         if self.press_along not in ("travel", "normal"):

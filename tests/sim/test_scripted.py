@@ -80,7 +80,7 @@ def test_twist_actions_stay_within_the_root_limits_and_turn_the_whole_angle():
 def test_twist_planning_ends_at_gimbal_lock():
     """A wrist at the root's gimbal lock (XYZ pitch pi/2): the first Euler steps of any turn are
     large whatever the step count. Planning must still end (it used to lengthen the path without
-    bound: the CI hung in the eval test) with at most 80 steps, all within [-1, 1], and the
+    bound: the CI hung in the eval test) with at most 90 steps, all within [-1, 1], and the
     planned path must still end at the turned pose."""
     from dextog_dist.sim.scripted import _twist_path, twist_actions
 
@@ -89,7 +89,7 @@ def test_twist_planning_ends_at_gimbal_lock():
     start = root_qpos((Rx @ tilt)[None], np.array([[0.05, 0.0, 0.2]]))[0]
     centre = np.array([0.0, 0.0, 0.2])
     a = twist_actions(start, centre, 2.2, 20)
-    assert np.abs(a).max() <= 1.0 and 20 <= len(a) <= 80
+    assert np.abs(a).max() <= 1.0 and 20 <= len(a) <= 90
     R, _ = root_pose(_twist_path(start, centre, 2.2, 50)[-1:])
     R_want, _ = root_pose(_twist_path(start, centre, 2.2, 1)[-1:])
     np.testing.assert_allclose(R, R_want, atol=1e-9)
