@@ -117,7 +117,8 @@ class ScriptParams:
     # The wrist's turn. A cap needs 1.9 rad for theta 0.6 and slips in the pads: 12 of the 33 cap
     # candidates of bench_ppo (bottle_000) failed at 2.2 rad, four of them at theta 0.52-0.60.
     # Session 21 (study script), successes of 33: 2.2 rad 21, 2.8 rad 23, 3.0 rad 24, 3.3 rad 24
-    # (the horizon cuts it at 90 steps).
+    # (the horizon cuts it at 90 steps); bottle_002's 39 candidates (guided synthesis, 256
+    # attempts): 32 at 2.2 and at 3.0 rad.
     twist_rad: float = 3.0
     # Which way the actuating fingertips press: "travel", the way the object's joint moves the
     # part under the tip (ObjectModel.joint_motion; staplers keep their pads), or "normal", along
