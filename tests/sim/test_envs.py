@@ -146,7 +146,8 @@ def test_holding_pads_squeeze_by_the_tasks_grip_and_the_actuating_pad_by_squeeze
     env = make_env("spray_press", obj.folder, grasps[:1])
     env.reset(seed=0, options={"grasp_index": 0})
     goals = {}
-    for name, p in (("grip", ScriptParams(grip_squeeze=(("spray_press", 0.05),))), ("uniform", ScriptParams(grip_squeeze=()))):
+    params = {"grip": ScriptParams(grip_squeeze=(("spray_press", 0.05),)), "uniform": ScriptParams(grip_squeeze=())}
+    for name, p in params.items():
         plan = ScriptedPlan(env, p)
         plan.plan()
         goals[name] = grasps.qpos[0] + plan.close_step[0] * p.close * FINGER_DELTA_RAD
