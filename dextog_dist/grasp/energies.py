@@ -72,6 +72,7 @@ def joint_limit_violation(qpos: torch.Tensor, lower: torch.Tensor, upper: torch.
     return (torch.relu(qpos - upper) + torch.relu(lower - qpos)).sum(-1)
 
 
-def ground_penetration(points: torch.Tensor, ground_z: float = 0.0) -> torch.Tensor:
-    """B,P,3 hand points -> B: summed depth below the ground plane z = ground_z (the table)."""
-    return torch.relu(ground_z - points[..., 2]).sum(-1)
+def ground_penetration(lowest_z: torch.Tensor, ground_z: float = 0.0) -> torch.Tensor:
+    """B,K lowest point of each hand collision primitive (``hand.primitives.lowest_z``) -> B:
+    summed depth below the ground plane z = ground_z (the table)."""
+    return torch.relu(ground_z - lowest_z).sum(-1)

@@ -331,6 +331,20 @@ def core_half_lengths(table: PrimitiveTable) -> torch.Tensor:
     return torch.cat((prm[:A, 1], prm.new_zeros(len(table) - A)))
 
 
+def lowest_z(R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable) -> torch.Tensor:
+    """...,K: the lowest world z of each whole primitive (R ...,K,3,3 and t ...,K,3 its frames),
+    exact and differentiable: a capsule's lower cap, a cylinder's lower rim, a box's lowest
+    corner. A surface sample set reaches these only by chance (a box's corners and a capsule's
+    underside fall between samples)."""
+    prm, C, A = table.params, table.n_capsule, table.n_axial
+    uz = R[..., 2, 2]  # world z of each primitive's local z axis (the axis of capsules and cylinders)
+    cap = t[..., :C, 2] - prm[:C, 1] * uz[..., :C].abs() - prm[:C, 0]
+    rim = (1 - uz[..., C:A] ** 2).clamp_min(_EPS).sqrt()  # the rim's drop below the axis end, per radius
+    cyl = t[..., C:A, 2] - prm[C:A, 1] * uz[..., C:A].abs() - prm[C:A, 0] * rim
+    box = t[..., A:, 2] - (R[..., A:, 2, :].abs() * prm[A:]).sum(-1)
+    return torch.cat((cap, cyl, box), -1)
+
+
 def primitive_segments(R: torch.Tensor, t: torch.Tensor, table: PrimitiveTable):
     """Each primitive's core segment (start ...,K,3 and direction ...,K,3: the axis from -h to
     h for capsules and cylinders, the centre for boxes) and the radius about it that holds the

@@ -104,8 +104,8 @@ def test_energies_on_analytic_cases():
     torch.testing.assert_close(energies.object_in_hand(torch.tensor([[0.0, 0.02]])), torch.tensor([0.0]))
     q = torch.tensor([[-0.1, 0.5, 1.2]])
     torch.testing.assert_close(energies.joint_limit_violation(q, torch.zeros(3), torch.ones(3)), torch.tensor([0.3]))
-    torch.testing.assert_close(energies.ground_penetration(torch.tensor([[[0, 0, -0.01], [0, 0, 0.2]]])),
-                               torch.tensor([0.01]))
+    torch.testing.assert_close(energies.ground_penetration(torch.tensor([[-0.01, 0.2, -0.003]])),
+                               torch.tensor([0.013]))
     # Table press: near pads pointing down count their downward part; an opposing pinch across
     # the object (pads horizontal), a pad pointing up and far pads do not; up cancels down.
     s = 0.5 ** 0.5

@@ -67,6 +67,29 @@ def test_pen_margin_counts_near_points_and_acceptance_reads_the_real_hand(shadow
     assert synth.object_points_weight == 1.0  # 512 samples: no reweighting in this comparison
 
 
+def test_ground_term_reads_the_primitives_lowest_points_not_the_samples(shadow, objects):
+    """A tilted open hand set with its lowest collision sample 0.5 mm above the table still has
+    a primitive corner or cap below it: the ground term is that exact depth (session 22: the
+    samples missed the palm box's corners and accepted grasps sank up to 1 cm into the table)."""
+    from dextog_dist.grasp.pose import matrix_to_rot6d
+    from dextog_dist.hand.primitives import lowest_z
+
+    pose = shadow.named_pose("open", 8)
+    q, _ = torch.linalg.qr(torch.randn(8, 3, 3, generator=torch.Generator().manual_seed(0)))
+    pose.rot6d = matrix_to_rot6d(q * torch.linalg.det(q)[:, None, None])
+    pose.trans = torch.zeros(8, 3)
+    lp = shadow.link_poses(pose)
+    pose.trans[:, 2] = 5e-4 - shadow.collision_points(lp)[..., 2].min(-1).values  # samples 0.5 mm up
+    lp = shadow.link_poses(pose)
+    assert torch.allclose(shadow.collision_points(lp)[..., 2].min(-1).values, torch.tensor(5e-4), atol=1e-6)
+    depth = torch.relu(-lowest_z(*shadow.primitive_frames(lp), shadow.prim_table)).sum(-1)
+    assert (depth > 2e-3).any()  # the samples alone would have seen no penetration at all
+    s = Synthesiser(shadow, objects("pen", 0), SynthesisConfig())
+    terms = s.energy(pose.trans, pose.rot6d, pose.qpos, s.draw_contacts((8, 3), torch.Generator().manual_seed(0)))
+    torch.testing.assert_close(terms["ground"], depth)
+    assert not s.accepted(terms)[depth > 1e-3].any()
+
+
 def test_press_term_counts_the_near_fingertip_pads_pointing_down(shadow, objects):
     """E_press on two analytic poses of bottle_000: an open hand palm-down over the cap (two
     fingertips 5 mm above it, pads pointing straight down, the others 2+ cm away) gives 2; the

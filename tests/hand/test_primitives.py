@@ -234,6 +234,33 @@ def test_gradient_of_each_primitive_kind_matches_autograd_of_the_definition(k):
         torch.testing.assert_close(a, b, atol=1e-8, rtol=1e-6)
 
 
+def test_lowest_point_of_each_primitive_kind_is_its_mesh_lowest_vertex():
+    """lowest_z of posed primitives (all kinds in one table, several poses) equals the lowest
+    vertex of their fine meshes; upright and lying capsules hand-checked; it has gradients."""
+    from dextog_dist.hand.primitives import lowest_z
+
+    kinds = ["capsule", "capsule", "cylinder", "box"]
+    order = [0, 1, 3, 2]  # CASES as capsules, cylinders, boxes
+    params = torch.tensor([CASES[i].params for i in order], dtype=torch.float64)
+    table = PrimitiveTable(kinds, params)
+    for seed in range(3):
+        posed = [_posed(CASES[i], seed=10 * seed + i) for i in order]
+        T = torch.tensor(np.stack([p.origin for p in posed]))[None].requires_grad_(True)
+        low = lowest_z(T[..., :3, :3], T[..., :3, 3], table)[0]
+        ref = [primitive_mesh(p).vertices[:, 2].min() for p in posed]
+        # Tessellation: the meshes' vertices lie on the surface, so they sit at most ~1 mm high.
+        assert (low.detach().numpy() <= np.array(ref) + 1e-9).all()
+        np.testing.assert_allclose(low.detach().numpy(), ref, atol=1e-3)
+        (g,) = torch.autograd.grad(low.sum(), T)
+        assert torch.isfinite(g).all() and (g[..., 2, 3] == 1).all()  # one for one with height
+    # Capsule radius 1 cm, half length 2 cm at height 5 cm: upright its cap reaches 2 cm, lying 4 cm.
+    one = PrimitiveTable(["capsule"], torch.tensor([[0.01, 0.02, 0.0]], dtype=torch.float64))
+    t = torch.tensor([[[0.0, 0.0, 0.05]]], dtype=torch.float64)
+    lying = torch.tensor([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]], dtype=torch.float64)  # local z -> world -y
+    for R, z in ((torch.eye(3, dtype=torch.float64), 0.02), (lying, 0.04)):
+        torch.testing.assert_close(lowest_z(R[None, None], t, one), torch.tensor([[z]], dtype=torch.float64))
+
+
 def test_inflated_primitives_count_the_points_within_the_margin():
     """Grown by 1 mm, each kind holds a point 0.4 mm off its side by 0.6 mm and one 1.5 mm off
     not at all; the real primitives hold neither."""
