@@ -105,7 +105,7 @@ def main() -> None:
             continue
         env = ppo_env(task, obj.folder, pose, hand.spec.name, dataclasses.replace(cfg, base="none"))
         t0 = time.perf_counter()
-        scripted = float(scripted_verify(env._env, seeds=args.seeds, progress=True)["success"].mean())
+        scripted = float(scripted_verify(env._env, seeds=args.seeds, progress=True, params=cfg.script)["success"].mean())
         t_scr = time.perf_counter() - t0
         env.close()
         folder = Path(args.out) / task

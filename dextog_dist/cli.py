@@ -315,7 +315,7 @@ def _verify(args) -> int:
         if args.policy is None:
             from dextog_dist.sim.scripted import scripted_verify
 
-            res = scripted_verify(env._env, seeds=args.seeds, progress=True)
+            res = scripted_verify(env._env, seeds=args.seeds, progress=True, params=pcfg.script)
         else:
             res = verify(actor, env, seeds=args.seeds)
         env.close()

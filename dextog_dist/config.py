@@ -500,6 +500,81 @@ PPO_RESIDUALS = ("delta", "offset")
 
 
 @dataclass
+class ScriptConfig:
+    """The phases of the scripted verifier (``sim.scripted``; control steps, metres, radians),
+    also the base a residual PPO policy corrects: ``ppo.script``, recorded with each policy."""
+
+    squeeze_m: float = 0.03
+    close: int = 10
+    # The wrist rises 15 cm (the reward's h_max) over 50 steps (3 mm a step). Until session 20
+    # 12 cm over 40: a held stapler lagged the hand by 2-5 cm and ended 7-9.8 cm up, short of
+    # the 10 cm of success (11 of the 25 failures of stapler_000's 55 candidates, 8 dropped, 6
+    # never clicked or let go). Scripted success on bench_ppo's candidates (rule and lift test
+    # passed; study script), 12 cm / 40 -> 15 cm / 50: stapler_000 0.55 -> 0.75, stapler_001
+    # 0.64 -> 0.72, spray_trigger_000 0.54 -> 0.57, spray_trigger_001 0.50 -> 0.52,
+    # spray_press_000 0.47 -> 0.46, spray_press_001 0.42 -> 0.39, lift-and-hold (25 bottle
+    # grasps) 0.88 -> 0.88; pooled 229 -> 242 of 436 episodes. On object 0
+    # 15 cm / 40 gave stapler 0.67, trigger 0.43; 12 cm / 50 0.64, 0.50; 15 cm / 60 0.76, 0.46
+    # (a trigger's share moves by +-0.05 with the timing alone).
+    lift: int = 50
+    lift_m: float = 0.15
+    act: int = 20
+    press_m: float = 0.02
+    # The wrist's turn. A cap needs 1.9 rad for theta 0.6 and slips in the pads: 12 of the 33 cap
+    # candidates of bench_ppo (bottle_000) failed at 2.2 rad, four of them at theta 0.52-0.60.
+    # Session 21 (study script), successes of 33: 2.2 rad 21, 2.8 rad 23, 3.0 rad 24, 3.3 rad 24
+    # (the horizon cuts it at 90 steps); bottle_002's 39 candidates (guided synthesis, 256
+    # attempts): 32 at 2.2 and at 3.0 rad.
+    twist_rad: float = 3.0
+    # Which way the actuating fingertips press: "travel", the way the object's joint moves the
+    # part under the tip (ObjectModel.joint_motion; staplers keep their pads), or "normal", along
+    # the pad normal (the verifier until session 10).
+    press_along: str = "travel"
+    # The squeeze of the pads that only hold while others actuate the part, per task-oriented task
+    # (task id, metres; squeeze_m for the tasks not named and for the actuating pads; in cap
+    # twisting every pad holds). A pump's head pressed fully on the ground (the closing's squeeze does
+    # it) springs back as the sprayer is lifted: the finger's push, no longer carried by the
+    # ground, slides the body down a weak grip. Session 21, spray_press candidates of bench_ppo
+    # (study script), holding pads 3 -> 5 cm (the pad on the head stays at 3 cm): object 0 50
+    # -> 70 of 108, object 1 (held out) 39 -> 51 of 99; the lifted-but-released failures 26 ->
+    # 10 on object 0. 4 cm: 60 of 108; every pad at 5 cm: 61. Staplers (ring and little pads
+    # hold) gain a little: 41 -> 45 of 55, 38 -> 39 of 53 (object 1). Triggers lose (26 -> 23
+    # at 4 cm, 20 at 5 cm, of 46), and so do caps, whose pads all hold (21 -> 17 of 33 at 5 cm,
+    # 21 at 2 cm): both keep squeeze_m.
+    # YAML: ppo.script.grip_squeeze: {spray_press: 0.05, stapler_click: 0.05} (a mapping replaces
+    # this one whole; {} squeezes every pad squeeze_m).
+    grip_squeeze: dict[str, float] = field(default_factory=lambda: {"spray_press": 0.05, "stapler_click": 0.05})
+
+    def __post_init__(self):
+        for k in ("close", "lift", "act"):
+            if not getattr(self, k) >= 0 or (k == "close" and self.close == 0):
+                raise ConfigError(f"ppo.script.{k} must be {'positive' if k == 'close' else '>= 0'} control steps, "
+                                  f"got {getattr(self, k)!r}")
+        for k in ("squeeze_m", "lift_m", "press_m"):
+            if not 0 <= getattr(self, k) <= 0.3:
+                raise ConfigError(f"ppo.script.{k} must be in [0, 0.3] m, got {getattr(self, k)!r}")
+        if not abs(self.twist_rad) <= 2 * 3.14159266:
+            raise ConfigError(f"ppo.script.twist_rad must be within one turn, got {self.twist_rad!r}")
+        if self.press_along not in ("travel", "normal"):
+            raise ConfigError(f"ppo.script.press_along must be 'travel' or 'normal', got {self.press_along!r}")
+        from dextog_dist.tasks import TASKS
+
+        if not isinstance(self.grip_squeeze, dict):  # (task, m) pairs, as before session 22
+            self.grip_squeeze = dict(self.grip_squeeze)
+        for task, m in self.grip_squeeze.items():
+            if task not in TASKS or not TASKS[task].task_oriented:
+                # Lift-and-hold keeps squeeze_m: the lift test's squeeze was chosen by agreement with it.
+                raise ConfigError(f"ppo.script.grip_squeeze: {task!r} is not a task-oriented task; "
+                                  f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
+            if not 0 <= m <= 0.1:
+                raise ConfigError(f"ppo.script.grip_squeeze: {task}'s squeeze must be in [0, 0.1] m, got {m!r}")
+
+    def grip_squeeze_m(self, task_id: str) -> float:
+        """The holding pads' squeeze (m) in task ``task_id``."""
+        return self.grip_squeeze.get(task_id, self.squeeze_m)
+
+
+@dataclass
 class PPOConfig:
     """PPO per task (paper: learning rate 1e-4, horizon 100), TorchRL's parts."""
 
@@ -530,6 +605,9 @@ class PPOConfig:
     reward_scale: float = 0.01  # the critic's targets: returns of ~500 become ~5
     # Env processes for collection (rl.ppo.training_env): 1 = every env in this process.
     workers: int = 1
+    # The scripted verifier's phases: the scripted verifier itself (dextog verify without a
+    # policy, the loop's verifier) and the base of a residual policy (saved with the policy).
+    script: ScriptConfig = field(default_factory=ScriptConfig)
 
     def __post_init__(self):
         for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std", "reward_scale", "workers",

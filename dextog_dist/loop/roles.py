@@ -136,7 +136,7 @@ class Verifier:
             else:
                 from dextog_dist.sim.scripted import scripted_verify
 
-                res = scripted_verify(env._env)
+                res = scripted_verify(env._env, params=pcfg.script)
         finally:
             env.close()
         return (res["success"] >= 0.5).numpy().astype(np.int8)

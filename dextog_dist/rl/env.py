@@ -144,7 +144,8 @@ class DexTogEnv(EnvBase):
 
 
 def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> DexTogEnv:
-    """The env a PPO policy trained with config ``ppo`` (a PPOConfig) acts in: its physics rate
-    and action base. Verification must use the policy's own config, not the current one."""
+    """The env a PPO policy trained with config ``ppo`` (a PPOConfig) acts in: its physics rate,
+    action base and the scripted phases of that base (``ppo.script``). Verification must use the
+    policy's own config, not the current one."""
     return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq, base=ppo.base,
-                     residual=ppo.residual, residual_scale=ppo.residual_scale)
+                     residual=ppo.residual, residual_scale=ppo.residual_scale, script=ppo.script)

@@ -33,13 +33,13 @@ Pressing along the travel rather than the pad normal: spray_press 9 -> 12 of 36,
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 
+from dextog_dist.config import ScriptConfig
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d
 from dextog_dist.sim.agent import FINGER_DELTA_RAD, ROOT_DELTA_M, ROOT_DELTA_RAD
+from dextog_dist.sim.envs import HORIZON
 from dextog_dist.sim.floating import root_pose, root_qpos
 from dextog_dist.sim.lift import squeeze_targets
 
@@ -73,86 +73,30 @@ def _twist_path(start6: np.ndarray, centre: np.ndarray, angle: float, steps: int
 # The twist turns the wrist at this share of the root's per-step rotation limit: the Euler-angle
 # steps of a turn about z through the cap are not all the turn's own size.
 TWIST_RATE = 0.7
-_MAX_TWIST_STEPS = 90  # the horizon is 100 control steps; closing takes 10
 
 
-def twist_actions(start6: np.ndarray, centre: np.ndarray, angle: float, min_steps: int) -> np.ndarray:
+def twist_actions(start6: np.ndarray, centre: np.ndarray, angle: float, min_steps: int,
+                  max_steps: int = 90) -> np.ndarray:
     """n,6 normalised root actions turning the wrist ``angle`` about world z through ``centre``,
-    in as many steps as the root's delta limits need (at least ``min_steps``, at most 90): every
-    entry is within [-1, 1], so the controller's clamp leaves the path as planned (except right
+    in as many steps as the root's delta limits need (at least ``min_steps``, at most
+    ``max_steps``: the plan gives what the horizon leaves after the closing): every entry is
+    within [-1, 1], so the controller's clamp leaves the path as planned (except right
     at gimbal lock, where the clipped steps are what the controller would do). (Until session 6 the
     turn took the press phase's 20 steps: 2.2 rad asked 0.11 rad a step of a 0.05 rad limit, and
     the clamped wrist turned ~1 rad, short of the 1.9 rad a cap needs for theta 0.6.)"""
-    steps = min(_MAX_TWIST_STEPS, max(min_steps, int(np.ceil(abs(angle) / (TWIST_RATE * ROOT_DELTA_RAD)))))
+    steps = min(max_steps, max(min_steps, int(np.ceil(abs(angle) / (TWIST_RATE * ROOT_DELTA_RAD)))))
     scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
     for _ in range(3):  # Euler steps near gimbal lock can exceed the turn's own: lengthen, at most 3 times
         a = np.diff(_twist_path(start6, centre, angle, steps), axis=0) / scale
         worst = np.abs(a).max()
-        if worst <= 1.0 or steps >= _MAX_TWIST_STEPS:
+        if worst <= 1.0 or steps >= max_steps:
             break
-        steps = min(_MAX_TWIST_STEPS, int(np.ceil(steps * worst * 1.05)))
+        steps = min(max_steps, int(np.ceil(steps * worst * 1.05)))
     return np.clip(a, -1.0, 1.0)  # at gimbal lock itself the controller would clamp it anyway
 
 
-@dataclass(frozen=True)
-class ScriptParams:
-    """The phases of the scripted verifier (control steps, metres, radians)."""
-
-    squeeze_m: float = 0.03
-    close: int = 10
-    # The wrist rises 15 cm (the reward's h_max) over 50 steps (3 mm a step). Until session 20
-    # 12 cm over 40: a held stapler lagged the hand by 2-5 cm and ended 7-9.8 cm up, short of
-    # the 10 cm of success (11 of the 25 failures of stapler_000's 55 candidates, 8 dropped, 6
-    # never clicked or let go). Scripted success on bench_ppo's candidates (rule and lift test
-    # passed; study script), 12 cm / 40 -> 15 cm / 50: stapler_000 0.55 -> 0.75, stapler_001
-    # 0.64 -> 0.72, spray_trigger_000 0.54 -> 0.57, spray_trigger_001 0.50 -> 0.52,
-    # spray_press_000 0.47 -> 0.46, spray_press_001 0.42 -> 0.39, lift-and-hold (25 bottle
-    # grasps) 0.88 -> 0.88; pooled 229 -> 242 of 436 episodes. On object 0
-    # 15 cm / 40 gave stapler 0.67, trigger 0.43; 12 cm / 50 0.64, 0.50; 15 cm / 60 0.76, 0.46
-    # (a trigger's share moves by +-0.05 with the timing alone).
-    lift: int = 50
-    lift_m: float = 0.15
-    act: int = 20
-    press_m: float = 0.02
-    # The wrist's turn. A cap needs 1.9 rad for theta 0.6 and slips in the pads: 12 of the 33 cap
-    # candidates of bench_ppo (bottle_000) failed at 2.2 rad, four of them at theta 0.52-0.60.
-    # Session 21 (study script), successes of 33: 2.2 rad 21, 2.8 rad 23, 3.0 rad 24, 3.3 rad 24
-    # (the horizon cuts it at 90 steps); bottle_002's 39 candidates (guided synthesis, 256
-    # attempts): 32 at 2.2 and at 3.0 rad.
-    twist_rad: float = 3.0
-    # Which way the actuating fingertips press: "travel", the way the object's joint moves the
-    # part under the tip (ObjectModel.joint_motion; staplers keep their pads), or "normal", along
-    # the pad normal (the verifier until session 10).
-    press_along: str = "travel"
-    # The squeeze of the pads that only hold while others actuate the part, per task-oriented task
-    # (task id, metres; squeeze_m for the tasks not named and for the actuating pads; in cap
-    # twisting every pad holds). A pump's head pressed fully on the ground (the closing's squeeze does
-    # it) springs back as the sprayer is lifted: the finger's push, no longer carried by the
-    # ground, slides the body down a weak grip. Session 21, spray_press candidates of bench_ppo
-    # (study script), holding pads 3 -> 5 cm (the pad on the head stays at 3 cm): object 0 50
-    # -> 70 of 108, object 1 (held out) 39 -> 51 of 99; the lifted-but-released failures 26 ->
-    # 10 on object 0. 4 cm: 60 of 108; every pad at 5 cm: 61. Staplers (ring and little pads
-    # hold) gain a little: 41 -> 45 of 55, 38 -> 39 of 53 (object 1). Triggers lose (26 -> 23
-    # at 4 cm, 20 at 5 cm, of 46), and so do caps, whose pads all hold (21 -> 17 of 33 at 5 cm,
-    # 21 at 2 cm): both keep squeeze_m.
-    grip_squeeze: tuple[tuple[str, float], ...] = (("spray_press", 0.05), ("stapler_click", 0.05))
-
-    def __post_init__(self):
-        if self.press_along not in ("travel", "normal"):
-            raise ValueError(f"press_along must be 'travel' or 'normal', got {self.press_along!r}")
-        from dextog_dist.tasks import TASKS
-
-        for task, m in self.grip_squeeze:
-            if task not in TASKS or not TASKS[task].task_oriented:
-                # Lift-and-hold keeps squeeze_m: the lift test's squeeze was chosen by agreement with it.
-                raise ValueError(f"grip_squeeze: {task!r} is not a task-oriented task; "
-                                 f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
-            if not 0 <= m <= 0.1:
-                raise ValueError(f"grip_squeeze: {task}'s squeeze must be in [0, 0.1] m, got {m!r}")
-
-    def grip_squeeze_m(self, task_id: str) -> float:
-        """The holding pads' squeeze (m) in task ``task_id``."""
-        return dict(self.grip_squeeze).get(task_id, self.squeeze_m)
+# The verifier's phases are a config section (``ppo.script``, config.ScriptConfig); the old name stays.
+ScriptParams = ScriptConfig
 
 
 class ScriptedPlan:
@@ -228,7 +172,8 @@ class ScriptedPlan:
         if task.id == "cap_twist":
             centre = u.object_model.label_point("cap_centre", 0.0)[0].double().numpy()
             for row, s6 in zip(idx.tolist(), start[:, :6].numpy()):
-                self._set_twist(row, torch.as_tensor(twist_actions(s6, centre, p.twist_rad, p.act), dtype=torch.float32))
+                a = twist_actions(s6, centre, p.twist_rad, p.act, max_steps=HORIZON - p.close)  # the cap has no lift
+                self._set_twist(row, torch.as_tensor(a, dtype=torch.float32))
         else:
             if p.press_along == "travel" and task.id != "stapler_click":
                 # The way the button or trigger moves at the fingertip: a pad normal tilted off
@@ -277,8 +222,9 @@ def scripted_episode(env, grasp_index: int, seed: int = 0, params: ScriptParams 
             **{k: float(last[k].reshape(-1)[0]) for k in ("r_t", "r_l", "r_c", "p_d", "rise", "theta")}}
 
 
-def scripted_verify(env, seeds: int = 1, progress: bool = False) -> dict:
-    """Every grasp of the env's table, ``seeds`` episodes each -> per-grasp success share."""
+def scripted_verify(env, seeds: int = 1, progress: bool = False, params: ScriptParams | None = None) -> dict:
+    """Every grasp of the env's table, ``seeds`` episodes each -> per-grasp success share
+    (``params``: the phases, ``ppo.script``; None: the defaults)."""
     from tqdm import tqdm
 
     n = len(env.unwrapped.grasp_table)
@@ -286,7 +232,7 @@ def scripted_verify(env, seeds: int = 1, progress: bool = False) -> dict:
     returns = torch.zeros(n)
     for g in tqdm(range(n), desc="scripted verify", unit="grasp", disable=not progress):
         for s in range(seeds):
-            r = scripted_episode(env, g, seed=s)
+            r = scripted_episode(env, g, seed=s, params=params)
             success[g] += r["success"] / seeds
             returns[g] += r["return"] / seeds
     return {"success": success, "return": returns}

@@ -11,7 +11,7 @@ pytest.importorskip("mani_skill")
 def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     from dextog_dist.config import PPOConfig
     from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.rl.env import DexTogEnv, ppo_env
+    from dextog_dist.rl.env import ppo_env
     from dextog_dist.rl.ppo import load_policy, train_ppo, verify
     from dextog_dist.sim.scripted import ScriptParams
     from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
@@ -24,11 +24,9 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     # the 3 cm squeeze the noise leaves this grasp held from the first batch, so a short run has
     # nothing to raise; at init_std 0.2 or more the offset residual drops it every episode.)
     cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=3000, minibatch=100, epochs=10, hidden=64,
-                    residual="delta")
+                    residual="delta", script=ScriptParams(squeeze_m=0.02))
     assert cfg.base == "scripted"
-    loose = ScriptParams(squeeze_m=0.02)
-    log = train_ppo(lambda: DexTogEnv("lift_and_hold", folder, wrap, base="scripted", residual="delta", script=loose),
-                    cfg, tmp_path, seed=0, progress=False)
+    log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg), cfg, tmp_path, seed=0, progress=False)
     assert [r["frames"] for r in log] == list(range(500, 3001, 500))
     first = log[0]["mean_reward"]
     last = sum(r["mean_reward"] for r in log[-2:]) / 2
@@ -36,15 +34,21 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     assert (tmp_path / "ppo_log.csv").read_text().startswith("frames,mean_reward")
     actor, critic, loaded_cfg = load_policy(tmp_path)
     assert loaded_cfg.hidden == 64 and loaded_cfg.base == "scripted" and loaded_cfg.residual == "delta"
+    assert loaded_cfg.script == cfg.script != ScriptParams()  # the base it was trained on, not today's default
     env = ppo_env("lift_and_hold", folder, wrap, "shadow", loaded_cfg)
     out = verify(actor, env, seeds=1)
     assert out["success"].tolist() == [1.0] and torch.isfinite(out["return"]).all()
     env.close()
-    # A version-2 policy added its residual to the scripted step; a version-1 policy (before the
-    # action base) acted alone.
+    # A version-3 policy did not record its script (it gets the defaults); a version-2 one added
+    # its residual to the scripted step; a version-1 policy (before the action base) acted alone.
     import json
 
     meta = json.loads((tmp_path / "policy.json").read_text())
+    assert meta["version"] == 4
+    meta["version"] = 3
+    meta["config"].pop("script")
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    assert load_policy(tmp_path)[2].script == ScriptParams()
     meta["version"] = 2
     for k in ("residual", "residual_scale"):
         meta["config"].pop(k)

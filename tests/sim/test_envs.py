@@ -161,11 +161,20 @@ def test_holding_pads_squeeze_by_the_tasks_grip_and_the_actuating_pad_by_squeeze
 
 
 def test_grip_squeeze_names_only_task_oriented_tasks():
+    from dextog_dist.config import ConfigError, load_config
     from dextog_dist.sim.scripted import ScriptParams
 
     assert ScriptParams().grip_squeeze_m("spray_press") == 0.05
     assert ScriptParams().grip_squeeze_m("spray_trigger") == ScriptParams().squeeze_m
-    assert ScriptParams(grip_squeeze=(("cap_twist", 0.04),)).grip_squeeze_m("cap_twist") == 0.04
+    assert ScriptParams(grip_squeeze=(("cap_twist", 0.04),)).grip_squeeze_m("cap_twist") == 0.04  # pairs too
     for bad in ((("lift_and_hold", 0.05),), (("spray_pres", 0.05),), (("spray_press", -0.01),)):
         with pytest.raises(ValueError, match="grip_squeeze"):
             ScriptParams(grip_squeeze=bad)
+    # The script is the config's ppo.script section: YAML overrides replace the mapping whole.
+    script = load_config(overrides=["ppo.script.grip_squeeze={cap_twist: 0.04}", "ppo.script.twist_rad=2.5"]).ppo.script
+    assert script.grip_squeeze == {"cap_twist": 0.04} and script.twist_rad == 2.5
+    assert script.grip_squeeze_m("spray_press") == script.squeeze_m
+    for bad, what in (("grip_squeeze={lift_and_hold: 0.05}", "grip_squeeze"), ("press_along=sideways", "press_along"),
+                      ("close=0", "close"), ("squeeze_m=-0.01", "squeeze_m"), ("lfit=40", "lfit")):
+        with pytest.raises(ConfigError, match=what):
+            load_config(overrides=[f"ppo.script.{bad}"])
