@@ -16,7 +16,7 @@ drop the pump when lifted, so without it the figure mostly measures the grasps).
   loop's verifier uses it.
 Paper (DexTOG-80K, RL success): stapler 85%, spray press 57%, trigger 70%, bottle 81%, pen 26%.
 Lift-and-hold runs on analytic task-agnostic grasps of the bottle instead (no rule).
-Logs, policies and the candidates (reused by reruns) go under ``--out`` (default runs/bench_ppo);
+Logs, policies and the candidates (reused with ``--reuse-candidates``) go under ``--out`` (default runs/bench_ppo);
 figures to bench/results/ppo.json.
 """
 
@@ -63,6 +63,8 @@ def main() -> None:
     ap.add_argument("--no-lift", action="store_true", help="keep candidates that fail the lift test")
     ap.add_argument("--set", action="append", default=[], metavar="ppo.KEY=VALUE", help="PPO config overrides")
     ap.add_argument("--no-save", action="store_true", help="study runs: leave bench/results alone")
+    ap.add_argument("--reuse-candidates", action="store_true",
+                    help="read the candidates an earlier run saved under --out (same synthesis code only)")
     args = ap.parse_args()
     from dextog_dist.config import load_config
     from dextog_dist.hand.model import HandModel
@@ -85,9 +87,10 @@ def main() -> None:
         n = n_for.get(task, args.n)
         obj = ObjectModel.generated(FAMILY[task], 0)
         t0 = time.perf_counter()
-        # Reruns reuse the synthesis; the generator version keys it (objects change with it).
+        # --reuse-candidates reads the synthesis of an earlier run (keyed by the generator version:
+        # objects change with it; NOT by the synthesis code, so reuse only on unchanged code).
         cache = Path(args.out) / f"candidates_{task}_{n}_gen{GENERATOR_VERSION}.pt"
-        if cache.is_file():
+        if args.reuse_candidates and cache.is_file():
             pose = torch.load(cache, weights_only=False)
         else:
             pose = candidates(hand, obj, task, n, seed=0)
