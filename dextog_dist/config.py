@@ -10,6 +10,7 @@ of the wrong type are refused with the dotted name of the field. Later issues ad
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 import types
 import typing
@@ -546,14 +547,15 @@ class ScriptConfig:
     grip_squeeze: dict[str, float] = field(default_factory=lambda: {"spray_press": 0.05, "stapler_click": 0.05})
 
     def __post_init__(self):
-        for k in ("close", "lift", "act"):
-            if not getattr(self, k) >= 0 or (k == "close" and self.close == 0):
-                raise ConfigError(f"ppo.script.{k} must be {'positive' if k == 'close' else '>= 0'} control steps, "
-                                  f"got {getattr(self, k)!r}")
+        if not self.close > 0:  # the closing's rate divides by it
+            raise ConfigError(f"ppo.script.close must be a positive number of control steps, got {self.close!r}")
+        for k in ("lift", "act"):
+            if not getattr(self, k) >= 0:
+                raise ConfigError(f"ppo.script.{k} must be >= 0 control steps, got {getattr(self, k)!r}")
         for k in ("squeeze_m", "lift_m", "press_m"):
             if not 0 <= getattr(self, k) <= 0.3:
                 raise ConfigError(f"ppo.script.{k} must be in [0, 0.3] m, got {getattr(self, k)!r}")
-        if not abs(self.twist_rad) <= 2 * 3.14159266:
+        if not abs(self.twist_rad) <= math.tau:
             raise ConfigError(f"ppo.script.twist_rad must be within one turn, got {self.twist_rad!r}")
         if self.press_along not in ("travel", "normal"):
             raise ConfigError(f"ppo.script.press_along must be 'travel' or 'normal', got {self.press_along!r}")
