@@ -32,7 +32,20 @@ case "${1:-}" in
     ;;
   submit)
     shift; [ "${1:-}" = "--" ] && shift
-    "$RAY" job submit --address http://127.0.0.1:8265 --working-dir . -- "$@"
+    # Right after `start` the head's job agent may not have registered yet (Ray answers 500 "No
+    # available agent to submit job"; seen on a loaded machine): try again for up to a minute.
+    err="$STATE/submit.err"
+    for try in $(seq 1 20); do
+      set +e
+      "$RAY" job submit --address http://127.0.0.1:8265 --working-dir . -- "$@" 2> >(tee "$err" >&2)
+      rc=$?
+      set -e
+      wait  # the tee
+      grep -q "No available agent" "$err" 2>/dev/null || exit "$rc"
+      echo "local_cluster.sh: the job agent is not up yet (try $try of 20); waiting 3 s" >&2
+      sleep 3
+    done
+    exit "$rc"
     ;;
   stop)
     "$RAY" stop >/dev/null 2>&1 || true

@@ -33,8 +33,9 @@ def test_driver_sigkill_then_resume_loses_and_duplicates_nothing(tmp_path):
     run_dir = tmp_path / "run"
     segs = run_dir / "store" / "segments"
     proc = subprocess.Popen(_loop(run_dir), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    deadline = time.time() + 240
     # Kill at the first verification answer the store acknowledged: mid round 0, round 1 to go.
+    # (A wait, not a timing check: ~60 s when idle; over 240 s with a benchmark beside the suite.)
+    deadline = time.time() + 600
     while time.time() < deadline and proc.poll() is None and not any(segs.glob("*_success.npz")):
         time.sleep(0.05)
     assert proc.poll() is None, "the run ended before it could be killed: " + proc.stderr.read().decode()[-2000:]
