@@ -363,7 +363,9 @@ def _generate(args) -> int:
     pose, rep = refine(hand, obj, pose, cfg.diffusion, steps=steps)
     q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
     print(f"{args.n} grasps; penetration {float(rep.pen_before_cm.mean()):.3f} -> {float(rep.pen_after_cm.mean()):.3f} cm, "
-          f"eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}; mean Q1 {float(q1.mean()):.4f}")
+          f"eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}; mean Q1 {float(q1.mean()):.4f}"
+          + ("" if rep.table_before_cm is None else f"; under the table {float(rep.table_before_cm.mean()):.3f}"
+             f" -> {float(rep.table_after_cm.mean()):.3f} cm"))
     rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=obj.id, task_id=task, text=args.text or "",
                              source=Provenance.AMPLIFIED)
     rec = rec.with_metric("q1", q1).with_metric("penetration_cm", rep.pen_after_cm)

@@ -428,6 +428,11 @@ class DiffusionConfig:
     refine_contact_capture_m: float = 0.02
     refine_contact_tol_m: float = 0.005
     refine_contact_links: str = "all"  # "all" hand links or the five fingertip "tips"
+    # The benchmark objects stand on a table at z = 0 of their base frame (as in synthesis and
+    # in the simulated tasks): the descent also lifts every hand collision primitive's exact
+    # lowest point (hand.primitives.lowest_z) above it, so a refined grasp is free of the table
+    # too. The paper's E_pen is hand-object only (its objects float): false gives that.
+    refine_table: bool = True
     # The CVAE baseline (GraspTTA-TOG) trained through the same commands (--kind cvae).
     cvae_latent: int = 64
     cvae_kl_weight: float = 1e-2

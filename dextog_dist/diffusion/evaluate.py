@@ -1,7 +1,8 @@
 """Evaluation of a trained generator (DexDiffu or the CVAE) against the issue's targets.
 
 * Task-agnostic quality, per object and per split: n samples without text, refined (E_pen),
-  then mean Q1, mean penetration (cm) and eta_f, before and after refinement.
+  then mean Q1, mean penetration (cm) and eta_f, before and after refinement (and the hand's
+  mean depth under the table with ``diffusion.refine_table``).
 * Language: for each task-oriented task with objects in the set, n samples per object
   conditioned on training phrasings and n on held-out phrasings, refined; the share passing the
   task's rule. Given analytic datasets, their task-agnostic grasps' rule pass rate on the same
@@ -74,6 +75,8 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
         rows.append({"object": obj.id, "family": obj.family, "split": split, "n": n, "q1": float(q1.mean()),
                      "pen_cm_before": float(rep.pen_before_cm.mean()), "pen_cm": float(rep.pen_after_cm.mean()),
                      "eta_f_before": rep.eta_f_before, "eta_f": rep.eta_f_after})
+        if rep.table_before_cm is not None:  # diffusion.refine_table: the hand's depth under the table
+            rows[-1].update(table_cm_before=float(rep.table_before_cm.mean()), table_cm=float(rep.table_after_cm.mean()))
         for task in (t for t in TASKS.values() if t.task_oriented and t.family == obj.family):
             entry = {"object": obj.id, "split": split, "task": task.id, "n": n}
             for phr in ("train", "heldout"):
@@ -90,7 +93,8 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     for split in ("seen", "unseen"):
         sel = [r for r in rows if r["split"] == split]
         if sel:
-            summary[split] = {k: _mean([r[k] for r in sel]) for k in ("q1", "pen_cm_before", "pen_cm", "eta_f_before", "eta_f")}
+            keys = ("q1", "pen_cm_before", "pen_cm", "eta_f_before", "eta_f", "table_cm_before", "table_cm")
+            summary[split] = {k: _mean([r[k] for r in sel]) for k in keys if k in sel[0]}
             summary[split]["objects"] = len(sel)
             summary[split]["grasps"] = n * len(sel)
     for entry in lang:

@@ -37,6 +37,13 @@ contact steps: on 64 samples per object of 8 objects, 30 steps raised mean Q1 0.
 200 steps to 0.089 (unseen); 77 and 14 refined grasps/s at batch 1024 against 282 for the E_pen
 descent alone (README, "DexDiffu").
 
+Table (``refine_table``, on by default): the benchmark objects stand on a table at z = 0 of
+their base frame, and a sample can put the palm or a finger under it (DexDiffu learns the
+training grasps' distribution, not the table). E then also has the depth below z = 0 of every
+hand collision primitive's exact lowest point (``hand.primitives.lowest_z``, the synthesis's
+ground term), so a refined grasp is out of the table as well; the report gives the deepest
+primitive before and after. Off, E is the paper's E_pen, for objects without a support.
+
 Joints are projected into their limits and the rotation back onto SO(3) after every step. A
 grasp whose energy reaches zero is frozen (collision-free and, with contact keeping, touching:
 nothing to fix).
@@ -52,6 +59,7 @@ from dextog_dist.config import DiffusionConfig
 from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import collision_free_rate, penetration_depth_cm
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
+from dextog_dist.hand.primitives import lowest_z
 
 REFINE_MAX_STEP_M = 0.005  # a Polyak step moves the wrist at most 5 mm ...
 REFINE_MAX_STEP_RAD = 0.1  # ... and a joint (or a rotation column entry) at most 0.1 rad
@@ -64,6 +72,13 @@ class RefineReport:
     eta_f_before: float
     eta_f_after: float
     grasp_steps: int = 0  # energy evaluations summed over grasps (the cost)
+    table_before_cm: torch.Tensor | None = None  # B: deepest hand primitive below z = 0 (cm)
+    table_after_cm: torch.Tensor | None = None
+
+
+def table_depth_cm(hand, link_poses) -> torch.Tensor:
+    """B: how far (cm) the lowest hand collision primitive reaches below the table z = 0."""
+    return torch.relu(-lowest_z(*hand.primitive_frames(link_poses), hand.prim_table).amin(-1)) * 100.0
 
 
 def link_distances(hand, obj, hand_pts: torch.Tensor, q: torch.Tensor, cutoff: float) -> torch.Tensor:
@@ -89,9 +104,10 @@ def contact_energy(link_d: torch.Tensor, captured: torch.Tensor, tol: float) -> 
 
 def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, object_q=0.0,
                        w_spen: float = 10.0, contact: tuple[torch.Tensor, float, float] | None = None,
-                       weight_c: float = 1.0) -> torch.Tensor:
+                       weight_c: float = 1.0, table: bool = False) -> torch.Tensor:
     """B: E_pen of ``pose`` (metric, object base frame) against ``object_points`` (P,3), plus,
-    given ``contact`` = (captured links B,L bool, SDF cutoff m, tol m), weight_c x E_c."""
+    given ``contact`` = (captured links B,L bool, SDF cutoff m, tol m), weight_c x E_c, plus with
+    ``table`` the summed depth of the hand primitives below z = 0 (m, as the other terms)."""
     lp = hand.link_poses(pose)
     hand_pts = hand.collision_points(lp)
     q = obj._q(object_q, pose.batch_size[0])
@@ -104,6 +120,8 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
     if contact is not None:
         captured, _, tol = contact
         e = e + weight_c * contact_energy(per_link_min(hand, d), captured, tol)
+    if table:
+        e = e + energies.ground_penetration(lowest_z(*hand.primitive_frames(lp), hand.prim_table))
     return e
 
 
@@ -141,7 +159,7 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
         v = [a[idx] for a in x] if adam is not None else [a[idx].requires_grad_(True) for a in x]
         p = GraspPose(trans=v[0], rot6d=v[1], qpos=v[2], batch_size=[idx.numel()])
         c = None if contact is None else (contact[0][idx], contact[1], contact[2])
-        e = penetration_energy(hand, obj, p, obj_pts, q[idx], contact=c, weight_c=weight_c)
+        e = penetration_energy(hand, obj, p, obj_pts, q[idx], contact=c, weight_c=weight_c, table=cfg.refine_table)
         if adam is None:
             grads = torch.autograd.grad(e.sum(), v)
             with torch.no_grad():
@@ -170,10 +188,12 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
     (``steps`` overrides cfg.refine_steps): first cfg.refine_contact_steps steps with contact
     keeping (when its weight is positive), then ``steps`` of E_pen alone, which leaves the grasps
     as collision-free as the paper's descent does. Returns the refined poses and penetration /
-    eta_f before and after (``measure``)."""
+    eta_f before and after (``measure``), and the table depth before and after with
+    cfg.refine_table."""
     cfg = cfg or DiffusionConfig()
     steps = cfg.refine_steps if steps is None else steps
-    before = penetration_depth_cm(hand, hand.link_poses(pose), obj, object_q) if measure else None
+    lp0 = hand.link_poses(pose) if measure else None
+    before = penetration_depth_cm(hand, lp0, obj, object_q) if measure else None
     x = [pose.trans.detach().clone(), pose.rot6d.detach().clone(), pose.qpos.detach().clone()]
     B, cost = pose.batch_size[0], 0
     contact_steps = cfg.refine_contact_steps if cfg.refine_contact_weight > 0 and steps > 0 else 0
@@ -192,5 +212,7 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
     pose = GraspPose(trans=x[0].detach(), rot6d=x[1].detach(), qpos=x[2].detach(), batch_size=pose.batch_size)
     if not measure:
         return pose, None
-    after = penetration_depth_cm(hand, hand.link_poses(pose), obj, object_q)
-    return pose, RefineReport(before, after, collision_free_rate(before), collision_free_rate(after), cost)
+    lp = hand.link_poses(pose)
+    after = penetration_depth_cm(hand, lp, obj, object_q)
+    tables = (table_depth_cm(hand, lp0), table_depth_cm(hand, lp)) if cfg.refine_table else (None, None)
+    return pose, RefineReport(before, after, collision_free_rate(before), collision_free_rate(after), cost, *tables)

@@ -119,3 +119,27 @@ def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
     assert 0.005 < float((out.trans[0] - pose.trans[0]).norm()) < 0.04
     with pytest.raises(ConfigError, match="refine_method"):
         DiffusionConfig(refine_method="lbfgs")
+
+
+def test_refinement_lifts_a_hand_out_of_the_table_only_when_asked(shadow, objects):
+    """A hand 1 cm under the table z = 0 and far from the object: with refine_table the descent
+    raises it until its lowest primitive is on the table (and no further than the steps' cap
+    allows past it); without, the paper's E_pen is already zero and nothing moves."""
+    from dextog_dist.diffusion.refine import refine, table_depth_cm
+    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.hand.primitives import lowest_z
+
+    bottle = objects("bottle", 0)
+    pose = GraspPose.from_matrix(torch.eye(3)[None], torch.tensor([[0.3, 0.0, 0.0]]), shadow.joint_lower[None].clamp(min=0))
+    low = float(lowest_z(*shadow.primitive_frames(shadow.link_poses(pose)), shadow.prim_table).min())
+    pose = GraspPose(trans=pose.trans - torch.tensor([0.0, 0.0, low + 0.01]), rot6d=pose.rot6d, qpos=pose.qpos,
+                     batch_size=[1])
+    torch.testing.assert_close(table_depth_cm(shadow, shadow.link_poses(pose)), torch.tensor([1.0]))
+    out, rep = refine(shadow, bottle, pose, DiffusionConfig(refine_steps=50))
+    assert rep.table_before_cm[0] > 0.99 and rep.table_after_cm[0] < 0.02
+    assert float(rep.pen_after_cm[0]) == 0.0
+    rise = float(out.trans[0, 2] - pose.trans[0, 2])
+    assert 0.0095 < rise < 0.025  # out by about the depth (the Polyak overshoot is at most 2x)
+    out, rep = refine(shadow, bottle, pose, DiffusionConfig(refine_steps=50, refine_table=False))
+    assert rep.table_before_cm is None
+    torch.testing.assert_close(out.trans, pose.trans)
