@@ -59,7 +59,6 @@ from dextog_dist.config import DiffusionConfig
 from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import collision_free_rate, penetration_depth_cm
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
-from dextog_dist.hand.primitives import lowest_z
 
 REFINE_MAX_STEP_M = 0.005  # a Polyak step moves the wrist at most 5 mm ...
 REFINE_MAX_STEP_RAD = 0.1  # ... and a joint (or a rotation column entry) at most 0.1 rad
@@ -78,7 +77,7 @@ class RefineReport:
 
 def table_depth_cm(hand, link_poses) -> torch.Tensor:
     """B: how far (cm) the lowest hand collision primitive reaches below the table z = 0."""
-    return torch.relu(-lowest_z(*hand.primitive_frames(link_poses), hand.prim_table).amin(-1)) * 100.0
+    return torch.relu(-hand.lowest_z(link_poses).amin(-1)) * 100.0
 
 
 def link_distances(hand, obj, hand_pts: torch.Tensor, q: torch.Tensor, cutoff: float) -> torch.Tensor:
@@ -121,7 +120,7 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
         captured, _, tol = contact
         e = e + weight_c * contact_energy(per_link_min(hand, d), captured, tol)
     if table:
-        e = e + energies.ground_penetration(lowest_z(*hand.primitive_frames(lp), hand.prim_table))
+        e = e + energies.ground_penetration(hand.lowest_z(lp))
     return e
 
 
@@ -186,10 +185,10 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
            object_q=0.0, measure: bool = True) -> tuple[GraspPose, RefineReport | None]:
     """Descend E_pen from ``pose`` (metric, object base frame) with ``cfg``'s refinement settings
     (``steps`` overrides cfg.refine_steps): first cfg.refine_contact_steps steps with contact
-    keeping (when its weight is positive), then ``steps`` of E_pen alone, which leaves the grasps
-    as collision-free as the paper's descent does. Returns the refined poses and penetration /
-    eta_f before and after (``measure``), and the table depth before and after with
-    cfg.refine_table."""
+    keeping (when its weight is positive), then ``steps`` of E_pen alone (with the table term
+    under cfg.refine_table), which leaves the grasps as collision-free as the paper's descent
+    does. Returns the refined poses and penetration / eta_f before and after (``measure``), and
+    the table depth before and after with cfg.refine_table."""
     cfg = cfg or DiffusionConfig()
     steps = cfg.refine_steps if steps is None else steps
     lp0 = hand.link_poses(pose) if measure else None
@@ -214,5 +213,7 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
         return pose, None
     lp = hand.link_poses(pose)
     after = penetration_depth_cm(hand, lp, obj, object_q)
-    tables = (table_depth_cm(hand, lp0), table_depth_cm(hand, lp)) if cfg.refine_table else (None, None)
-    return pose, RefineReport(before, after, collision_free_rate(before), collision_free_rate(after), cost, *tables)
+    rep = RefineReport(before, after, collision_free_rate(before), collision_free_rate(after), cost)
+    if cfg.refine_table:
+        rep.table_before_cm, rep.table_after_cm = table_depth_cm(hand, lp0), table_depth_cm(hand, lp)
+    return pose, rep

@@ -27,7 +27,7 @@ from dextog_dist.config import SynthesisConfig
 from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import object_frame_info
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
-from dextog_dist.hand.primitives import depth_inside, inflated, lowest_z
+from dextog_dist.hand.primitives import depth_inside, inflated
 
 
 @dataclass
@@ -197,7 +197,7 @@ class Synthesiser:
             # The primitives' exact lowest points, not the collision samples: those missed the
             # palm box's corners and the capsules' undersides, and accepted grasps sank up to 1 cm
             # into the table (session 22), where the lift test's ground shoved the hand off.
-            terms["ground"] = energies.ground_penetration(lowest_z(*hand.primitive_frames(lp), hand.prim_table))
+            terms["ground"] = energies.ground_penetration(hand.lowest_z(lp))
             if press:
                 terms["press"] = energies.table_press(pads, near)
         if part:

@@ -28,7 +28,7 @@ from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
 from dextog_dist.hand.kinematics import LevelFK
 from dextog_dist.hand.primitives import (PrimitiveTable, _dense_tail, core_half_lengths, depth_inside, hand_sdf,
-                                         pair_penetration, primitive_sdf, primitives_from_collisions)
+                                         lowest_z, pair_penetration, primitive_sdf, primitives_from_collisions)
 from dextog_dist.hand.spec import HandSpec, load_spec
 from dextog_dist.urdf import read_urdf
 
@@ -290,6 +290,11 @@ class HandModel:
         = grasp.energies.object_in_hand(signed_distance(points, lp)) with its gradient, computed
         on the few points near a primitive only (``primitives.depth_inside``)."""
         return depth_inside(points, *self.primitive_frames(lp), self.prim_table)
+
+    def lowest_z(self, lp: LinkPoses) -> torch.Tensor:
+        """B,K: the exact lowest world z of each collision primitive (``primitives.lowest_z``),
+        what the table terms of synthesis and refinement read."""
+        return lowest_z(*self.primitive_frames(lp), self.prim_table)
 
     def collision_points(self, lp: LinkPoses) -> torch.Tensor:
         """B,Q,3: the collision-surface samples (``selfcol_local``, grouped by primitive) placed

@@ -127,11 +127,10 @@ def test_refinement_lifts_a_hand_out_of_the_table_only_when_asked(shadow, object
     allows past it); without, the paper's E_pen is already zero and nothing moves."""
     from dextog_dist.diffusion.refine import refine, table_depth_cm
     from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.hand.primitives import lowest_z
 
     bottle = objects("bottle", 0)
     pose = GraspPose.from_matrix(torch.eye(3)[None], torch.tensor([[0.3, 0.0, 0.0]]), shadow.joint_lower[None].clamp(min=0))
-    low = float(lowest_z(*shadow.primitive_frames(shadow.link_poses(pose)), shadow.prim_table).min())
+    low = float(shadow.lowest_z(shadow.link_poses(pose)).min())
     pose = GraspPose(trans=pose.trans - torch.tensor([0.0, 0.0, low + 0.01]), rot6d=pose.rot6d, qpos=pose.qpos,
                      batch_size=[1])
     torch.testing.assert_close(table_depth_cm(shadow, shadow.link_poses(pose)), torch.tensor([1.0]))

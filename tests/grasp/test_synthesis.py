@@ -72,7 +72,6 @@ def test_ground_term_reads_the_primitives_lowest_points_not_the_samples(shadow, 
     a primitive corner or cap below it: the ground term is that exact depth (session 22: the
     samples missed the palm box's corners and accepted grasps sank up to 1 cm into the table)."""
     from dextog_dist.grasp.pose import matrix_to_rot6d
-    from dextog_dist.hand.primitives import lowest_z
 
     pose = shadow.named_pose("open", 8)
     q, _ = torch.linalg.qr(torch.randn(8, 3, 3, generator=torch.Generator().manual_seed(0)))
@@ -82,7 +81,7 @@ def test_ground_term_reads_the_primitives_lowest_points_not_the_samples(shadow, 
     pose.trans[:, 2] = 5e-4 - shadow.collision_points(lp)[..., 2].min(-1).values  # samples 0.5 mm up
     lp = shadow.link_poses(pose)
     assert torch.allclose(shadow.collision_points(lp)[..., 2].min(-1).values, torch.tensor(5e-4), atol=1e-6)
-    depth = torch.relu(-lowest_z(*shadow.primitive_frames(lp), shadow.prim_table)).sum(-1)
+    depth = torch.relu(-shadow.lowest_z(lp)).sum(-1)
     assert (depth > 2e-3).any()  # the samples alone would have seen no penetration at all
     s = Synthesiser(shadow, objects("pen", 0), SynthesisConfig())
     terms = s.energy(pose.trans, pose.rot6d, pose.qpos, s.draw_contacts((8, 3), torch.Generator().manual_seed(0)))
