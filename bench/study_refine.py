@@ -44,6 +44,7 @@ def main() -> None:
     ap.add_argument("-n", type=int, default=64)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--variant", action="append", required=True)
+    ap.add_argument("--sample-steps", type=int, help="DDIM steps of the samples (default: the checkpoint's)")
     ap.add_argument("--out", help="JSON of every figure")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
@@ -56,7 +57,8 @@ def main() -> None:
         obj = resolve_object(oid)
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=args.seed)[0][0]
         with torch.no_grad():
-            pose = model.sample(cloud, args.n, None, generator=g, **model.cfg.sampling())
+            kw = model.cfg.sampling() | ({} if args.sample_steps is None else {"steps": args.sample_steps})
+            pose = model.sample(cloud, args.n, None, generator=g, **kw)
         q = obj._q(0.0, args.n)
         for name, cfg in variants:
             t = time.perf_counter()

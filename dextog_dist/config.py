@@ -419,6 +419,13 @@ class DiffusionConfig:
     refine_method: str = "polyak"  # step rule of the descent: "polyak" or "adam" (diffusion.refine)
     refine_overshoot: float = 2.0  # polyak: steps go this far past the linearised zero of E_pen
     refine_lr: float = 2e-3  # adam only
+    # Polyak's metric: a unit of a rotation-column entry / a radian of a joint counts as this
+    # many metres of wrist translation (the step's preconditioner is 1 / lever^2). 1 m = the
+    # plain gradient, under which E's gradient in a joint (a finger link's length, a few cm per
+    # radian) is ~30x smaller than in the translation: the fingers hardly move (mean largest
+    # joint step < 0.001 rad in session 24's trace) and the wrist does all the work.
+    refine_lever_rot_m: float = 0.1
+    refine_lever_joint_m: float = 0.02
     refine_object_points: int = 256
     # Contact keeping (diffusion.refine): refine_contact_steps steps before the E_pen descent
     # that also pull the links within capture of the object at the start to within tol of its
@@ -484,6 +491,9 @@ class DiffusionConfig:
                               f"0 <= tol < capture, got {self.refine_contact_tol_m} and {self.refine_contact_capture_m}")
         if self.refine_contact_links not in ("all", "tips"):
             raise ConfigError(f"diffusion.refine_contact_links must be 'all' or 'tips', got {self.refine_contact_links!r}")
+        if self.refine_lever_rot_m <= 0 or self.refine_lever_joint_m <= 0:
+            raise ConfigError("diffusion.refine_lever_rot_m and refine_lever_joint_m must be positive, "
+                              f"got {self.refine_lever_rot_m} and {self.refine_lever_joint_m}")
         if self.refine_overshoot <= 0:
             raise ConfigError(f"diffusion.refine_overshoot must be positive, got {self.refine_overshoot}")
         if self.sampler not in ("ddpm", "ddim"):

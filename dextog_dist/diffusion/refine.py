@@ -7,20 +7,27 @@ E = sum of object-point depths inside the hand (hand signed distance at object s
 
 Two step rules (``DiffusionConfig.refine_method``):
 - "polyak" (default): E is non-negative with a known minimum of 0, so each grasp takes the
-  gradient step that reaches E = 0 on the energy's linearisation, dx = -overshoot * E g / |g|^2,
+  gradient step that reaches E = 0 on the energy's linearisation, dx = -overshoot * E M g / g'M g,
   capped at REFINE_MAX_STEP_M of translation and REFINE_MAX_STEP_RAD of any joint or rotation
   column. The step length follows the depth rather than a fixed rate, so most grasps clear in a
-  few steps, and the motion is spread over wrist and joints in proportion to their gradients.
-  ``overshoot`` > 1 makes up for the linearisation underestimating a point's depth after others
-  have left.
+  few steps. ``overshoot`` > 1 makes up for the linearisation underestimating a point's depth
+  after others have left. M is a diagonal metric over the coordinate groups: a rotation-column
+  unit counts as ``refine_lever_rot_m`` metres of wrist translation and a joint radian as
+  ``refine_lever_joint_m`` (M = 1 / lever^2). Under the plain gradient (M = I, levers of 1 m)
+  E's gradient in a joint is a finger link's length, ~30x smaller than in the translation, so
+  the descent moved the wrist alone (session 24's trace: mean largest joint step < 0.001 rad
+  while the wrist moved the full 5 mm cap each step), backing the hand off instead of opening a
+  finger. Levers 0.1 / 0.02 m (the defaults) spread the motion over wrist and fingers.
 - "adam": Adam at ``refine_lr`` on every coordinate (the first implementation: every coordinate
   moves ~lr per step whatever its depth, so deep grasps need many steps and shallow ones move
   far; kept for comparison).
-Measured on 1024 jittered bottle wraps (bench/bench_diffusion.py and a study script): polyak
-with overshoot 2 clears every grasp in 6.9k grasp-steps (3.4 s with the before/after
+Measured on 1024 jittered bottle wraps (bench/bench_diffusion.py and a study script), with M = I:
+polyak with overshoot 2 clears every grasp in 6.9k grasp-steps (3.4 s with the before/after
 measurement; overshoot 1.5: 7.8k, 1.0: 18k), adam at 2e-3 takes 25k (11 s); after either eta_f is
 1.0, and the mean Q1 of the first 128 is 0.054 (polyak) against 0.039 (adam: its hands drift
-further, 22 mm on average against 17 mm).
+further, 22 mm on average against 17 mm). On DexDiffu's samples (bench/study_refine.py, 64 per
+unseen object of 4, session 23's model) the levers raised the mean Q1 after the E_pen descent
+from 0.057 to 0.083 and after 200 contact steps + E_pen from ~0.10 to 0.178.
 
 Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent; 0 by default =
 the paper's E_pen alone): those steps add E_c, which pulls every hand link that starts within
@@ -31,11 +38,12 @@ from). Pushing a sample out of the object alone moves fingers off the surface it
 reached, and a link more than 1 cm away is no contact for Q1. The set of links is fixed at the
 start, so the energy keeps a zero minimum (collision-free, every captured link touching) and the
 Polyak rule applies unchanged; links that start farther away stay where the sample put them
-(pulling every link in would change the grasp's type, not repair it). In practice a grasp rarely
-reaches that zero (some captured links cannot all touch at once), so each one pays all the
-contact steps: on 64 samples per object of 8 objects, 30 steps raised mean Q1 0.049 -> 0.071 and
-200 steps to 0.089 (unseen); 77 and 14 refined grasps/s at batch 1024 against 282 for the E_pen
-descent alone (README, "DexDiffu").
+(pulling every link in would change the grasp's type, not repair it). With M = I a grasp
+rarely reached that zero, so each one paid all the contact steps: on 64 samples per object of 8
+objects, 30 steps raised mean Q1 0.049 -> 0.071 and 200 steps to 0.089 (unseen, session 7's
+model); 800 steps reached 0.123 (session 23). With the levers the fingers close onto the
+surface and many grasps reach zero: 10 / 25 / 200 steps give 0.117 / 0.141 / 0.178 on 4 unseen
+objects (bench/study_refine.py, session 24).
 
 Table (``refine_table``, on by default): the benchmark objects stand on a table at z = 0 of
 their base frame, and a sample can put the palm or a finger under it (DexDiffu learns the
@@ -124,12 +132,16 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
     return e
 
 
-def polyak_step(e: torch.Tensor, grads: list[torch.Tensor], overshoot: float) -> list[torch.Tensor]:
+def polyak_step(e: torch.Tensor, grads: list[torch.Tensor], overshoot: float,
+                metric: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> list[torch.Tensor]:
     """Per-grasp steps [d trans B,3, d rot6d B,6, d qpos B,J] towards the zero of the energy's
-    linearisation, scaled down together so none exceeds its cap; zero where e <= 0."""
-    g2 = sum((g * g).sum(-1) for g in grads).clamp(min=1e-12)
+    linearisation, scaled down together so none exceeds its cap; zero where e <= 0. ``metric``:
+    each group's preconditioner m_i; the step is -size * m_i * grad_i with size such that the
+    linearised energy drops by overshoot x e."""
+    pg = [m * g for m, g in zip(metric, grads)]
+    g2 = sum((g * p).sum(-1) for g, p in zip(grads, pg)).clamp(min=1e-12)
     size = overshoot * e.clamp(min=0) / g2
-    d = [-size[:, None] * g for g in grads]
+    d = [-size[:, None] * p for p in pg]
     caps = (REFINE_MAX_STEP_M / d[0].norm(dim=-1).clamp(min=1e-12),
             REFINE_MAX_STEP_RAD / d[1].abs().amax(-1).clamp(min=1e-12),
             REFINE_MAX_STEP_RAD / d[2].abs().amax(-1).clamp(min=1e-12))
@@ -138,18 +150,20 @@ def polyak_step(e: torch.Tensor, grads: list[torch.Tensor], overshoot: float) ->
 
 
 def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig, obj_pts: torch.Tensor,
-             q: torch.Tensor, contact: tuple[torch.Tensor, float, float] | None, weight_c: float) -> int:
+             q: torch.Tensor, contact: tuple[torch.Tensor, float, float] | None, weight_c: float,
+             active: torch.Tensor | None = None) -> int:
     """``steps`` descent steps on the rows of x = [trans, rot6d, qpos] (updated in place);
-    returns the grasp-steps spent. Active set: a grasp whose energy is zero (collision-free,
-    and touching with ``contact``) is frozen where it is; the rest are evaluated each step, so
-    the cost shrinks as grasps clear."""
+    returns the grasp-steps spent. Active set (``active``, B bool, updated in place; all rows
+    when None): a grasp whose energy is zero (collision-free, and touching with ``contact``) is
+    frozen where it is; the rest are evaluated each step, so the cost shrinks as grasps clear."""
     B, cost = x[0].shape[0], 0
     adam = None
     if cfg.refine_method == "adam":
         for v in x:
             v.requires_grad_(True)
         adam = torch.optim.Adam(x, lr=cfg.refine_lr)
-    active = torch.ones(B, dtype=torch.bool)
+    metric = (1.0, cfg.refine_lever_rot_m ** -2, cfg.refine_lever_joint_m ** -2)
+    active = torch.ones(B, dtype=torch.bool) if active is None else active
     for _ in range(steps):
         idx = torch.nonzero(active).squeeze(1)
         if idx.numel() == 0:
@@ -162,7 +176,7 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
         if adam is None:
             grads = torch.autograd.grad(e.sum(), v)
             with torch.no_grad():
-                for a, d in zip(x, polyak_step(e.detach(), list(grads), cfg.refine_overshoot)):
+                for a, d in zip(x, polyak_step(e.detach(), list(grads), cfg.refine_overshoot, metric)):
                     a.index_add_(0, idx, d)
         else:
             adam.zero_grad(set_to_none=False)
@@ -199,15 +213,18 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
     if steps > 0:
         obj_pts = obj.surface_points(object_q, cfg.refine_object_points, seed=7)[0][0]
         q = obj._q(object_q, B)
+        active = torch.ones(B, dtype=torch.bool)
         if contact_steps:
             with torch.no_grad():
                 cut = cfg.refine_contact_capture_m
                 captured = link_distances(hand, obj, hand.collision_points(hand.link_poses(pose)), q, cut) < cut
                 if cfg.refine_contact_links == "tips":
                     captured &= torch.isin(torch.arange(captured.shape[1]), hand.tip_link)
+            # A grasp the contact steps bring to E = 0 has E_pen = 0 as well (every term is >= 0):
+            # the E_pen descent starts from the others.
             cost += _descend(hand, obj, x, contact_steps, cfg, obj_pts, q, (captured, cut, cfg.refine_contact_tol_m),
-                             cfg.refine_contact_weight)
-        cost += _descend(hand, obj, x, steps, cfg, obj_pts, q, None, 0.0)
+                             cfg.refine_contact_weight, active)
+        cost += _descend(hand, obj, x, steps, cfg, obj_pts, q, None, 0.0, active)
     pose = GraspPose(trans=x[0].detach(), rot6d=x[1].detach(), qpos=x[2].detach(), batch_size=pose.batch_size)
     if not measure:
         return pose, None

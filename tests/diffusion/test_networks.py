@@ -103,6 +103,52 @@ def test_polyak_step_reaches_the_linearised_zero_and_respects_its_caps():
     assert d[0][2].abs().sum() == 0 and d[1].abs().sum() == 0 and d[2].abs().sum() == 0
 
 
+def test_polyak_metric_preconditions_each_group_and_keeps_the_linearised_drop():
+    from dextog_dist.diffusion.refine import polyak_step
+
+    # E = 1 mm, gradient 1 in x and 0.02 (a 2 cm lever) in one joint. Plain: the joint moves
+    # 0.02 / 1.0004 of the wrist's step (no real motion); with the joint's metric 1 / 0.02^2
+    # the two drop E equally, and either way the linearised drop is overshoot x E.
+    g = [torch.tensor([[1.0, 0, 0]]), torch.zeros(1, 6), torch.zeros(1, 22)]
+    g[2][0, 3] = 0.02
+    e = torch.tensor([0.001])
+    for metric in [(1.0, 1.0, 1.0), (1.0, 100.0, 0.02 ** -2)]:
+        d = polyak_step(e, g, overshoot=2.0, metric=metric)
+        drop = sum((a * b).sum() for a, b in zip(g, d))
+        torch.testing.assert_close(drop, torch.tensor(-0.002))
+        ratio = float(d[2][0, 3] / d[0][0, 0])
+        assert ratio == pytest.approx(0.02 * metric[2])
+    torch.testing.assert_close(g[0][0, 0] * d[0][0, 0], g[2][0, 3] * d[2][0, 3])
+
+
+def test_refinement_with_lever_metric_moves_fingers_not_the_wrist(shadow, objects):
+    """The wrap with its fingers curled 0.15 rad further into the bottle (1.2 cm deep): under
+    the plain gradient (levers of 1 m) the descent backs the whole hand off (2.6 cm) and the
+    joints stay; with the default levers the fingers open by about the curl and the wrist moves
+    a few mm."""
+    import dataclasses
+
+    from dextog_dist.diffusion.refine import refine
+    from dextog_dist.grasp.pose import GraspPose
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    q = torch.tensor([_WRAP_Q]) + 0.15 * (torch.tensor([_WRAP_Q]).abs() > 0.1)
+    q = torch.maximum(torch.minimum(q, shadow.joint_upper), shadow.joint_lower)
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), q)
+    lever = DiffusionConfig()
+    plain = dataclasses.replace(lever, refine_lever_rot_m=1.0, refine_lever_joint_m=1.0)
+    moved = {}
+    for name, cfg in (("lever", lever), ("plain", plain)):
+        out, rep = refine(shadow, bottle, pose, cfg)
+        assert rep.pen_before_cm[0] > 1.0 and rep.pen_after_cm[0] < 0.2, name
+        moved[name] = (float((out.trans - pose.trans).norm()), float((out.qpos - pose.qpos).abs().max()))
+    assert moved["plain"][0] > 0.015 and moved["lever"][0] < 0.3 * moved["plain"][0]
+    assert 0.08 < moved["lever"][1] < 0.25 and moved["lever"][1] > 10 * moved["plain"][1]
+    with pytest.raises(ConfigError, match="refine_lever"):
+        DiffusionConfig(refine_lever_joint_m=0.0)
+
+
 @pytest.mark.parametrize("method", ["polyak", "adam"])
 def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
     from dextog_dist.diffusion.refine import refine
@@ -115,8 +161,12 @@ def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
     out, rep = refine(shadow, bottle, pose, DiffusionConfig(refine_method=method, refine_steps=150))
     assert rep.pen_before_cm[0] > 0.8 and rep.pen_after_cm[0] < 0.3
     assert rep.grasp_steps > 0
-    # The hand moved out by about the depth, not far away from the bottle.
-    assert 0.005 < float((out.trans[0] - pose.trans[0]).norm()) < 0.04
+    # The hand cleared by about the depth, not by backing far away from the bottle: the wrist
+    # moved under 4 cm, and the wrist and fingers together by at least a few mm (with the lever
+    # metric the fingers open part of the way instead of the wrist taking all of it).
+    wrist = float((out.trans[0] - pose.trans[0]).norm())
+    fingers = float((out.qpos[0] - pose.qpos[0]).abs().max())
+    assert wrist < 0.04 and (wrist > 0.005 or fingers > 0.05)
     with pytest.raises(ConfigError, match="refine_method"):
         DiffusionConfig(refine_method="lbfgs")
 
