@@ -2,10 +2,15 @@
 
     python bench/bench_diffusion.py [--batch 1024] [--ddim-steps 10] [--refine-steps 200]
         [--precision auto|fp32|bf16] [--refine-method polyak|adam] [--bf16] [--no-ddpm] [--no-save]
+        [--contact-steps N] [--checkpoint CKPT --object ID]
 
-An untrained model of the default size has the same cost as a trained one, so this needs no
-checkpoint. Prints grasps per second for each stage and for sample + refine together (the
-issue's target: >= 200 refined grasps per second for a batch of 1024 on 2 CPU cores).
+An untrained model of the default size has the same sampling cost as a trained one, so this
+needs no checkpoint: the refinement is then timed on jittered bottle wraps. The refinement's
+cost depends on how far the samples are from collision-free and touching, so with
+``--checkpoint`` (and ``--object``, an unseen one for the issue's case) it samples that trained
+model on the object (task-agnostic) and refines its own samples. Prints grasps per second for
+each stage and for sample + refine together (the issue's target: >= 200 refined grasps per
+second for a batch of 1024 on 2 CPU cores).
 """
 
 from __future__ import annotations
@@ -51,18 +56,33 @@ def main() -> None:
     ap.add_argument("--refine-method", default="polyak", help="diffusion.refine_method: polyak or adam")
     ap.add_argument("--no-save", action="store_true", help="print only, keep bench/results/diffusion.json")
     ap.add_argument("--no-ddpm", action="store_true", help="skip the 100-step DDPM figure")
+    ap.add_argument("--checkpoint", help="time the refinement on this trained model's own samples")
+    ap.add_argument("--object", default="bottle_008", help="the object its samples are drawn on (with --checkpoint)")
     args = ap.parse_args()
     hand = HandModel.from_name("shadow")
-    obj = ObjectModel.generated("bottle", 0)
-    obj.sdf_grids()
-    cfg = DiffusionConfig(bf16=args.bf16, sample_precision=args.precision, refine_method=args.refine_method,
-                          refine_steps=args.refine_steps)
+    over = dict(bf16=args.bf16, sample_precision=args.precision, refine_method=args.refine_method,
+                refine_steps=args.refine_steps, sample_steps=args.ddim_steps)
     if args.contact_steps is not None:
-        cfg = dataclasses.replace(cfg, refine_contact_steps=args.contact_steps)
-    model = DexDiffu(hand, cfg, 384).eval()
+        over["refine_contact_steps"] = args.contact_steps
+    if args.checkpoint:
+        from dextog_dist.diffusion.train import load_checkpoint
+        from dextog_dist.objects.library import resolve_object
+
+        model, _ = load_checkpoint(args.checkpoint, hand)
+        model.eval()
+        obj = resolve_object(args.object)
+        cfg = model.cfg = dataclasses.replace(model.cfg, **over)  # sampling reads the model's cfg
+        text = None  # task-agnostic samples, as the quality target's
+    else:
+        obj = ObjectModel.generated("bottle", 0)
+        cfg = DiffusionConfig(**over)
+        model = DexDiffu(hand, cfg, 384).eval()
+        text = torch.nn.functional.normalize(torch.randn(384), dim=0)
+    obj.sdf_grids()
     cloud = obj.surface_points(0.0, cfg.object_points, seed=0)[0][0]
-    text = torch.nn.functional.normalize(torch.randn(384), dim=0)
     B = args.batch
+    print(f"model: {args.checkpoint or 'untrained'}, refinement on "
+          f"{f'its samples on {obj.id}' if args.checkpoint else 'jittered bottle wraps'}")
     print(f"machine: {platform.machine()}, torch {torch.__version__}, threads {torch.get_num_threads()}, "
           f"batch {B}, sampling in bf16: {sample_bf16(cfg.sample_precision, torch.device('cpu'))}, "
           f"training bf16 {args.bf16}, refinement {cfg.refine_method}, "
@@ -71,25 +91,33 @@ def main() -> None:
     pose, dt = timed(lambda: model.sample(cloud, B, text, sampler="ddim", steps=args.ddim_steps))
     print(f"DDIM {args.ddim_steps} steps: {dt:.2f} s, {B / dt:.0f} grasps/s")
     g = torch.Generator().manual_seed(0)
-    _, dtg = timed(lambda: model.sample(cloud, B, text, sampler="ddim", steps=args.ddim_steps, guidance=2.0, generator=g))
-    print(f"DDIM {args.ddim_steps} steps with guidance (2 passes): {dtg:.2f} s, {B / dtg:.0f} grasps/s")
+    if text is not None:
+        _, dtg = timed(lambda: model.sample(cloud, B, text, sampler="ddim", steps=args.ddim_steps, guidance=2.0,
+                                            generator=g))
+        print(f"DDIM {args.ddim_steps} steps with guidance (2 passes): {dtg:.2f} s, {B / dtg:.0f} grasps/s")
     if not args.no_ddpm:
         _, dt2 = timed(lambda: model.sample(cloud, B, text, sampler="ddpm"))
         print(f"DDPM {cfg.steps} steps: {dt2:.2f} s, {B / dt2:.0f} grasps/s")
     # Refinement cost depends on how many grasps penetrate (collision-free ones are frozen), so
-    # it is timed on grasps near the object rather than on an untrained model's samples: a
-    # bottle side-wrap grasp jittered by 1 cm in translation and 0.15 rad in the joints.
-    near = _near_object_grasps(hand, B)
-    (_, rep), dtr = timed(lambda: refine(hand, obj, near, cfg))
-    print(f"refinement ({cfg.refine_contact_steps} contact-keeping steps, then at most {args.refine_steps}, {rep.grasp_steps} grasp-steps, before/after measured): "
-          f"{dtr:.2f} s, {B / dtr:.0f} grasps/s; penetrating at start "
-          f"{1 - rep.eta_f_before:.0%} (> 0.5 cm), pen {float(rep.pen_before_cm.mean()):.2f} -> "
-          f"{float(rep.pen_after_cm.mean()):.2f} cm, eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}")
-    print(f"sample (DDIM {args.ddim_steps}) + refine ({args.refine_steps}): {B / (dt + dtr):.0f} refined grasps/s")
+    # without a checkpoint it is timed on grasps near the object rather than on an untrained
+    # model's samples: a bottle side-wrap grasp jittered by 1 cm and 0.15 rad in the joints.
+    # Timed as the sampler actor and amplification run it (measure=False); a second, measured
+    # run gives the penetration and eta_f before and after.
+    near = pose if args.checkpoint else _near_object_grasps(hand, B)
+    _, dtr = timed(lambda: refine(hand, obj, near, cfg, measure=False))
+    (_, rep), dtm = timed(lambda: refine(hand, obj, near, cfg))
+    print(f"refinement ({cfg.refine_contact_steps} contact-keeping steps, then at most {args.refine_steps}, "
+          f"{rep.grasp_steps} grasp-steps): {dtr:.2f} s, {B / dtr:.0f} grasps/s ({dtm:.2f} s with the before/after "
+          f"measurement); penetrating at start {1 - rep.eta_f_before:.0%} (> 0.5 cm), pen "
+          f"{float(rep.pen_before_cm.mean()):.2f} -> {float(rep.pen_after_cm.mean()):.2f} cm, eta_f "
+          f"{rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}")
+    print(f"sample (DDIM {args.ddim_steps}) + refine ({cfg.refine_contact_steps} + {args.refine_steps}): "
+          f"{B / (dt + dtr):.0f} refined grasps/s")
     model.train()
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
-    x0, clouds = model.training_inputs(pose[: cfg.batch], cloud.expand(cfg.batch, -1, -1))
-    texts = text.expand(cfg.batch, -1)
+    tb = min(cfg.batch, B)  # the training batch (the config's, or all samples when fewer)
+    x0, clouds = model.training_inputs(pose[:tb], cloud.expand(tb, -1, -1))
+    texts = (text if text is not None else torch.zeros(model.text_dim)).expand(tb, -1)
 
     def step():
         loss = model.loss(x0, clouds, texts)["loss"]
@@ -99,17 +127,17 @@ def main() -> None:
 
     step()
     _, dts = timed(lambda: [step() for _ in range(5)])
-    print(f"training step (batch {cfg.batch}): {dts / 5 * 1000:.0f} ms, {5 * cfg.batch / dts:.0f} grasps/s")
+    print(f"training step (batch {tb}): {dts / 5 * 1000:.0f} ms, {5 * tb / dts:.0f} grasps/s")
     if args.no_save:
         return
-    res = Results("diffusion")
+    res = Results("diffusion" if not args.checkpoint else "diffusion_checkpoint")
     prec = "bf16" if sample_bf16(cfg.sample_precision, torch.device("cpu")) else "fp32"
     res.add(f"DDIM {args.ddim_steps} steps ({prec}), batch {B}", B / dt, "grasps/s")
     if not args.no_ddpm:
         res.add(f"DDPM {cfg.steps} steps, batch {B}", B / dt2, "grasps/s")
     res.add(f"refinement ({cfg.refine_method}, {cfg.refine_contact_steps} contact + <= {args.refine_steps} steps), batch {B}", B / dtr, "grasps/s")
     res.add(f"DDIM {args.ddim_steps} + refinement {cfg.refine_contact_steps} + {args.refine_steps}", B / (dt + dtr), "refined grasps/s", ">= 200/s")
-    res.add(f"training, batch {cfg.batch}", 5 * cfg.batch / dts, "grasps/s")
+    res.add(f"training, batch {tb}", 5 * tb / dts, "grasps/s")
     res.save()
 
 

@@ -427,10 +427,16 @@ class DiffusionConfig:
     refine_lever_rot_m: float = 0.1
     refine_lever_joint_m: float = 0.02
     refine_object_points: int = 256
+    # A grasp whose energy has not dropped 5% within this many steps is frozen where it is
+    # (diffusion.refine: the few that never clear kept the descent running to its last step);
+    # 0 = off (every grasp runs until E = 0 or the step limit).
+    refine_patience: int = 20
     # Contact keeping (diffusion.refine): refine_contact_steps steps before the E_pen descent
     # that also pull the links within capture of the object at the start to within tol of its
-    # surface, weight x sum relu(d - tol). 0 steps = the paper's E_pen descent alone.
-    refine_contact_steps: int = 0
+    # surface, weight x sum relu(d - tol). 0 steps = the paper's E_pen descent alone. 10 by
+    # default since session 24: on 5 unseen objects mean Q1 0.087 -> 0.128 for ~25% of the
+    # time of sample + refine (README, "DexDiffu").
+    refine_contact_steps: int = 10
     refine_contact_weight: float = 0.3
     refine_contact_capture_m: float = 0.02
     refine_contact_tol_m: float = 0.005
@@ -482,6 +488,8 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.sample_precision must be one of {SAMPLE_PRECISIONS}, got {self.sample_precision!r}")
         if self.refine_method not in ("polyak", "adam"):
             raise ConfigError(f"diffusion.refine_method must be 'polyak' or 'adam', got {self.refine_method!r}")
+        if self.refine_patience < 0:
+            raise ConfigError(f"diffusion.refine_patience must be >= 0, got {self.refine_patience}")
         if self.refine_contact_steps < 0:
             raise ConfigError(f"diffusion.refine_contact_steps must be >= 0, got {self.refine_contact_steps}")
         if self.refine_contact_weight < 0:

@@ -70,6 +70,7 @@ from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
 
 REFINE_MAX_STEP_M = 0.005  # a Polyak step moves the wrist at most 5 mm ...
 REFINE_MAX_STEP_RAD = 0.1  # ... and a joint (or a rotation column entry) at most 0.1 rad
+REFINE_STALL_DROP = 0.05  # a grasp's energy must fall 5% per cfg.refine_patience steps to go on
 
 
 @dataclass
@@ -164,7 +165,14 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
         adam = torch.optim.Adam(x, lr=cfg.refine_lr)
     metric = (1.0, cfg.refine_lever_rot_m ** -2, cfg.refine_lever_joint_m ** -2)
     active = torch.ones(B, dtype=torch.bool) if active is None else active
-    for _ in range(steps):
+    # Stall check (cfg.refine_patience steps, 0 = off): every grasp's energy must drop below
+    # (1 - REFINE_STALL_DROP) x its value at the window's start within the window, or it is
+    # frozen. A few grasps per batch never clear (a finger wedged between features); at a
+    # handful of rows a step costs ~5 ms of fixed overhead, and they kept the descent going
+    # to its last step: 35% of the refinement's time in session 24's trace.
+    patience = cfg.refine_patience
+    ref = torch.full((B,), float("inf"))
+    for t in range(steps):
         idx = torch.nonzero(active).squeeze(1)
         if idx.numel() == 0:
             break
@@ -184,7 +192,12 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
             before_step = [a.detach().clone() for a in x]
             adam.step()
         with torch.no_grad():
-            active[idx[e.detach() <= 0]] = False
+            ed = e.detach()
+            active[idx[ed <= 0]] = False
+            if patience and t % patience == 0:
+                if t:  # the window ends: freeze the grasps whose energy did not drop enough
+                    active[idx[ed > (1 - REFINE_STALL_DROP) * ref[idx]]] = False
+                ref[idx] = ed
             if adam is not None:  # Adam's momentum moves every row: put the frozen ones back
                 for a, old in zip(x, before_step):
                     a[~active] = old[~active]

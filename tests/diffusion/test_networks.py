@@ -171,6 +171,37 @@ def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
         DiffusionConfig(refine_method="lbfgs")
 
 
+def test_a_grasp_whose_energy_stalls_is_frozen_after_the_patience_window(shadow, objects, monkeypatch):
+    """Two grasps: the pushed-in wrap, and a hand far from the bottle given a constant extra
+    energy of 1 (no gradient, so it can never improve). With patience 20 the stuck one is
+    frozen at step 20 instead of running all 200 steps, and the wrap ends exactly as without."""
+    import dextog_dist.diffusion.refine as R
+    from dextog_dist.grasp.pose import GraspPose
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    plain_energy = R.penetration_energy
+
+    def stuck_far_hand(hand, obj, pose, *a, **k):
+        return plain_energy(hand, obj, pose, *a, **k) + (pose.trans[:, 0] > 0.2).float()
+
+    monkeypatch.setattr(R, "penetration_energy", stuck_far_hand)
+    bottle = objects("bottle", 0)
+    t = [_WRAP_T[0] - 0.012, _WRAP_T[1], _WRAP_T[2]]
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R] * 2), torch.tensor([t, [0.3, 0.0, 0.1]]),
+                                 torch.tensor([_WRAP_Q] * 2))
+    runs = {}
+    for patience in (0, 20):
+        cfg = DiffusionConfig(refine_patience=patience, refine_contact_steps=0)
+        runs[patience] = R.refine(shadow, bottle, pose, cfg, measure=False)[0], R.refine(shadow, bottle, pose, cfg)[1]
+    (out0, rep0), (out20, rep20) = runs[0], runs[20]
+    assert rep0.grasp_steps > 200 and rep20.grasp_steps <= 21 + (rep0.grasp_steps - 200)
+    torch.testing.assert_close(out20.trans, out0.trans)
+    torch.testing.assert_close(out20.qpos, out0.qpos)
+    assert rep20.pen_after_cm[0] < 0.3
+    with pytest.raises(ConfigError, match="refine_patience"):
+        DiffusionConfig(refine_patience=-1)
+
+
 def test_refinement_lifts_a_hand_out_of_the_table_only_when_asked(shadow, objects):
     """A hand 1 cm under the table z = 0 and far from the object: with refine_table the descent
     raises it until its lowest primitive is on the table (and no further than the steps' cap
