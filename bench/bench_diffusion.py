@@ -2,7 +2,7 @@
 
     python bench/bench_diffusion.py [--batch 1024] [--ddim-steps 10] [--refine-steps 200]
         [--precision auto|fp32|bf16] [--refine-method polyak|adam] [--bf16] [--no-ddpm] [--no-save]
-        [--contact-steps N] [--checkpoint CKPT --object ID]
+        [--contact-steps N] [--checkpoint CKPT --object ID] [--repeat 3]
 
 An untrained model of the default size has the same sampling cost as a trained one, so this
 needs no checkpoint: the refinement is then timed on jittered bottle wraps. The refinement's
@@ -30,10 +30,15 @@ from dextog_dist.hand.model import HandModel
 from dextog_dist.objects.model import ObjectModel
 
 
-def timed(fn):
-    t = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t
+def timed(fn, repeat: int = 1):
+    """fn's last output and the median of ``repeat`` wall times (this machine's timings vary by
+    up to a third between runs minutes apart)."""
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return out, sorted(times)[len(times) // 2]
 
 
 def _near_object_grasps(hand, n: int):
@@ -54,6 +59,7 @@ def main() -> None:
     ap.add_argument("--contact-steps", type=int, default=None,
                     help="diffusion.refine_contact_steps (contact keeping before the E_pen descent); default: the config's")
     ap.add_argument("--refine-method", default="polyak", help="diffusion.refine_method: polyak or adam")
+    ap.add_argument("--repeat", type=int, default=3, help="DDIM sampling and refinement: median of this many runs")
     ap.add_argument("--no-save", action="store_true", help="print only, keep bench/results/diffusion.json")
     ap.add_argument("--no-ddpm", action="store_true", help="skip the 100-step DDPM figure")
     ap.add_argument("--checkpoint", help="time the refinement on this trained model's own samples")
@@ -71,7 +77,10 @@ def main() -> None:
         model, _ = load_checkpoint(args.checkpoint, hand)
         model.eval()
         obj = resolve_object(args.object)
-        cfg = model.cfg = dataclasses.replace(model.cfg, **over)  # sampling reads the model's cfg
+        # Sampling reads the model's cfg (its networks and pose space, with this run's sampling
+        # settings); the refinement takes this run's config, as the commands do.
+        model.cfg = dataclasses.replace(model.cfg, **over)
+        cfg = DiffusionConfig(**over)
         text = None  # task-agnostic samples, as the quality target's
     else:
         obj = ObjectModel.generated("bottle", 0)
@@ -88,7 +97,9 @@ def main() -> None:
           f"training bf16 {args.bf16}, refinement {cfg.refine_method}, "
           f"params {sum(p.numel() for p in model.parameters()) / 1e6:.2f} M")
     model.sample(cloud, 8, text, steps=2)  # warm-up
-    pose, dt = timed(lambda: model.sample(cloud, B, text, sampler="ddim", steps=args.ddim_steps))
+    g = torch.Generator()  # each repeat draws the same samples
+    pose, dt = timed(lambda: model.sample(cloud, B, text, sampler="ddim", steps=args.ddim_steps, generator=g.manual_seed(0)),
+                     args.repeat)
     print(f"DDIM {args.ddim_steps} steps: {dt:.2f} s, {B / dt:.0f} grasps/s")
     g = torch.Generator().manual_seed(0)
     if text is not None:
@@ -104,7 +115,8 @@ def main() -> None:
     # Timed as the sampler actor and amplification run it (measure=False); a second, measured
     # run gives the penetration and eta_f before and after.
     near = pose if args.checkpoint else _near_object_grasps(hand, B)
-    _, dtr = timed(lambda: refine(hand, obj, near, cfg, measure=False))
+    refine(hand, obj, near[:8], cfg, measure=False)  # warm-up (the object's cached surface samples)
+    _, dtr = timed(lambda: refine(hand, obj, near, cfg, measure=False), args.repeat)
     (_, rep), dtm = timed(lambda: refine(hand, obj, near, cfg))
     print(f"refinement ({cfg.refine_contact_steps} contact-keeping steps, then at most {args.refine_steps}, "
           f"{rep.grasp_steps} grasp-steps): {dtr:.2f} s, {B / dtr:.0f} grasps/s ({dtm:.2f} s with the before/after "
