@@ -29,8 +29,8 @@ further, 22 mm on average against 17 mm). On DexDiffu's samples (bench/study_ref
 unseen object of 4, session 23's model) the levers raised the mean Q1 after the E_pen descent
 from 0.057 to 0.083 and after 200 contact steps + E_pen from ~0.10 to 0.178.
 
-Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent; 0 by default =
-the paper's E_pen alone): those steps add E_c, which pulls every hand link that starts within
+Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent, 10 by default
+since session 24; 0 = the paper's E_pen alone): those steps add E_c, which pulls every hand link that starts within
 ``refine_contact_capture_m`` of the object to within ``refine_contact_tol_m`` of its surface,
 E_c = sum over those links of relu(d_link - tol), with d_link the object signed distance of the
 link's nearest collision sample (the per-link nearest point the Q1 protocol makes its contacts
@@ -54,7 +54,7 @@ primitive before and after. Off, E is the paper's E_pen, for objects without a s
 
 Joints are projected into their limits and the rotation back onto SO(3) after every step. A
 grasp whose energy reaches zero is frozen (collision-free and, with contact keeping, touching:
-nothing to fix).
+nothing to fix), and so is one whose E_pen descent stalls (``refine_patience``).
 """
 
 from __future__ import annotations
@@ -165,12 +165,15 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
         adam = torch.optim.Adam(x, lr=cfg.refine_lr)
     metric = (1.0, cfg.refine_lever_rot_m ** -2, cfg.refine_lever_joint_m ** -2)
     active = torch.ones(B, dtype=torch.bool) if active is None else active
-    # Stall check (cfg.refine_patience steps, 0 = off): every grasp's energy must drop below
-    # (1 - REFINE_STALL_DROP) x its value at the window's start within the window, or it is
-    # frozen. A few grasps per batch never clear (a finger wedged between features); at a
-    # handful of rows a step costs ~5 ms of fixed overhead, and they kept the descent going
-    # to its last step: 35% of the refinement's time in session 24's trace.
-    patience = cfg.refine_patience
+    # Stall check of the E_pen descent (cfg.refine_patience steps, 0 = off): every grasp's
+    # energy must drop below (1 - REFINE_STALL_DROP) x its value at the window's start within
+    # the window, or it is frozen. A few grasps per batch never clear (a finger wedged between
+    # features); at a handful of rows a step costs ~5 ms of fixed overhead, and they kept the
+    # descent going to its last step: 35% of the refinement's time in session 24's trace. Not
+    # in the contact steps: a grasp frozen there would skip the E_pen descent while still
+    # penetrating, and their slow progress is their gain (session 8: freezing them after 5-10
+    # steps without progress kept only the first 30 steps' gain).
+    patience = cfg.refine_patience if contact is None else 0
     ref = torch.full((B,), float("inf"))
     for t in range(steps):
         idx = torch.nonzero(active).squeeze(1)
@@ -234,7 +237,7 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
                 if cfg.refine_contact_links == "tips":
                     captured &= torch.isin(torch.arange(captured.shape[1]), hand.tip_link)
             # A grasp the contact steps bring to E = 0 has E_pen = 0 as well (every term is >= 0):
-            # the E_pen descent starts from the others.
+            # the E_pen descent starts from the others (the contact steps freeze no other).
             cost += _descend(hand, obj, x, contact_steps, cfg, obj_pts, q, (captured, cut, cfg.refine_contact_tol_m),
                              cfg.refine_contact_weight, active)
         cost += _descend(hand, obj, x, steps, cfg, obj_pts, q, None, 0.0, active)

@@ -174,7 +174,8 @@ def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
 def test_a_grasp_whose_energy_stalls_is_frozen_after_the_patience_window(shadow, objects, monkeypatch):
     """Two grasps: the pushed-in wrap, and a hand far from the bottle given a constant extra
     energy of 1 (no gradient, so it can never improve). With patience 20 the stuck one is
-    frozen at step 20 instead of running all 200 steps, and the wrap ends exactly as without."""
+    frozen at step 20 of the E_pen descent instead of running all 200 steps, and the wrap ends
+    exactly as without."""
     import dextog_dist.diffusion.refine as R
     from dextog_dist.grasp.pose import GraspPose
     from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
@@ -198,6 +199,11 @@ def test_a_grasp_whose_energy_stalls_is_frozen_after_the_patience_window(shadow,
     torch.testing.assert_close(out20.trans, out0.trans)
     torch.testing.assert_close(out20.qpos, out0.qpos)
     assert rep20.pen_after_cm[0] < 0.3
+    # The contact steps freeze no stalled grasp (one frozen there would skip the E_pen descent):
+    # the stuck hand pays all 30 of them, then is frozen 20 steps into the E_pen descent.
+    far = GraspPose(trans=pose.trans[1:], rot6d=pose.rot6d[1:], qpos=pose.qpos[1:], batch_size=[1])
+    _, rep = R.refine(shadow, bottle, far, DiffusionConfig(refine_patience=20, refine_contact_steps=30))
+    assert rep.grasp_steps == 30 + 21
     with pytest.raises(ConfigError, match="refine_patience"):
         DiffusionConfig(refine_patience=-1)
 
