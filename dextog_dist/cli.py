@@ -207,7 +207,7 @@ def _evaluate(args) -> int:
     if not objects:
         raise ValueError(f"none of the objects is in the {args.split!r} split")
     analytic = [read_dataset(a) for a in args.analytic] if args.analytic else None
-    rep = evaluate_model(model, objects, cfg, n=args.n, seed=cfg.seed, analytic=analytic)
+    rep = evaluate_model(model, objects, cfg, n=args.n, seed=cfg.seed, analytic=analytic, task_refine=args.task_refine)
     atomic_write_text(args.out, json.dumps(rep, indent=1) + "\n")
     for split, s in rep["summary"].items():
         print(f"{split}: {s['objects']} objects, {s['grasps']} grasps: Q1 {s['q1']:.4f}, penetration "
@@ -216,7 +216,8 @@ def _evaluate(args) -> int:
         ref = (f", analytic {e['rule_pass_analytic']:.3f} of {e['n_analytic']} ({e['analytic_ref']}; "
                f"x{e['ratio_train']:.1f})" if "rule_pass_analytic" in e else "")
         print(f"{e['object']} {e['task']}: rule pass train phrasing {e['rule_pass_train']:.3f}, held-out "
-              f"{e['rule_pass_heldout']:.3f}{ref}")
+              f"{e['rule_pass_heldout']:.3f} (collision-free too: {e['rule_cf_pass_train']:.3f}, "
+              f"{e['rule_cf_pass_heldout']:.3f}){ref}")
     print(f"wrote {args.out}")
     return 0
 
@@ -360,7 +361,8 @@ def _generate(args) -> int:
     g = torch.Generator().manual_seed(cfg.seed)
     pose = model.sample(cloud[0], args.n, text, generator=g, **cfg.diffusion.sampling())
     steps = 0 if args.no_refine else cfg.diffusion.refine_steps
-    pose, rep = refine(hand, obj, pose, cfg.diffusion, steps=steps)
+    oriented = args.task is not None and get_task(task).task_oriented and get_task(task).family == obj.family
+    pose, rep = refine(hand, obj, pose, cfg.diffusion, steps=steps, task=task if oriented else None, rules=cfg.rules)
     q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
     print(f"{args.n} grasps; penetration {float(rep.pen_before_cm.mean()):.3f} -> {float(rep.pen_after_cm.mean()):.3f} cm, "
           f"eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}; mean Q1 {float(q1.mean()):.4f}"
@@ -496,6 +498,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--analytic", type=Path, nargs="+", default=None,
                     help="analytic datasets: the rule-pass reference (per object, else pooled over the family)")
     ev.add_argument("--out", type=Path, required=True, help="report JSON")
+    ev.add_argument("--task-refine", action="store_true",
+                    help="refine text-conditioned samples with their task's soft rule too (as amplify and the loop do)")
     ev.add_argument("--config", type=Path, default=None)
     ev.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
     ev.set_defaults(func=_evaluate)

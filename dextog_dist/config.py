@@ -446,6 +446,9 @@ class DiffusionConfig:
     # lowest point (hand.primitives.lowest_z) above it, so a refined grasp is free of the table
     # too. The paper's E_pen is hand-object only (its objects float): false gives that.
     refine_table: bool = True
+    # Task-conditioned refinement (diffusion.refine with a task): the task's soft rule
+    # (grasp.rules.rule_energy, m) joins the energy with this weight; 0 = off.
+    refine_task_weight: float = 1.0
     # The CVAE baseline (GraspTTA-TOG) trained through the same commands (--kind cvae).
     cvae_latent: int = 64
     cvae_kl_weight: float = 1e-2
@@ -488,6 +491,8 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.sample_precision must be one of {SAMPLE_PRECISIONS}, got {self.sample_precision!r}")
         if self.refine_method not in ("polyak", "adam"):
             raise ConfigError(f"diffusion.refine_method must be 'polyak' or 'adam', got {self.refine_method!r}")
+        if self.refine_task_weight < 0:
+            raise ConfigError(f"diffusion.refine_task_weight must be >= 0, got {self.refine_task_weight}")
         if self.refine_patience < 0:
             raise ConfigError(f"diffusion.refine_patience must be >= 0, got {self.refine_patience}")
         if self.refine_contact_steps < 0:

@@ -124,7 +124,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
                 if n == 0:
                     continue
                 pose = model.sample(cloud, n, enc.encode([text])[0], generator=g, **d.sampling())
-                pose, _ = refine(hand, obj, pose, d, measure=False)
+                pose, _ = refine(hand, obj, pose, d, measure=False, task=task_id, rules=cfg.rules)
                 with torch.no_grad():
                     ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)
                     lp = hand.link_poses(pose)

@@ -8,7 +8,12 @@
   task's rule. Given analytic datasets, their task-agnostic grasps' rule pass rate on the same
   object is the reference (the issue's "20 times as often"); for an object without analytic
   grasps (an unseen one) the reference is the pooled rate over the datasets' objects of its
-  family (``analytic_ref`` says which).
+  family (``analytic_ref`` says which). ``rule_cf_pass_*``: the share that passes the rule and
+  ends collision-free as well (penetration < 0.5 cm). With ``task_refine`` the text-conditioned
+  samples are refined with their task's soft rule too (``diffusion.refine_task_weight``), as
+  amplification and the loop's sampler do; off by default, because then the figure measures the
+  refinement more than the model (session 24: a model without task data, whose text has no
+  effect, passes the spray-press rule 0.92-0.98 of the time with it).
 Every figure carries its sample count; seeds are fixed by ``seed``.
 """
 
@@ -18,14 +23,17 @@ import torch
 
 from dextog_dist.config import Config
 
+COLLISION_FREE_CM = 0.5  # eta_f's threshold (grasp.metrics.collision_free_rate)
+
 
 def _mean(xs: list[float]) -> float:
     return float(sum(xs) / len(xs)) if xs else float("nan")
 
 
 def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int = 64, seed: int = 0,
-                   analytic=None, progress: bool = True) -> dict:
-    """``objects``: (ObjectModel, split) pairs; ``analytic``: a Dataset, a list of them, or None."""
+                   analytic=None, progress: bool = True, task_refine: bool = False) -> dict:
+    """``objects``: (ObjectModel, split) pairs; ``analytic``: a Dataset, a list of them, or None.
+    ``task_refine``: refine the text-conditioned samples with their task's soft rule as well."""
     from tqdm import tqdm
 
     from dextog_dist.diffusion.refine import refine
@@ -64,10 +72,10 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
             family_pool[key] = (passed / total, total, "family") if total else None
         return family_pool[key]
 
-    def draw(obj, text):
+    def draw(obj, text, task_id=None):
         cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
         pose = model.sample(cloud, n, None if text is None else enc.encode([text])[0], generator=g, **d.sampling())
-        return refine(hand, obj, pose, d)
+        return refine(hand, obj, pose, d, task=task_id, rules=cfg.rules)
 
     for obj, split in tqdm(objects, desc="evaluate", unit="object", disable=not progress):
         pose, rep = draw(obj, None)
@@ -81,9 +89,13 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
             entry = {"object": obj.id, "split": split, "task": task.id, "n": n}
             for phr in ("train", "heldout"):
                 text = sample_descriptions(task.id, 1, seed=seed + len(lang), split=phr)[0]
-                p, _ = draw(obj, text)
+                p, r = draw(obj, text, task.id if task_refine else None)
                 with torch.no_grad():
-                    entry[f"rule_pass_{phr}"] = float(rule_pass(task.id, hand, obj, p, 0.0, cfg.rules).float().mean())
+                    ok = rule_pass(task.id, hand, obj, p, 0.0, cfg.rules)
+                entry[f"rule_pass_{phr}"] = float(ok.float().mean())
+                # The task's soft rule joins the refinement, and a rule can ask for more than a
+                # collision-free hand gives (the cap twist): the share that also ends collision-free.
+                entry[f"rule_cf_pass_{phr}"] = float((ok & (r.pen_after_cm < COLLISION_FREE_CM)).float().mean())
                 entry[f"text_{phr}"] = text
             ref = analytic_rate(task.id, obj)
             if ref is not None:
@@ -105,10 +117,12 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
         if sel and split in summary:
             summary[split]["rule_pass_train"] = _mean([e["rule_pass_train"] for e in sel])
             summary[split]["rule_pass_heldout"] = _mean([e["rule_pass_heldout"] for e in sel])
+            summary[split]["rule_cf_pass_train"] = _mean([e["rule_cf_pass_train"] for e in sel])
+            summary[split]["rule_cf_pass_heldout"] = _mean([e["rule_cf_pass_heldout"] for e in sel])
             refs = [e for e in sel if "rule_pass_analytic" in e]
             if refs:  # pooled: passes over grasps, so each entry weighs by its sample count
                 summary[split]["rule_pass_analytic"] = (sum(e["rule_pass_analytic"] * e["n_analytic"] for e in refs)
                                                         / sum(e["n_analytic"] for e in refs))
     return {"n_per_object": n, "seed": seed, "objects": rows, "language": lang, "summary": summary,
             "sampler": d.sampler, "sample_steps": d.sample_steps, "ddim_eta": d.ddim_eta, "refine_steps": d.refine_steps,
-            "refine_contact_steps": d.refine_contact_steps}
+            "refine_contact_steps": d.refine_contact_steps, "task_refine": task_refine}

@@ -112,10 +112,11 @@ def contact_energy(link_d: torch.Tensor, captured: torch.Tensor, tol: float) -> 
 
 def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, object_q=0.0,
                        w_spen: float = 10.0, contact: tuple[torch.Tensor, float, float] | None = None,
-                       weight_c: float = 1.0, table: bool = False) -> torch.Tensor:
+                       weight_c: float = 1.0, table: bool = False, extra=None) -> torch.Tensor:
     """B: E_pen of ``pose`` (metric, object base frame) against ``object_points`` (P,3), plus,
     given ``contact`` = (captured links B,L bool, SDF cutoff m, tol m), weight_c x E_c, plus with
-    ``table`` the summed depth of the hand primitives below z = 0 (m, as the other terms)."""
+    ``table`` the summed depth of the hand primitives below z = 0 (m, as the other terms), plus
+    ``extra(link_poses, object_q)`` when given (the task's soft rule)."""
     lp = hand.link_poses(pose)
     hand_pts = hand.collision_points(lp)
     q = obj._q(object_q, pose.batch_size[0])
@@ -130,6 +131,8 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
         e = e + weight_c * contact_energy(per_link_min(hand, d), captured, tol)
     if table:
         e = e + energies.ground_penetration(hand.lowest_z(lp))
+    if extra is not None:
+        e = e + extra(lp, q)
     return e
 
 
@@ -152,7 +155,7 @@ def polyak_step(e: torch.Tensor, grads: list[torch.Tensor], overshoot: float,
 
 def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig, obj_pts: torch.Tensor,
              q: torch.Tensor, contact: tuple[torch.Tensor, float, float] | None, weight_c: float,
-             active: torch.Tensor | None = None) -> int:
+             active: torch.Tensor | None = None, extra=None) -> int:
     """``steps`` descent steps on the rows of x = [trans, rot6d, qpos] (updated in place);
     returns the grasp-steps spent. Active set (``active``, B bool, updated in place; all rows
     when None): a grasp whose energy is zero (collision-free, and touching with ``contact``) is
@@ -183,7 +186,8 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
         v = [a[idx] for a in x] if adam is not None else [a[idx].requires_grad_(True) for a in x]
         p = GraspPose(trans=v[0], rot6d=v[1], qpos=v[2], batch_size=[idx.numel()])
         c = None if contact is None else (contact[0][idx], contact[1], contact[2])
-        e = penetration_energy(hand, obj, p, obj_pts, q[idx], contact=c, weight_c=weight_c, table=cfg.refine_table)
+        e = penetration_energy(hand, obj, p, obj_pts, q[idx], contact=c, weight_c=weight_c, table=cfg.refine_table,
+                               extra=extra)
         if adam is None:
             grads = torch.autograd.grad(e.sum(), v)
             with torch.no_grad():
@@ -212,13 +216,17 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
 
 
 def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, steps: int | None = None,
-           object_q=0.0, measure: bool = True) -> tuple[GraspPose, RefineReport | None]:
+           object_q=0.0, measure: bool = True, task: str | None = None,
+           rules=None) -> tuple[GraspPose, RefineReport | None]:
     """Descend E_pen from ``pose`` (metric, object base frame) with ``cfg``'s refinement settings
     (``steps`` overrides cfg.refine_steps): first cfg.refine_contact_steps steps with contact
     keeping (when its weight is positive), then ``steps`` of E_pen alone (with the table term
     under cfg.refine_table), which leaves the grasps as collision-free as the paper's descent
-    does. Returns the refined poses and penetration / eta_f before and after (``measure``), and
-    the table depth before and after with cfg.refine_table."""
+    does. With ``task`` (a task-oriented task of the object's family) both phases also descend
+    cfg.refine_task_weight x the task's soft rule (``grasp.rules.rule_energy`` under ``rules``, a
+    RuleConfig), so the repair keeps the fingers where the task needs them. Returns the refined
+    poses and penetration / eta_f before and after (``measure``), and the table depth before and
+    after with cfg.refine_table."""
     cfg = cfg or DiffusionConfig()
     steps = cfg.refine_steps if steps is None else steps
     lp0 = hand.link_poses(pose) if measure else None
@@ -230,6 +238,12 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
         obj_pts = obj.surface_points(object_q, cfg.refine_object_points, seed=7)[0][0]
         q = obj._q(object_q, B)
         active = torch.ones(B, dtype=torch.bool)
+        extra = None
+        if task is not None and cfg.refine_task_weight > 0:
+            from dextog_dist.grasp.rules import rule_energy
+
+            w = cfg.refine_task_weight
+            extra = lambda lp, q_rows: w * rule_energy(task, hand, obj, lp, q_rows, rules)  # noqa: E731
         if contact_steps:
             with torch.no_grad():
                 cut = cfg.refine_contact_capture_m
@@ -239,8 +253,8 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
             # A grasp the contact steps bring to E = 0 has E_pen = 0 as well (every term is >= 0):
             # the E_pen descent starts from the others (the contact steps freeze no other).
             cost += _descend(hand, obj, x, contact_steps, cfg, obj_pts, q, (captured, cut, cfg.refine_contact_tol_m),
-                             cfg.refine_contact_weight, active)
-        cost += _descend(hand, obj, x, steps, cfg, obj_pts, q, None, 0.0, active)
+                             cfg.refine_contact_weight, active, extra)
+        cost += _descend(hand, obj, x, steps, cfg, obj_pts, q, None, 0.0, active, extra)
     pose = GraspPose(trans=x[0].detach(), rot6d=x[1].detach(), qpos=x[2].detach(), batch_size=pose.batch_size)
     if not measure:
         return pose, None

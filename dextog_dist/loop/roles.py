@@ -97,7 +97,7 @@ class Sampler:
         g = torch.Generator().manual_seed(seed)
         cloud = obj.surface_points(0.0, d.object_points, seed=seed)[0][0]
         pose = self.model.sample(cloud, n, self.encoder.encode([text])[0], generator=g)
-        pose, _ = refine(self.hand, obj, pose, d, measure=False)
+        pose, _ = refine(self.hand, obj, pose, d, measure=False, task=task_id, rules=self.cfg.rules)
         with torch.no_grad():
             ok = rule_pass(task_id, self.hand, obj, pose, 0.0, self.cfg.rules)
             pen = penetration_depth_cm(self.hand, self.hand.link_poses(pose), obj, 0.0)

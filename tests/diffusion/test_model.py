@@ -180,12 +180,16 @@ def test_train_and_generate_commands(shadow, objects, tmp_path):
     (lang,) = rep["language"]
     assert lang["task"] == "cap_twist" and lang["n_analytic"] == 2 and lang["analytic_ref"] == "object"
     assert all(0 <= lang[k] <= 1 for k in ("rule_pass_train", "rule_pass_heldout", "rule_pass_analytic"))
-    assert rep["summary"]["seen"]["rule_pass_analytic"] == lang["rule_pass_analytic"]
+    # collision-free rule passes are a subset of the rule passes
+    assert lang["rule_cf_pass_train"] <= lang["rule_pass_train"] and lang["rule_cf_pass_heldout"] <= lang["rule_pass_heldout"]
+    assert rep["summary"]["seen"]["rule_pass_analytic"] == lang["rule_pass_analytic"] and rep["task_refine"] is False
     # An unseen bottle has no analytic grasps: its reference is the pool of the family's (bottle_000's 2).
     assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_008", "-n", "2",
                  "--analytic", str(ds), "--out", str(tmp_path / "eval_unseen.json"), "--set", "diffusion.refine_steps=2",
-                 "--set", "diffusion.sample_steps=3"]) == 0
-    (lang_u,) = json.loads((tmp_path / "eval_unseen.json").read_text())["language"]
+                 "--set", "diffusion.sample_steps=3", "--task-refine"]) == 0
+    rep_u = json.loads((tmp_path / "eval_unseen.json").read_text())
+    (lang_u,) = rep_u["language"]
+    assert rep_u["task_refine"] is True
     assert lang_u["split"] == "unseen" and lang_u["analytic_ref"] == "family" and lang_u["n_analytic"] == 2
     assert lang_u["rule_pass_analytic"] == lang["rule_pass_analytic"]  # the same two grasps, the same rule
     assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_000", "--split", "unseen",

@@ -208,6 +208,33 @@ def test_a_grasp_whose_energy_stalls_is_frozen_after_the_patience_window(shadow,
         DiffusionConfig(refine_patience=-1)
 
 
+def test_task_refinement_keeps_a_cap_grasp_on_the_cap(shadow, objects):
+    """A real cap-twist grasp with its fingers curled 0.1 rad into the cap (0.6 cm deep): the
+    plain repair opens them off the cap and the rule fails; with the task's soft rule in the
+    energy the repair clears the penetration and the fingertips stay on the cap."""
+    from dextog_dist.diffusion.refine import refine
+    from dextog_dist.grasp import rules
+    from dextog_dist.grasp.pose import GraspPose
+    from tests.grasp.test_rules import _CAP_Q, _CAP_R, _CAP_T
+
+    bottle = objects("bottle", 0)
+    q = torch.tensor([_CAP_Q]) + 0.1 * (torch.tensor([_CAP_Q]).abs() > 0.1)
+    q = torch.maximum(torch.minimum(q, shadow.joint_upper), shadow.joint_lower)
+    pose = GraspPose.from_matrix(torch.tensor([_CAP_R]), torch.tensor([_CAP_T]), q)
+    assert rules.rule_pass("cap_twist", shadow, bottle, pose)[0]
+    plain, rep_plain = refine(shadow, bottle, pose, DiffusionConfig())
+    kept, rep = refine(shadow, bottle, pose, DiffusionConfig(), task="cap_twist")
+    assert rep.pen_before_cm[0] > 0.5 and rep_plain.pen_after_cm[0] < 0.25 and rep.pen_after_cm[0] < 0.25
+    assert not rules.rule_pass("cap_twist", shadow, bottle, plain)[0]
+    assert rules.rule_pass("cap_twist", shadow, bottle, kept)[0]
+    off, _ = refine(shadow, bottle, pose, DiffusionConfig(refine_task_weight=0.0), task="cap_twist")
+    torch.testing.assert_close(off.qpos, plain.qpos)  # weight 0 is the plain repair
+    with pytest.raises(ValueError, match="no rule"):
+        refine(shadow, bottle, pose, DiffusionConfig(), task="spray_press")
+    with pytest.raises(ConfigError, match="refine_task_weight"):
+        DiffusionConfig(refine_task_weight=-1.0)
+
+
 def test_refinement_lifts_a_hand_out_of_the_table_only_when_asked(shadow, objects):
     """A hand 1 cm under the table z = 0 and far from the object: with refine_table the descent
     raises it until its lowest primitive is on the table (and no further than the steps' cap
