@@ -350,7 +350,8 @@ def _generate(args) -> int:
     from dextog_dist.tasks import get_task
 
     cfg = load_config(args.config, args.set)
-    task = get_task(args.task).id if args.task else TASK_AGNOSTIC
+    spec = get_task(args.task) if args.task else None
+    task = spec.id if spec else TASK_AGNOSTIC
     hand = HandModel.from_config(cfg.hand)
     model, meta = load_checkpoint(args.checkpoint, hand)
     obj = _object_from_arg(args.object)
@@ -361,7 +362,7 @@ def _generate(args) -> int:
     g = torch.Generator().manual_seed(cfg.seed)
     pose = model.sample(cloud[0], args.n, text, generator=g, **cfg.diffusion.sampling())
     steps = 0 if args.no_refine else cfg.diffusion.refine_steps
-    oriented = args.task is not None and get_task(task).task_oriented and get_task(task).family == obj.family
+    oriented = spec is not None and spec.task_oriented and spec.family == obj.family  # a task with a rule here
     pose, rep = refine(hand, obj, pose, cfg.diffusion, steps=steps, task=task if oriented else None, rules=cfg.rules)
     q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
     print(f"{args.n} grasps; penetration {float(rep.pen_before_cm.mean()):.3f} -> {float(rep.pen_after_cm.mean()):.3f} cm, "

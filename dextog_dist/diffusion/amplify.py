@@ -61,7 +61,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     from dextog_dist.diffusion.data import add_object, load_training_set
     from dextog_dist.diffusion.refine import refine
     from dextog_dist.diffusion.train import build_model, epochs_for, init_model, train
-    from dextog_dist.grasp.metrics import diversity, grasp_q1, penetration_depth_cm
+    from dextog_dist.grasp.metrics import COLLISION_FREE_CM, diversity, grasp_q1, penetration_depth_cm
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
@@ -129,7 +129,7 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
                     ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)
                     lp = hand.link_poses(pose)
                     pen = penetration_depth_cm(hand, lp, obj, 0.0)
-                    ok &= pen < 0.5
+                    ok &= pen < COLLISION_FREE_CM
                     q1 = torch.zeros(n)
                     if ok.any():  # Q1 (a convex hull per grasp) only for the grasps still in
                         q1[ok] = grasp_q1(hand, lp[ok], obj, 0.0, penetration_cm=pen[ok])

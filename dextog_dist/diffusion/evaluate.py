@@ -23,8 +23,6 @@ import torch
 
 from dextog_dist.config import Config
 
-COLLISION_FREE_CM = 0.5  # eta_f's threshold (grasp.metrics.collision_free_rate)
-
 
 def _mean(xs: list[float]) -> float:
     return float(sum(xs) / len(xs)) if xs else float("nan")
@@ -37,7 +35,7 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     from tqdm import tqdm
 
     from dextog_dist.diffusion.refine import refine
-    from dextog_dist.grasp.metrics import grasp_q1
+    from dextog_dist.grasp.metrics import COLLISION_FREE_CM, grasp_q1
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.language.templates import sample_descriptions
@@ -93,8 +91,8 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
                 with torch.no_grad():
                     ok = rule_pass(task.id, hand, obj, p, 0.0, cfg.rules)
                 entry[f"rule_pass_{phr}"] = float(ok.float().mean())
-                # The task's soft rule joins the refinement, and a rule can ask for more than a
-                # collision-free hand gives (the cap twist): the share that also ends collision-free.
+                # A rule can ask for more than a collision-free hand gives (the cap twist, above
+                # all with task_refine): the share that also ends collision-free.
                 entry[f"rule_cf_pass_{phr}"] = float((ok & (r.pen_after_cm < COLLISION_FREE_CM)).float().mean())
                 entry[f"text_{phr}"] = text
             ref = analytic_rate(task.id, obj)

@@ -276,6 +276,7 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
     from tqdm import tqdm
 
     from dextog_dist.dataset import arrays_to_records
+    from dextog_dist.grasp.metrics import COLLISION_FREE_CM
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.language.templates import sample_descriptions
     from dextog_dist.tasks import TASKS
@@ -317,7 +318,7 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
                                               "pen_cm": dr["pen"][:k].tolist()})
                             with torch.no_grad():
                                 passed.append(rule_pass(task_id, hand, obj, dr["refined"], 0.0, cfg.rules))
-                            free = dr["pen"] < 0.5
+                            free = dr["pen"] < COLLISION_FREE_CM
                             if free.any():
                                 succ.append(verify(obj, task_id, verify.columns(obj, task_id, dr["refined"][free], text)))
                         s = np.concatenate(succ) if succ else np.zeros(0)

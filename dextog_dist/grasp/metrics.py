@@ -135,7 +135,10 @@ def grasp_q1(hand, lp, obj, object_q, cfg: Q1Config = Q1Config(), penetration_cm
     return torch.tensor(out)
 
 
-def collision_free_rate(penetration_cm: torch.Tensor, threshold_cm: float = 0.5) -> float:
+COLLISION_FREE_CM = 0.5  # a grasp is collision-free under this penetration (eta_f, the kept-grasp filters)
+
+
+def collision_free_rate(penetration_cm: torch.Tensor, threshold_cm: float = COLLISION_FREE_CM) -> float:
     """eta_f: the share of grasps whose penetration is under the threshold (the paper's ablation)."""
     return float((penetration_cm < threshold_cm).float().mean()) if penetration_cm.numel() else float("nan")
 

@@ -86,7 +86,7 @@ class Sampler:
         """n samples conditioned on a training phrasing of the task, refined; returns the ones
         that pass the task's rule and are collision-free (source amplified, unverified)."""
         from dextog_dist.diffusion.refine import refine
-        from dextog_dist.grasp.metrics import penetration_depth_cm
+        from dextog_dist.grasp.metrics import COLLISION_FREE_CM, penetration_depth_cm
         from dextog_dist.grasp.rules import rule_pass
         from dextog_dist.language.templates import sample_descriptions
         from dextog_dist.records import GraspRecord, Provenance
@@ -101,7 +101,7 @@ class Sampler:
         with torch.no_grad():
             ok = rule_pass(task_id, self.hand, obj, pose, 0.0, self.cfg.rules)
             pen = penetration_depth_cm(self.hand, self.hand.link_poses(pose), obj, 0.0)
-            ok &= pen < 0.5
+            ok &= pen < COLLISION_FREE_CM
         stats = {"sampled": n, "kept": int(ok.sum()), "version": self.version}
         if not ok.any():
             return {}, stats
