@@ -15,7 +15,11 @@ from torch import nn
 
 from dextog_dist.config import POINT_ACTIVATIONS
 
-_POINT_CHUNK = 32768  # points per PointNet chunk (128 clouds of 256)
+# Points per PointNet chunk (32 hand clouds of 256, 8 object clouds of 1024). Session 25,
+# runs/s25/pn2.py (2 threads, best of 3): hand encoder on 1024 x 256 points 148 ms at 32768,
+# 130 at 8192, 127 at 4096; object encoder on 256 x 1024 points 220 -> 115 ms: the widest
+# layer's 8192 x 256 floats (8 MB) stay in the last-level cache, 32768's did not.
+_POINT_CHUNK = 8192
 
 
 class PointNet(nn.Module):
@@ -48,7 +52,7 @@ class PointNet(nn.Module):
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         # Clouds go through in chunks of about _POINT_CHUNK points: the per-point activations
         # of a whole batch (1024 x 256 x 256 floats for the hand encoder) stream through memory
-        # several times (bias, activation, pool), a chunk of them stays in cache (2.4x faster).
+        # several times (bias, activation, pool), a chunk of them stays in cache.
         B, N = points.shape[0], points.shape[-2]
         step = max(1, _POINT_CHUNK // max(N, 1))
         pooled = torch.cat([self.mlp(points[s:s + step]).amax(-2) for s in range(0, B, step)]) if B > step \

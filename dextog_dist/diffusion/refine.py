@@ -120,15 +120,24 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
     lp = hand.link_poses(pose)
     hand_pts = hand.collision_points(lp)
     q = obj._q(object_q, pose.batch_size[0])
-    # One object lookup serves both terms: below its cutoff it is exact (ObjectModel.signed_distance),
-    # and E_pen only reads the negative distances.
-    cutoff = 0.0 if contact is None else contact[1]
-    d = obj.signed_distance(hand_pts, q, cutoff=cutoff)
-    e = (hand.depth_inside(object_points, lp)  # = energies.object_in_hand(hand.signed_distance(...))
-         + energies.hand_in_object(d) + w_spen * hand.self_penetration(lp, hand_pts))
-    if contact is not None:
-        captured, _, tol = contact
-        e = e + weight_c * contact_energy(per_link_min(hand, d), captured, tol)
+    e = hand.depth_inside(object_points, lp) + w_spen * hand.self_penetration(lp, hand_pts)
+    if contact is None:  # = energies.hand_in_object(obj.signed_distance(hand_pts, q, cutoff=0.0))
+        e = e + obj.depth_inside(hand_pts, q)
+    else:
+        captured, cutoff, tol = contact
+        # Both object terms from one lookup without autograd (exact below the cutoff,
+        # ObjectModel.signed_distance); the gradient only flows through the samples inside the
+        # object and each primitive's nearest sample (a link's distance is the least of its
+        # primitives'), which are looked up again through autograd: the dense lookup's value and
+        # gradient without the grid's backward pass over every sample near the object (28% of
+        # the refinement's time in session 25's profile).
+        with torch.no_grad():
+            d = obj.signed_distance(hand_pts, q, cutoff=cutoff)
+            B, K = d.shape[0], len(hand.primitives)
+            near = d.view(B, K, -1).argmin(-1) + torch.arange(K, device=d.device) * (d.shape[1] // K)  # B,K sample index
+        near_pts = torch.gather(hand_pts, 1, near[..., None].expand(-1, -1, 3))
+        link_d = per_link_min(hand, obj.signed_distance(near_pts, q, cutoff=cutoff))
+        e = e + obj.depth_inside(hand_pts, q, distances=d) + weight_c * contact_energy(link_d, captured, tol)
     if table:
         e = e + energies.ground_penetration(hand.lowest_z(lp))
     if extra is not None:

@@ -288,18 +288,20 @@ class ObjectModel:
         d_child = child(local.reshape(-1, 3)[idx])
         return d.flatten().index_put((idx,), torch.minimum(d.flatten()[idx], d_child)).view_as(d)
 
-    def depth_inside(self, points: torch.Tensor, q=0.0) -> torch.Tensor:
+    def depth_inside(self, points: torch.Tensor, q=0.0, distances: torch.Tensor | None = None) -> torch.Tensor:
         """points: B,P,3 (base frame) at joint states q (B or scalar) -> B: summed depth (m) of
         the points inside the object, sum relu(-d) (``grasp.energies.hand_in_object``).
 
         The same value and gradient as that of ``signed_distance(points, q, cutoff=0.0)``, for
         less: the distances are looked up without autograd, and only the points found inside
         (a fraction of a percent of a hand's samples in synthesis) are looked up again through
-        it, so the backward pass never visits the rest."""
+        it, so the backward pass never visits the rest. ``distances`` (B,P): the points' signed
+        distances already looked up (exact where negative, as any ``cutoff`` >= 0 gives them)."""
         B = points.shape[0]
         q = self._q(q, B)
         with torch.no_grad():
-            b, p = torch.nonzero(self.signed_distance(points, q, cutoff=0.0) < 0, as_tuple=True)
+            d0 = self.signed_distance(points, q, cutoff=0.0) if distances is None else distances
+            b, p = torch.nonzero(d0 < 0, as_tuple=True)
         if b.numel() == 0:
             return points.sum((1, 2)) * 0.0  # zeros that keep the graph (a gradient of zero)
         d = self.signed_distance(points[b, p][:, None], q[b], cutoff=0.0)[:, 0]

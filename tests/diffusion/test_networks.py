@@ -149,6 +149,49 @@ def test_refinement_with_lever_metric_moves_fingers_not_the_wrist(shadow, object
         DiffusionConfig(refine_lever_joint_m=0.0)
 
 
+def test_refinement_energy_equals_the_dense_lookup_in_value_and_gradient(shadow, objects):
+    """penetration_energy looks the object up without autograd and again through it only at the
+    samples that carry a gradient; against the formula over every sample (hand-in-object depth
+    of the dense lookup, per-link minimum of all samples) on wraps pushed in and pulled out."""
+    from dextog_dist.diffusion.refine import contact_energy, penetration_energy, per_link_min
+    from dextog_dist.grasp import energies
+    from dextog_dist.grasp.pose import GraspPose
+    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+
+    bottle = objects("bottle", 0)
+    g = torch.Generator().manual_seed(3)
+    n = 12
+    t = torch.tensor([_WRAP_T]) + 0.015 * (2 * torch.rand(n, 3, generator=g) - 1)
+    q = torch.tensor([_WRAP_Q]) + 0.2 * (2 * torch.rand(n, len(_WRAP_Q), generator=g) - 1)
+    q = torch.maximum(torch.minimum(q, shadow.joint_upper), shadow.joint_lower)
+    pose = GraspPose.from_matrix(torch.tensor([_WRAP_R] * n), t, q)
+    pts = bottle.surface_points(0.0, 256, seed=7)[0][0]
+    captured = torch.rand(n, len(shadow.link_names), generator=g) < 0.7
+    cut, tol = 0.02, 0.005
+
+    def grads(fn):
+        v = [pose.trans.clone().requires_grad_(), pose.rot6d.clone().requires_grad_(), pose.qpos.clone().requires_grad_()]
+        e = fn(GraspPose(trans=v[0], rot6d=v[1], qpos=v[2], batch_size=[n]))
+        return e.detach(), torch.autograd.grad(e.sum(), v)
+
+    def dense(p, contact):
+        lp = shadow.link_poses(p)
+        hp = shadow.collision_points(lp)
+        d = bottle.signed_distance(hp, bottle._q(0.0, n), cutoff=cut if contact else 0.0)
+        e = shadow.depth_inside(pts, lp) + energies.hand_in_object(d) + 10.0 * shadow.self_penetration(lp, hp)
+        e = e + energies.ground_penetration(shadow.lowest_z(lp))
+        return e + 0.3 * contact_energy(per_link_min(shadow, d), captured, tol) if contact else e
+
+    for contact in (True, False):
+        c = (captured, cut, tol) if contact else None
+        e_new, g_new = grads(lambda p: penetration_energy(shadow, bottle, p, pts, contact=c, weight_c=0.3, table=True))
+        e_old, g_old = grads(lambda p: dense(p, contact))
+        assert (e_old > 1e-3).sum() >= n // 2, "most of the jittered wraps penetrate"
+        torch.testing.assert_close(e_new, e_old, rtol=1e-5, atol=1e-7)
+        for a, b in zip(g_new, g_old):
+            torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-6)
+
+
 @pytest.mark.parametrize("method", ["polyak", "adam"])
 def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
     from dextog_dist.diffusion.refine import refine
