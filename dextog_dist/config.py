@@ -136,6 +136,12 @@ class SynthesisConfig:
     rms_decay: float = 0.98
     switch_prob: float = 0.5
     init_distance: tuple[float, float] = (0.02, 0.06)  # palm centre to the surface, m
+    # On a table, palms start facing surface points whose outward normal's z exceeds this
+    # (-0.3: no approach from under the table; 0.7: from above only).
+    init_normal_min_z: float = -0.3
+    # Initial twists put the fingers at least this far (degrees) from the object's long axis
+    # (grasp.synthesis.principal_axis); 0 = any twist.
+    init_axis_angle_deg: float = 0.0
     init_flex: float = 0.2  # initial joints: this fraction of each range, plus jitter
     init_jitter: float = 0.1
     # The palm slides back along the fingers by this much (m) from the sampled surface point.
@@ -193,6 +199,15 @@ class SynthesisConfig:
     # lifted / accepted: one thumb slot of four contacts 4/33, 1/31, 0/26, 4/31 (9/121); three slots
     # of four 5/22, 5/28, 1/21 (seeds 0-2); three slots of three 5/26, 7/34, 2/28, 4/29 (18/117).
     # w_dis 300 on top accepts 5-6 of 128.
+    # Pens also start from above with the fingers across the barrel (init_normal_min_z 0.97,
+    # init_axis_angle_deg 50; session 25, runs/s25/pen.py: synthesis + lift test, 128 attempts,
+    # lifted / accepted). Of the accepted pinches of a top approach, none whose fingers lay within
+    # 30 deg of the barrel lifted (0 of 52), 79 of 139 of the others did. pen_000 and pen_001,
+    # seeds 0-1: before 3/22, 7/21, 4/32, 5/27 (19/102); from above (z 0.97) 13/42, 16/43,
+    # 27/54, 23/52; with the fingers >= 30 deg off the axis 19/44, 19/42, 34/59, 36/59; >= 50 deg
+    # 31/64, 26/52, 44/70, 45/73 (146/259: 7.7x the lifting grasps per attempt); >= 70 deg 101/259.
+    # pen_002 / pen_003 seed 0: 2/15 -> 15/37, 3/31 -> 40/69. Staplers lose from above (18/41,
+    # 18/32 -> 10/51, 15/54) and lift as often across the axis alone (22/50, 25/49).
     family_settings: dict[str, dict[str, Any]] = field(default_factory=lambda: _builtin_family_settings())
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
@@ -215,6 +230,10 @@ class SynthesisConfig:
             raise ConfigError(f"synthesis.press_near_mm must be positive, got {self.press_near_mm!r}")
         if not 0 <= self.pen_margin_mm <= 10:
             raise ConfigError(f"synthesis.pen_margin_mm must be in [0, 10] mm, got {self.pen_margin_mm!r}")
+        if not -1 <= self.init_normal_min_z < 1:
+            raise ConfigError(f"synthesis.init_normal_min_z must be in [-1, 1), got {self.init_normal_min_z!r}")
+        if not 0 <= self.init_axis_angle_deg < 90:
+            raise ConfigError(f"synthesis.init_axis_angle_deg must be in [0, 90), got {self.init_axis_angle_deg!r}")
         if not 0 <= self.init_distance[0] <= self.init_distance[1]:
             raise ConfigError("synthesis.init_distance must be (low, high) with 0 <= low <= high")
         from dextog_dist.tasks import TASKS
@@ -281,7 +300,8 @@ _NOT_PER_FAMILY = frozenset({"batch", "workers", "lift_filter", "family_settings
 def _builtin_family_settings() -> dict[str, dict[str, Any]]:
     """synthesis.family_settings by default (see SynthesisConfig.family_settings)."""
     return {"pen": {"contact_links": ("thumb", "index", "middle"), "contact_slots": ("thumb", "index", "middle"),
-                    "n_contacts": 3, "init_preshape": "pinch", "init_preshape_prefix": "", "accept_fc": 3.0}}
+                    "n_contacts": 3, "init_preshape": "pinch", "init_preshape_prefix": "", "accept_fc": 3.0,
+                    "init_normal_min_z": 0.97, "init_axis_angle_deg": 50.0}}
 
 
 @dataclass

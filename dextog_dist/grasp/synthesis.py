@@ -60,6 +60,15 @@ def _rotation_facing(n: torch.Tensor, palm_normal: torch.Tensor, twist: torch.Te
     return R_twist @ R_align
 
 
+_AXIS_ROUNDS = 20  # redraws of a twist along the long axis (each keeps ~1/3 when the limit is 30 deg)
+
+
+def principal_axis(points: torch.Tensor) -> torch.Tensor:
+    """3: the unit direction of the largest spread of points (P,3): an elongated object's long axis."""
+    c = points - points.mean(0)
+    return torch.linalg.eigh(c.T @ c / len(points)).eigenvectors[:, -1]
+
+
 def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Generator,
                   near: torch.Tensor | None = None) -> GraspPose:
     """Palms facing random surface points of the object from ``init_distance`` away (only
@@ -68,7 +77,7 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
     surf, normals = surf[0], normals[0]
     ok = torch.ones(len(surf), dtype=torch.bool)
     if cfg.table:  # no approach from under the table
-        ok &= normals[:, 2] > -0.3
+        ok &= normals[:, 2] > cfg.init_normal_min_z
     if near is not None:
         close = torch.cdist(surf, near.reshape(-1, 3)).min(1).values <= cfg.task_init_cm * 1e-2
         ok = ok & close if (ok & close).any() else close
@@ -81,6 +90,17 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
     ref = hand.reference_pose(1)
     palm_c, palm_n = hand.palm(hand.link_poses(ref))  # in the root frame at the reference pose
     R = _rotation_facing(nrm, palm_n[0], twist)
+    if cfg.init_axis_angle_deg > 0:
+        # Fingers across the object's long axis: twists whose finger direction lies within
+        # init_axis_angle_deg of it are drawn again (a few rounds; the rest keep their last).
+        axis = principal_axis(surf)
+        lim = float(np.cos(np.deg2rad(cfg.init_axis_angle_deg)))
+        for _ in range(_AXIS_ROUNDS):
+            bad = ((R @ hand.finger_direction_local) @ axis).abs() > lim
+            if not bad.any():
+                break
+            twist = torch.where(bad, 2 * np.pi * torch.rand(n, generator=generator), twist)
+            R = torch.where(bad[:, None, None], _rotation_facing(nrm, palm_n[0], twist), R)
     # Slide the palm back along the fingers' direction so the knuckles, not the palm centre,
     # sit over the sampled point: the fingers then close around the object from there.
     lo_s, hi_s = cfg.init_knuckle_shift

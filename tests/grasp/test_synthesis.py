@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from dextog_dist.config import SynthesisConfig
+from dextog_dist.config import ConfigError, SynthesisConfig
 from dextog_dist.grasp.synthesis import Synthesiser, initial_poses
 
 
@@ -274,6 +274,34 @@ def test_pens_default_to_a_pinch_of_three_finger_pads_on_any_hand(hand_models, o
         span = hand.joint_upper - hand.joint_lower
         # every joint starts at the pinch, within the jitter (clamped into the limits)
         assert ((pose.qpos - pinch).abs() <= synth.cfg.init_jitter * span + 1e-6).all()
+
+
+def test_pens_start_from_above_with_the_fingers_across_the_barrel(shadow, objects):
+    """The pen's built-in settings: palms face surface points whose normal is within ~14 deg of
+    vertical, and no initial finger direction lies within 50 deg of the barrel (the pen lies
+    along x); the plain settings draw both from everywhere."""
+    from dextog_dist.grasp.synthesis import principal_axis
+
+    pen = objects("pen", 0)
+    axis = principal_axis(pen.surface_points(0.0, 4096, seed=0)[0][0])
+    assert axis.abs()[0] > 0.99  # the barrel's direction
+    cfg = SynthesisConfig().for_family("pen")
+    assert cfg.init_normal_min_z == 0.97 and cfg.init_axis_angle_deg == 50.0
+    palm_local = shadow.palm(shadow.link_poses(shadow.reference_pose(1)))[1][0]
+    for c, from_above in ((cfg, True), (dataclasses.replace(cfg, init_normal_min_z=-0.3, init_axis_angle_deg=0.0), False)):
+        pose = initial_poses(shadow, pen, 256, c, torch.Generator().manual_seed(1))
+        R = pose.rotation()
+        palm_z = (R @ palm_local)[:, 2]  # the palm faces -normal: down when approaching from above
+        fingers = R @ shadow.finger_direction_local
+        off_axis = torch.rad2deg(torch.arccos((fingers @ axis).abs().clamp(max=1.0)))
+        if from_above:
+            assert (palm_z < -0.96).all() and off_axis.min() >= 50.0 - 1e-3
+        else:
+            assert palm_z.max() > 0.0 and off_axis.min() < 20.0
+    with pytest.raises(ConfigError, match="init_axis_angle_deg"):
+        SynthesisConfig(init_axis_angle_deg=90.0)
+    with pytest.raises(ConfigError, match="init_normal_min_z"):
+        SynthesisConfig(init_normal_min_z=float("nan"))
 
 
 def test_synthesis_run_cut_off_keeps_finished_objects_and_resumes(shadow, objects, tmp_path: Path, monkeypatch):
