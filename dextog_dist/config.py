@@ -137,7 +137,7 @@ class SynthesisConfig:
     switch_prob: float = 0.5
     init_distance: tuple[float, float] = (0.02, 0.06)  # palm centre to the surface, m
     # On a table, palms start facing surface points whose outward normal's z exceeds this
-    # (-0.3: no approach from under the table; 0.7: from above only).
+    # (-0.3: no approach from under the table; pens 0.97: from above, see family_settings).
     init_normal_min_z: float = -0.3
     # Initial twists put the fingers at least this far (degrees) from the object's long axis
     # (grasp.synthesis.principal_axis); 0 = any twist.

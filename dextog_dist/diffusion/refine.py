@@ -129,8 +129,8 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
         # ObjectModel.signed_distance); the gradient only flows through the samples inside the
         # object and each primitive's nearest sample (a link's distance is the least of its
         # primitives'), which are looked up again through autograd: the dense lookup's value and
-        # gradient without the grid's backward pass over every sample near the object (28% of
-        # the refinement's time in session 25's profile).
+        # gradient without the grid's backward pass over every sample near the object (16% of
+        # the refinement's time in session 25's profile; refinement 2.4 -> 1.85 s for 1024).
         with torch.no_grad():
             d = obj.signed_distance(hand_pts, q, cutoff=cutoff)
             B, K = d.shape[0], len(hand.primitives)

@@ -60,7 +60,9 @@ def _rotation_facing(n: torch.Tensor, palm_normal: torch.Tensor, twist: torch.Te
     return R_twist @ R_align
 
 
-_AXIS_ROUNDS = 20  # redraws of a twist along the long axis (each keeps ~1/3 when the limit is 30 deg)
+# Redraws of twists along the long axis: from above, a round leaves about 2 x limit / 180 deg of
+# them (0.56 at 50 deg), so 20 rounds leave ~1e-5.
+_AXIS_ROUNDS = 20
 
 
 def principal_axis(points: torch.Tensor) -> torch.Tensor:
