@@ -17,6 +17,7 @@ Grasps are accepted at the end by thresholds (config ``synthesis.accept_*``).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,8 +79,14 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
     surf, normals = obj.surface_points(0.0, 4096, seed=int(torch.randint(1 << 30, (1,), generator=generator)))
     surf, normals = surf[0], normals[0]
     ok = torch.ones(len(surf), dtype=torch.bool)
-    if cfg.table:  # no approach from under the table
-        ok &= normals[:, 2] > cfg.init_normal_min_z
+    if cfg.table:  # no approach from under the table (pens: from above only)
+        up = normals[:, 2] > cfg.init_normal_min_z
+        if not up.any():  # e.g. an imported pen without a flat-topped surface: the plain rule
+            warnings.warn(f"{obj.id}: no surface point faces up more steeply than synthesis.init_normal_min_z="
+                          f"{cfg.init_normal_min_z}; palms start facing any point with normal z > "
+                          f"{SynthesisConfig.init_normal_min_z}", stacklevel=2)
+            up = normals[:, 2] > SynthesisConfig.init_normal_min_z
+        ok &= up if up.any() else torch.ones_like(up)
     if near is not None:
         close = torch.cdist(surf, near.reshape(-1, 3)).min(1).values <= cfg.task_init_cm * 1e-2
         ok = ok & close if (ok & close).any() else close

@@ -276,7 +276,7 @@ def test_pens_default_to_a_pinch_of_three_finger_pads_on_any_hand(hand_models, o
         assert ((pose.qpos - pinch).abs() <= synth.cfg.init_jitter * span + 1e-6).all()
 
 
-def test_pens_start_from_above_with_the_fingers_across_the_barrel(shadow, objects):
+def test_pens_start_from_above_with_the_fingers_across_the_barrel(shadow, objects, monkeypatch):
     """The pen's built-in settings: palms face surface points whose normal is within ~14 deg of
     vertical, and no initial finger direction lies within 50 deg of the barrel (the pen lies
     along x); the plain settings draw both from everywhere."""
@@ -298,6 +298,19 @@ def test_pens_start_from_above_with_the_fingers_across_the_barrel(shadow, object
             assert (palm_z < -0.96).all() and off_axis.min() >= 50.0 - 1e-3
         else:
             assert palm_z.max() > 0.0 and off_axis.min() < 20.0
+    # An object with no surface that steep (here a stapler whose normals are made to lean at
+    # least 60 deg off vertical) falls back to the plain rule with a warning instead of failing.
+    stapler = objects("stapler", 0)
+    real = stapler.surface_points
+
+    def leaning(*args, **kw):
+        p, nrm = real(*args, **kw)
+        return p, torch.cat((nrm[..., :2], nrm[..., 2:].clamp(max=0.5)), -1)
+
+    monkeypatch.setattr(stapler, "surface_points", leaning)
+    with pytest.warns(UserWarning, match="init_normal_min_z"):
+        pose = initial_poses(shadow, stapler, 8, cfg, torch.Generator().manual_seed(0))
+    assert pose.batch_size[0] == 8 and torch.isfinite(pose.trans).all()
     with pytest.raises(ConfigError, match="init_axis_angle_deg"):
         SynthesisConfig(init_axis_angle_deg=90.0)
     with pytest.raises(ConfigError, match="init_normal_min_z"):
