@@ -113,10 +113,8 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     for split in ("seen", "unseen"):
         sel = [e for e in lang if e["split"] == split]
         if sel and split in summary:
-            summary[split]["rule_pass_train"] = _mean([e["rule_pass_train"] for e in sel])
-            summary[split]["rule_pass_heldout"] = _mean([e["rule_pass_heldout"] for e in sel])
-            summary[split]["rule_cf_pass_train"] = _mean([e["rule_cf_pass_train"] for e in sel])
-            summary[split]["rule_cf_pass_heldout"] = _mean([e["rule_cf_pass_heldout"] for e in sel])
+            for k in ("rule_pass_train", "rule_pass_heldout", "rule_cf_pass_train", "rule_cf_pass_heldout"):
+                summary[split][k] = _mean([e[k] for e in sel])
             refs = [e for e in sel if "rule_pass_analytic" in e]
             if refs:  # pooled: passes over grasps, so each entry weighs by its sample count
                 summary[split]["rule_pass_analytic"] = (sum(e["rule_pass_analytic"] * e["n_analytic"] for e in refs)

@@ -85,8 +85,8 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
             warnings.warn(f"{obj.id}: no surface point faces up more steeply than synthesis.init_normal_min_z="
                           f"{cfg.init_normal_min_z}; palms start facing any point with normal z > "
                           f"{SynthesisConfig.init_normal_min_z}", stacklevel=2)
-            up = normals[:, 2] > SynthesisConfig.init_normal_min_z
-        ok &= up if up.any() else torch.ones_like(up)
+            up = normals[:, 2] > SynthesisConfig.init_normal_min_z  # a closed surface has such points
+        ok &= up
     if near is not None:
         close = torch.cdist(surf, near.reshape(-1, 3)).min(1).values <= cfg.task_init_cm * 1e-2
         ok = ok & close if (ok & close).any() else close
