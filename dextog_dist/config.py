@@ -352,9 +352,10 @@ class LiftConfig:
     max_slip_m: float = 0.02  # pass: the object moved with the hand to within this distance
     spacing_m: float = 1.0  # grasps tested together stand this far apart in one scene
     batch: int = 32  # grasps per scene load
-    # PhysX settings of the lift test's scenes: those of the task envs that verify the grasps
-    # later (sim.envs, DexTOG-v1: 50 position iterations, 5 mm), so the filter does not drop
-    # grasps that hold there. At SAPIEN's defaults (10, 1 cm; every lift figure before session
+    # PhysX settings of the lift test's scenes: a contact solve at least as converged as that of
+    # the task envs that verify the grasps later (sim.envs, DexTOG-v1: 100 Hz x 100 position
+    # iterations, 5 mm; here 240 Hz x 50 = 12,000 iterations per simulated second against their
+    # 10,000), so the filter does not drop grasps that hold there. At SAPIEN's defaults (10, 1 cm; every lift figure before session
     # 12) the test passed fewer of the energy-accepted grasps of object 0 (256 attempts): spray
     # press 34 vs 50 of 76, bottle 59 vs 68 of 91, stapler 10 vs 19 of 63, trigger 37 vs 41 of
     # 79, for about twice the test's time (a tenth of the synthesis). The test sets them itself
@@ -641,6 +642,9 @@ class PPOConfig:
     hidden: int = 256
     grad_clip: float = 1.0
     sim_freq: int = 100  # physics Hz of DexTOG-v1 (sim.envs.SIM_FREQ)
+    # PhysX position iterations per physics step of DexTOG-v1 (sim.envs.SOLVER_POSITION_ITERATIONS,
+    # where the sweep that chose it is; policies before version 5 ran 50).
+    solver_iterations: int = 100
     # "scripted": the policy's action is a residual on the scripted verifier's controller
     # (rl.env.DexTogEnv); "none": the policy acts alone, as in the paper.
     base: str = "scripted"
@@ -660,7 +664,7 @@ class PPOConfig:
     script: ScriptConfig = field(default_factory=ScriptConfig)
 
     def __post_init__(self):
-        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "init_std", "reward_scale", "workers",
+        for k in ("lr", "frames_per_batch", "total_frames", "epochs", "minibatch", "hidden", "sim_freq", "solver_iterations", "init_std", "reward_scale", "workers",
                   "residual_scale"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")

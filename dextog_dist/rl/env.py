@@ -147,5 +147,6 @@ def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> DexTogEnv:
     """The env a PPO policy trained with config ``ppo`` (a PPOConfig) acts in: its physics rate,
     action base and the scripted phases of that base (``ppo.script``). Verification must use the
     policy's own config, not the current one."""
-    return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq, base=ppo.base,
+    return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq,
+                     solver_iterations=ppo.solver_iterations, base=ppo.base,
                      residual=ppo.residual, residual_scale=ppo.residual_scale, script=ppo.script)

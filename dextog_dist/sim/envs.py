@@ -31,8 +31,21 @@ CONTROL_FREQ = 20
 # offset costs 3.5 ms of physics per control step against 7.9 ms at 500 Hz with the defaults
 # (the offset only widens the band where PhysX generates contacts; the hand moves < 1 cm per
 # substep at the drive limits).
+# Session 26 (runs/s26/sweep.py): scripted success on bench_ppo's candidates of object 0 (rule and
+# lift test passed: stapler 72, spray press 110, trigger 44, cap 33, pen 23; lift-and-hold 31
+# analytic bottle grasps) by physics Hz : position iterations:
+#   100:10   0.17 0.03 0.23 0.33 0.00 0.68     100:100  0.96 0.67 0.52 0.79 0.13 0.81
+#   100:20   0.47 0.33 0.43 0.64 0.00 0.74     100:150  0.94 0.69 0.50 0.76 0.04 0.81
+#   100:50   0.86 0.57 0.55 0.73 0.04 0.81     100:200  0.94 0.75 0.52 0.79 0.00 0.87
+#   20:50    0.38 0.06 0.30 0.45 0.00 0.74     200:50   0.92 0.70 0.50 0.76 0.04 --
+#   40:50    0.63 0.36 0.52 0.76 0.00 0.77
+# At 50 the contact solve has not converged: held grasps creep out of the pads (stapler, spray
+# press). Success follows the iterations per simulated second (200:50 ~ 100:100), and beyond
+# 10,000 of them only the spray press still gains. 100 costs ~1.75x the control step of 50
+# (8 against 4.5 ms, runs/s26/iters.py). 4 velocity iterations instead of 1, at 50 / 100:
+# stapler 0.85 / 0.96, spray press 0.64 / 0.68, cap 0.70 / 0.79 (kept at 1).
 SIM_FREQ = 100
-SOLVER_POSITION_ITERATIONS = 50
+SOLVER_POSITION_ITERATIONS = 100
 CONTACT_OFFSET_M = 0.005
 
 # Return springs of the objects' joints. Buttons (prismatic, N/m): stiff enough that gravity
@@ -100,8 +113,13 @@ def register_env() -> str:
         SUPPORTED_OBS_MODES = ("state", "state_dict", "none")
 
         def __init__(self, *args, task_id: str = "lift_and_hold", object_folder: str | None = None,
-                     grasps=None, hand: str = "shadow", friction: float = 1.0, sim_freq: int = SIM_FREQ, **kwargs):
-            self.friction, self._physics_hz = friction, sim_freq
+                     grasps=None, hand: str = "shadow", friction: float = 1.0, sim_freq: int = SIM_FREQ,
+                     solver_iterations: int = SOLVER_POSITION_ITERATIONS, **kwargs):
+            if not (sim_freq > 0 and sim_freq % CONTROL_FREQ == 0):
+                raise ValueError(f"sim_freq must be a positive multiple of the {CONTROL_FREQ} Hz control rate, got {sim_freq}")
+            if not solver_iterations >= 1:
+                raise ValueError(f"solver_iterations must be at least 1, got {solver_iterations}")
+            self.friction, self._physics_hz, self._solver_iterations = friction, sim_freq, int(solver_iterations)
             self.task = get_task(task_id)
             if object_folder is None:
                 raise ValueError("DexTOG-v1 needs object_folder")
@@ -118,7 +136,7 @@ def register_env() -> str:
         @property
         def _default_sim_config(self):
             return SimConfig(sim_freq=self._physics_hz, control_freq=CONTROL_FREQ,
-                             scene_config=SceneConfig(solver_position_iterations=SOLVER_POSITION_ITERATIONS,
+                             scene_config=SceneConfig(solver_position_iterations=self._solver_iterations,
                                                       contact_offset=CONTACT_OFFSET_M))
 
         @property

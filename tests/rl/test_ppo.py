@@ -39,12 +39,17 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     out = verify(actor, env, seeds=1)
     assert out["success"].tolist() == [1.0] and torch.isfinite(out["return"]).all()
     env.close()
-    # A version-3 policy did not record its script (it gets the defaults); a version-2 one added
-    # its residual to the scripted step; a version-1 policy (before the action base) acted alone.
+    # A version-4 policy acted in 50-iteration physics; a version-3 one did not record its script
+    # (it gets the defaults); a version-2 one added its residual to the scripted step; a version-1
+    # policy (before the action base) acted alone.
     import json
 
     meta = json.loads((tmp_path / "policy.json").read_text())
-    assert meta["version"] == 4
+    assert meta["version"] == 5 and meta["config"]["solver_iterations"] == cfg.solver_iterations != 50
+    meta["version"] = 4
+    meta["config"].pop("solver_iterations")
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    assert load_policy(tmp_path)[2].solver_iterations == 50
     meta["version"] = 3
     meta["config"].pop("script")
     (tmp_path / "policy.json").write_text(json.dumps(meta))

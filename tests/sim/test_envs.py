@@ -74,6 +74,24 @@ def test_bad_env_arguments_fail_clearly(objects, grasps):
         make_env("juggle", objects("bottle", 0).folder, grasps)
     with pytest.raises(ValueError, match="empty grasp set"):
         make_env("lift_and_hold", objects("bottle", 0).folder, grasps[:0])
+    with pytest.raises(ValueError, match="sim_freq must be a positive multiple"):
+        make_env("lift_and_hold", objects("bottle", 0).folder, grasps, sim_freq=50)
+    with pytest.raises(ValueError, match="solver_iterations must be at least 1"):
+        make_env("lift_and_hold", objects("bottle", 0).folder, grasps, solver_iterations=0)
+
+
+def test_solver_iterations_reach_physx(objects, grasps):
+    """The env's solver setting is what PhysX runs, on the hand and on the object."""
+    from dextog_dist.sim.envs import SOLVER_POSITION_ITERATIONS, make_env
+
+    for n in (7, None):
+        kw = {} if n is None else {"solver_iterations": n}
+        env = make_env("lift_and_hold", objects("bottle", 0).folder, grasps, **kw)
+        env.reset(seed=0)
+        u = env.unwrapped
+        got = {a._objs[0].solver_position_iterations for a in (u.agent.robot, u.obj)}
+        env.close()
+        assert got == {n or SOLVER_POSITION_ITERATIONS}
 
 
 def test_quat_rotate_matches_a_quarter_turn_and_maniskill():

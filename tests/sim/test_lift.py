@@ -136,12 +136,14 @@ def test_lift_physics_does_not_depend_on_what_the_process_built_before(shadow, o
     assert again.slip_m.tolist() == first.slip_m.tolist()
 
 
-def test_lift_physics_defaults_are_the_task_envs():
-    """The lift test filters grasps for the task envs: it solves contacts as they do."""
+def test_lift_physics_solves_contacts_at_least_as_finely_as_the_task_envs():
+    """The lift test filters grasps for the task envs: its contact solve is at least as converged
+    as theirs (position iterations per simulated second, the budget success follows: sim.envs)
+    with the same contact offset, so it does not drop grasps the envs would hold."""
     from dextog_dist.sim import envs
 
     cfg = LiftConfig()
-    assert cfg.solver_position_iterations == envs.SOLVER_POSITION_ITERATIONS
+    assert cfg.solver_position_iterations / cfg.timestep >= envs.SOLVER_POSITION_ITERATIONS * envs.SIM_FREQ
     assert cfg.contact_offset_m == envs.CONTACT_OFFSET_M
 
 
@@ -201,17 +203,20 @@ def _turned_by(folder, torque: float, seconds: float = 0.5) -> float:
     import sapien
 
     from dextog_dist.sim.envs import stated_stiffness
-    from dextog_dist.sim.lift import _object_joint_drives
+    from dextog_dist.sim.lift import _object_joint_drives, physx_defaults
 
-    scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
-    scene.set_timestep(0.005)
-    loader = scene.create_urdf_loader()
-    loader.fix_root_link = True
-    art = loader.load(str(folder / "object_novisual.urdf"))
-    _object_joint_drives(art, stated_stiffness(folder))
-    for _ in range(int(seconds / 0.005)):
-        art.set_qf(np.array([torque]))
-        scene.step()
+    # The lift test's solver settings, not whatever an env built earlier in the process left as
+    # PhysX's process-wide defaults (the damped turn depends on the iterations).
+    with physx_defaults(LiftConfig()):
+        scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
+        scene.set_timestep(0.005)
+        loader = scene.create_urdf_loader()
+        loader.fix_root_link = True
+        art = loader.load(str(folder / "object_novisual.urdf"))
+        _object_joint_drives(art, stated_stiffness(folder))
+        for _ in range(int(seconds / 0.005)):
+            art.set_qf(np.array([torque]))
+            scene.step()
     return float(art.get_qpos()[0])
 
 
