@@ -140,6 +140,14 @@ def actuating_fingers(task_id: str, hand, obj, pose, object_q=0.0) -> torch.Tens
 
 
 CAP_SOFT = 0.8  # the cap rule's soft energy is zero with every fingertip within this share of cap_cm
+# The soft rules' facing terms are zero once the pad's cosine to the surface's outward normal is
+# at most -FACING (the pad points into it). For the trigger's index pad the guided synthesiser
+# left most pads at the bound, and at 0.3 (72 deg off) the closing squeeze mostly slides the
+# pad along the trigger instead of pulling it. Session 26 (runs/s26/trigface.py; 256 guided
+# attempts, rule + lift test, scripted verifier at 100 solver iterations): spray_trigger_000
+# 23 of 44 -> 25 of 41 at 0.6, 27 of 47 at 0.8; spray_trigger_001 26 of 50 -> 29 of 47 at 0.6.
+FACING = 0.3
+TRIGGER_FACING = 0.6
 
 
 def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | None = None) -> torch.Tensor:
@@ -164,9 +172,9 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
         i = roles.index(finger)
         return relu(surface_distance(tips[:, i:i + 1], surf)[:, 0] - 0.5 * thr)
 
-    def facing(finger: str, surf: Surface) -> torch.Tensor:
+    def facing(finger: str, surf: Surface, margin: float = FACING) -> torch.Tensor:
         i = roles.index(finger)
-        return relu((pads[:, i] * surf.mean_normal).sum(-1) + 0.3)
+        return relu((pads[:, i] * surf.mean_normal).sum(-1) + margin)
 
     mm = 1e-3
     if task_id in ("spray_press", "pen_press"):
@@ -175,7 +183,7 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
         return torch.minimum(near("thumb", button, thr), near("index", button, thr))
     if task_id == "spray_trigger":
         trig = surface("trigger_outer_surface")
-        return near("index", trig, cfg.trigger_mm * mm) + 0.01 * facing("index", trig)
+        return near("index", trig, cfg.trigger_mm * mm) + 0.01 * facing("index", trig, TRIGGER_FACING)
     if task_id == "stapler_click":
         top, bottom, thr = surface("top_surface"), surface("bottom_surface"), cfg.stapler_mm * mm
         others = [r for r in ("index", "middle") if r in roles]

@@ -98,6 +98,44 @@ def test_trigger_rule_needs_the_pad_to_face_the_trigger(objects):
     assert trigger_rule(tips, pads, roles, both, 0.005).tolist() == [True, False]
 
 
+def _rotation_taking(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The rotation (3,3) about a x b taking unit vector a onto unit vector b (Rodrigues)."""
+    v, c = torch.linalg.cross(a, b), torch.dot(a, b)
+    K = torch.tensor([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return torch.eye(3) + K + K @ K / (1 + c)
+
+
+def test_trigger_soft_rule_wants_the_index_pad_pointing_into_the_trigger(shadow, objects):
+    """The guided synthesiser's trigger term: with the index tip 1 mm off the trigger, zero while
+    the pad points into it within acos(TRIGGER_FACING) (~53 deg), then 0.01 per unit of cosine."""
+    from dextog_dist.grasp.rules import TRIGGER_FACING, rule_energy
+
+    sp = objects("spray_trigger", 0)
+    trig = _surface(sp, "trigger_outer_surface")
+    n = trig.mean_normal[0]
+    i = shadow.finger_roles.index("index")
+    open_ = shadow.named_pose("open")
+    tips, pads = shadow.fingertips(shadow.link_poses(open_))
+    side = torch.nn.functional.normalize(torch.linalg.cross(n, torch.tensor([0.0, 1.0, 0.0])), dim=0)
+    target = trig.points[0, 0] + 0.001 * trig.normals[0, 0]
+    energies, cosines = [], []
+    for deg in (0.0, 45.0, 60.0, 80.0):
+        a = torch.deg2rad(torch.tensor(deg))
+        d = -torch.cos(a) * n + torch.sin(a) * side  # the wanted pad direction
+        Q = _rotation_taking(pads[0, i], d)
+        R = Q @ open_.rotation()[0]
+        t = target - Q @ (tips[0, i] - open_.trans[0])
+        pose = GraspPose.from_matrix(R[None], t[None], open_.qpos)
+        lp = shadow.link_poses(pose)
+        tip, pad = (x[0, i] for x in shadow.fingertips(lp))
+        assert torch.allclose(tip, target, atol=1e-5) and torch.allclose(pad, d, atol=1e-5)
+        energies.append(float(rule_energy("spray_trigger", shadow, sp, lp)[0]))
+        cosines.append(float(torch.dot(d, n)))
+    assert energies[0] == 0.0 and energies[1] == 0.0  # 45 deg off: within ~53
+    for e, c in zip(energies[2:], cosines[2:]):
+        assert e == pytest.approx(0.01 * (c + TRIGGER_FACING), abs=1e-6) and e > 0
+
+
 def test_cap_rule_every_fingertip_near_the_centre():
     centre = torch.tensor([[0.0, 0.0, 0.2]])
     ring = torch.tensor([[0.02 * torch.cos(torch.tensor(a)), 0.02 * torch.sin(torch.tensor(a)), 0.2] for a in
