@@ -37,10 +37,10 @@ CONTROL_FREQ = 20
 #   100:10   0.17 0.03 0.23 0.33 0.00 0.68     100:100  0.96 0.67 0.52 0.79 0.13 0.81
 #   100:20   0.47 0.33 0.43 0.64 0.00 0.74     100:150  0.94 0.69 0.50 0.76 0.04 0.81
 #   100:50   0.86 0.57 0.55 0.73 0.04 0.81     100:200  0.94 0.75 0.52 0.79 0.00 0.87
-#   20:50    0.38 0.06 0.30 0.45 0.00 0.74     200:50   0.92 0.70 0.50 0.76 0.04 --
+#   20:50    0.38 0.06 0.30 0.45 0.00 0.74     200:50   0.92 0.70 0.50 0.76 0.04 0.81
 #   40:50    0.63 0.36 0.52 0.76 0.00 0.77
-# At 50 the contact solve has not converged: held grasps creep out of the pads (stapler, spray
-# press). Success follows the iterations per simulated second (200:50 ~ 100:100), and beyond
+# At 50 the contact solve has not converged: more held staplers and sprayers slip or drop than
+# at 100. Success follows the iterations per simulated second (200:50 ~ 100:100), and beyond
 # 10,000 of them only the spray press still gains. 100 costs ~1.75x the control step of 50
 # (8 against 4.5 ms, runs/s26/iters.py). 4 velocity iterations instead of 1, at 50 / 100:
 # stapler 0.85 / 0.96, spray press 0.64 / 0.68, cap 0.70 / 0.79 (kept at 1).
