@@ -355,11 +355,12 @@ class LiftConfig:
     # PhysX settings of the lift test's scenes: a contact solve at least as converged as that of
     # the task envs that verify the grasps later (sim.envs, DexTOG-v1: 100 Hz x 100 position
     # iterations, 5 mm; here 240 Hz x 50 = 12,000 iterations per simulated second against their
-    # 10,000), so the filter does not drop grasps that hold there. At SAPIEN's defaults (10, 1 cm; every lift figure before session
-    # 12) the test passed fewer of the energy-accepted grasps of object 0 (256 attempts): spray
-    # press 34 vs 50 of 76, bottle 59 vs 68 of 91, stapler 10 vs 19 of 63, trigger 37 vs 41 of
-    # 79, for about twice the test's time (a tenth of the synthesis). The test sets them itself
-    # (sim.lift.physx_defaults): PhysX's defaults are process-wide and ManiSkill rewrites them.
+    # 10,000), so the filter does not drop grasps that hold there. At SAPIEN's defaults (10, 1
+    # cm; every lift figure before session 12) the test passed fewer of the energy-accepted
+    # grasps of object 0 (256 attempts): spray press 34 vs 50 of 76, bottle 59 vs 68 of 91,
+    # stapler 10 vs 19 of 63, trigger 37 vs 41 of 79, for about twice the test's time (a tenth
+    # of the synthesis). The test sets them itself (sim.lift.physx_defaults): PhysX's defaults
+    # are process-wide and ManiSkill rewrites them.
     solver_position_iterations: int = 50
     contact_offset_m: float = 0.005
 

@@ -80,6 +80,16 @@ def test_bad_env_arguments_fail_clearly(objects, grasps):
         make_env("lift_and_hold", objects("bottle", 0).folder, grasps, solver_iterations=0)
 
 
+def test_ppo_defaults_are_the_envs_physics():
+    """PPOConfig carries the env's physics to every env the verifier and PPO build (rl.env.ppo_env):
+    its defaults must be the env's own, or the config silently runs other physics."""
+    from dextog_dist.config import PPOConfig
+    from dextog_dist.sim.envs import SIM_FREQ, SOLVER_POSITION_ITERATIONS
+
+    cfg = PPOConfig()
+    assert (cfg.sim_freq, cfg.solver_iterations) == (SIM_FREQ, SOLVER_POSITION_ITERATIONS)
+
+
 def test_solver_iterations_reach_physx(objects, grasps):
     """The env's solver setting is what PhysX runs, on the hand and on the object."""
     from dextog_dist.sim.envs import SOLVER_POSITION_ITERATIONS, make_env
