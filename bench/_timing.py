@@ -27,8 +27,13 @@ class Results:
     def add(self, figure: str, value: float, unit: str, target: str = "") -> None:
         self.rows.append({"figure": figure, "value": float(value), "unit": unit, "target": target})
 
-    def save(self, folder=None) -> None:
+    def save(self, folder=None, keep=None) -> None:
+        """Write the figures (atomically). ``keep``: a predicate on figure names: the saved file's
+        rows it accepts, and that this run did not measure, stay (each with the date and machine
+        it was measured on), so a benchmark rerun for part of its rows loses none of the others.
+        The read and the write happen under a lock: two runs may save side by side."""
         import datetime
+        import fcntl
         import json
         import os
         import platform
@@ -41,9 +46,19 @@ class Results:
                    f"torch {torch.__version__} ({torch.get_num_threads()} threads)")
         if torch.cuda.is_available():
             machine += f", {torch.cuda.get_device_name(0)}"
-        doc = {"name": self.name, "machine": machine, "date": datetime.date.today().isoformat(), "rows": self.rows}
+        today = datetime.date.today().isoformat()
         folder.mkdir(parents=True, exist_ok=True)
-        tmp = folder / f".{self.name}.json.tmp"
-        tmp.write_text(json.dumps(doc, indent=1) + "\n")
-        tmp.replace(folder / f"{self.name}.json")
-        print(f"saved {folder / (self.name + '.json')}")
+        path = folder / f"{self.name}.json"
+        with open(folder / f".{self.name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            rows = [{**r, "date": today, "machine": machine} for r in self.rows]
+            if keep is not None and path.is_file():
+                old = json.loads(path.read_text())
+                mine = {r["figure"] for r in rows}
+                rows = [{"date": old["date"], "machine": old["machine"], **r} for r in old["rows"]
+                        if keep(r["figure"]) and r["figure"] not in mine] + rows
+            doc = {"name": self.name, "machine": machine, "date": today, "rows": rows}
+            tmp = folder / f".{self.name}.json.tmp"
+            tmp.write_text(json.dumps(doc, indent=1) + "\n")
+            tmp.replace(path)
+        print(f"saved {path}")

@@ -17,7 +17,7 @@ drop the pump when lifted, so without it the figure mostly measures the grasps).
 Paper (DexTOG-80K, RL success): stapler 85%, spray press 57%, trigger 70%, bottle 81%, pen 26%.
 Lift-and-hold runs on analytic task-agnostic grasps of the bottle instead (no rule).
 Logs, policies and the candidates (reused with ``--reuse-candidates``) go under ``--out`` (default runs/bench_ppo);
-figures to bench/results/ppo.json.
+figures to bench/results/ppo.json, where the rows of the tasks not run stay as they were (with their date).
 """
 
 from __future__ import annotations
@@ -78,6 +78,14 @@ def main() -> None:
 
     hand = HandModel.from_name("shadow")
     res = Results("ppo")
+    # The saved rows of the tasks not run now stay (one task can be rerun alone; two runs of
+    # different tasks can share the file). Rows of the tasks run now are replaced, older
+    # figure names (a changed frame budget) included; so is the pre-session-27 averaged speed.
+    mine = tuple(f"{t}:" for t in args.tasks)
+
+    def keep(figure: str) -> bool:
+        return not figure.startswith(mine) and figure != "PPO training speed (collect + update)"
+
     cfg = dataclasses.replace(load_config(overrides=args.set).ppo, total_frames=args.frames, workers=args.workers)
     print(f"PPO: {args.frames} frames per task, lr {cfg.lr}, batch {cfg.frames_per_batch}, base {cfg.base} "
           f"(residual {cfg.residual} x{cfg.residual_scale}), physics {cfg.sim_freq} Hz, {cfg.workers} env process(es)")
@@ -126,16 +134,14 @@ def main() -> None:
         res.add(f"{task}: scripted success ({m} candidates)", scripted, "share")
         res.add(f"{task}: PPO success after {args.frames} frames", ppo, "share",
                 f">= {PAPER[task]:.2f} (paper)" if task in PAPER else "")
+        res.add(f"{task}: PPO training speed (collect + update)", log[-1]["frames"] / t_ppo, "frames/s")
         if not args.no_save:  # after every task: a cut-off run keeps the tasks it finished
-            res.save()
+            res.save(keep=keep)
     print("\n| task | candidates | scripted | PPO | paper |\n|---|---|---|---|---|")
     for task, m, s, p, _ in rows:
         print(f"| {task} | {m} | {s:.2f} | {p:.2f} | {PAPER.get(task, float('nan')):.2f} |")
-    speeds = [r[4] for r in rows if r[1] > 0]  # tasks without candidates trained nothing
-    if speeds:
-        res.add("PPO training speed (collect + update)", sum(speeds) / len(speeds), "frames/s")
     if not args.no_save:
-        res.save()
+        res.save(keep=keep)
 
 
 if __name__ == "__main__":

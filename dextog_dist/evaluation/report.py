@@ -109,8 +109,9 @@ def _speed(bench_dir: Path) -> list[str]:
     for f in files:
         doc = json.loads(f.read_text())
         for r in doc["rows"]:
+            # Rows kept from an earlier run of a benchmark carry their own date and machine.
             lines.append(f"| {doc['name']} | {r['figure']} | {r['value']:.4g} {r['unit']} | {r.get('target') or ''} | "
-                         f"{doc['machine']} | {doc['date']} |")
+                         f"{r.get('machine', doc['machine'])} | {r.get('date', doc['date'])} |")
     return lines
 
 
