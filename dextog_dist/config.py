@@ -646,6 +646,10 @@ class PPOConfig:
     # PhysX position iterations per physics step of DexTOG-v1 (sim.envs.SOLVER_POSITION_ITERATIONS,
     # where the sweep that chose it is; policies before version 5 ran 50).
     solver_iterations: int = 100
+    # The speed (m/s) at which PhysX may push the object's base out of the hand where a grasp
+    # overlaps it (sim.envs.MAX_DEPENETRATION_M_S; None: PhysX's unbounded default, what
+    # policies before version 6 ran).
+    max_depenetration_velocity: float | None = 0.2
     # "scripted": the policy's action is a residual on the scripted verifier's controller
     # (rl.env.DexTogEnv); "none": the policy acts alone, as in the paper.
     base: str = "scripted"
@@ -669,6 +673,9 @@ class PPOConfig:
                   "residual_scale"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"ppo.{k} must be positive, got {getattr(self, k)}")
+        if self.max_depenetration_velocity is not None and not self.max_depenetration_velocity > 0:
+            raise ConfigError(f"ppo.max_depenetration_velocity must be positive (m/s) or null, "
+                              f"got {self.max_depenetration_velocity!r}")
         if self.minibatch > self.frames_per_batch:
             raise ConfigError("ppo.minibatch cannot exceed ppo.frames_per_batch")
         if self.base not in PPO_BASES:

@@ -24,6 +24,8 @@ def test_overrides_win_over_the_file_and_are_typed():
     assert cfg.hand.name == "shadow"  # untouched fields keep their defaults
     # YAML 1.1 reads 1e-3 as a string; a float field still takes it (and never a nan).
     assert load_config(None, ["diffusion.lr=1e-3", "diffusion.refine_contact_tol_m=2.5E-3"]).diffusion.lr == 1e-3
+    # An optional number takes null (PhysX's default depenetration speed).
+    assert load_config(None, ["ppo.max_depenetration_velocity=null"]).ppo.max_depenetration_velocity is None
 
 
 @pytest.mark.parametrize("overrides,match", [
@@ -40,6 +42,7 @@ def test_overrides_win_over_the_file_and_are_typed():
     (["synthesis.task_weights.cap_twist.w_spen=-1"], "task_weights.cap_twist.w_spen"),
     (["ppo.residual=sum"], "ppo.residual must be one of"),
     (["ppo.residual_scale=0"], "ppo.residual_scale must be positive"),
+    (["ppo.max_depenetration_velocity=-1"], "ppo.max_depenetration_velocity must be positive"),
     (["lift.solver_position_iterations=0"], "lift.solver_position_iterations must be positive"),
     (["synthesis.workers=0"], "synthesis.workers must be positive"),
     (["synthesis.family_settings.teapot.w_pen=1"], "'teapot' is not an object family"),

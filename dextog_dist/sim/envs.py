@@ -47,6 +47,19 @@ CONTROL_FREQ = 20
 SIM_FREQ = 100
 SOLVER_POSITION_ITERATIONS = 100
 CONTACT_OFFSET_M = 0.005
+# The speed (m/s) at which PhysX may push the object's base out of an overlap with the hand, as
+# the lift test's 0.2 (sim.lift). PhysX's default is unbounded: a final pose a few mm inside a
+# sprayer sent it through the ground (1 of bench_ppo's 41 spray_trigger candidates of object 0
+# in the scripted verifier, 1-2 under other phase settings; 40 m down by the episode's end).
+# The moving part (cap, button, trigger, stapler arm) keeps PhysX's default. Session 27
+# (runs/s27/depen_all.sh), scripted successes with unbounded / every link at 0.2 / every link
+# at 1.0 / the base at 0.2: trigger_000 25 / 29 / 29 / 26 of 41, trigger_001 29 / 24 / 31 / 31
+# of 47, cap 26 / 21 / 24 / 26 of 33, stapler 69 / 66 / 67 / 69 of 72, lift-and-hold 25 / 26 /
+# 25 / 25 of 31, spray press 74 / 70 / 78 / 73 of 110; pooled 248 / 236 / 254 / 250 of 334.
+# The differences are of the size by which any small change of the physics moves a set (the
+# contact solve is chaotic: which grasps succeed shifts by a few either way); the base bound
+# keeps the pooled figure and no object leaves through the ground. ``None``: unbounded.
+MAX_DEPENETRATION_M_S = 0.2
 
 # Return springs of the objects' joints. Buttons (prismatic, N/m): stiff enough that gravity
 # does not sag the part (~mm), whatever the object states: a pump's preload holds its head up,
@@ -114,12 +127,16 @@ def register_env() -> str:
 
         def __init__(self, *args, task_id: str = "lift_and_hold", object_folder: str | None = None,
                      grasps=None, hand: str = "shadow", friction: float = 1.0, sim_freq: int = SIM_FREQ,
-                     solver_iterations: int = SOLVER_POSITION_ITERATIONS, **kwargs):
+                     solver_iterations: int = SOLVER_POSITION_ITERATIONS,
+                     max_depenetration_velocity: float | None = MAX_DEPENETRATION_M_S, **kwargs):
             if not (sim_freq > 0 and sim_freq % CONTROL_FREQ == 0):
                 raise ValueError(f"sim_freq must be a positive multiple of the {CONTROL_FREQ} Hz control rate, got {sim_freq}")
             if not solver_iterations >= 1:
                 raise ValueError(f"solver_iterations must be at least 1, got {solver_iterations}")
+            if max_depenetration_velocity is not None and not max_depenetration_velocity > 0:
+                raise ValueError(f"max_depenetration_velocity must be positive (m/s) or None, got {max_depenetration_velocity}")
             self.friction, self._physics_hz, self._solver_iterations = friction, sim_freq, int(solver_iterations)
+            self._depenetration = max_depenetration_velocity
             self.task = get_task(task_id)
             if object_folder is None:
                 raise ValueError("DexTOG-v1 needs object_folder")
@@ -161,6 +178,9 @@ def register_env() -> str:
             builder = loader.parse(str(self.object_model.folder / "object_novisual.urdf"))["articulation_builders"][0]
             builder.initial_pose = sapien.Pose()
             self.obj = builder.build(name="object")
+            if self._depenetration is not None:
+                for body in self.obj.root._objs:  # the base link, one per parallel env
+                    body.set_max_depenetration_velocity(float(self._depenetration))
             for j in self.obj.active_joints:  # sprung to rest (a stapler's spring, a pen's button)
                 j.set_drive_properties(*joint_drive(j.type[0], self.object_model.joint.stiffness))
                 j.set_drive_target(0.0)

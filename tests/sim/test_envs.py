@@ -78,16 +78,19 @@ def test_bad_env_arguments_fail_clearly(objects, grasps):
         make_env("lift_and_hold", objects("bottle", 0).folder, grasps, sim_freq=50)
     with pytest.raises(ValueError, match="solver_iterations must be at least 1"):
         make_env("lift_and_hold", objects("bottle", 0).folder, grasps, solver_iterations=0)
+    with pytest.raises(ValueError, match="max_depenetration_velocity must be positive"):
+        make_env("lift_and_hold", objects("bottle", 0).folder, grasps, max_depenetration_velocity=0.0)
 
 
 def test_ppo_defaults_are_the_envs_physics():
     """PPOConfig carries the env's physics to every env the verifier and PPO build (rl.env.ppo_env):
     its defaults must be the env's own, or the config silently runs other physics."""
     from dextog_dist.config import PPOConfig
-    from dextog_dist.sim.envs import SIM_FREQ, SOLVER_POSITION_ITERATIONS
+    from dextog_dist.sim.envs import MAX_DEPENETRATION_M_S, SIM_FREQ, SOLVER_POSITION_ITERATIONS
 
     cfg = PPOConfig()
-    assert (cfg.sim_freq, cfg.solver_iterations) == (SIM_FREQ, SOLVER_POSITION_ITERATIONS)
+    assert (cfg.sim_freq, cfg.solver_iterations, cfg.max_depenetration_velocity) == (
+        SIM_FREQ, SOLVER_POSITION_ITERATIONS, MAX_DEPENETRATION_M_S)
 
 
 def test_solver_iterations_reach_physx(objects, grasps):
@@ -102,6 +105,24 @@ def test_solver_iterations_reach_physx(objects, grasps):
         got = {a._objs[0].solver_position_iterations for a in (u.agent.robot, u.obj)}
         env.close()
         assert got == {n or SOLVER_POSITION_ITERATIONS}
+
+
+def test_depenetration_speed_bounds_the_object_base_only(objects, grasps):
+    """The object's base link gets the env's depenetration bound, its moving part (a stapler's
+    arm) keeps PhysX's own default, which is effectively unbounded; None leaves the base so too."""
+    from dextog_dist.sim.envs import MAX_DEPENETRATION_M_S, make_env
+
+    got = {}
+    for v in (0.05, None, "default"):
+        kw = {} if v == "default" else {"max_depenetration_velocity": v}
+        env = make_env("lift_and_hold", objects("stapler", 0).folder, grasps, **kw)
+        env.reset(seed=0)
+        obj = env.unwrapped.obj
+        assert len(obj.links) == 2
+        got[v] = {link.name == obj.root.name: link._objs[0].get_max_depenetration_velocity() for link in obj.links}
+        env.close()
+    assert got[0.05][True] == pytest.approx(0.05) and got["default"][True] == pytest.approx(MAX_DEPENETRATION_M_S)
+    assert min(got[None][True], got[0.05][False], got["default"][False]) > 1e6
 
 
 def test_quat_rotate_matches_a_quarter_turn_and_maniskill():
