@@ -112,7 +112,7 @@ def main() -> None:
         m = pose.batch_size[0]
         if m == 0:
             print(f"{task}: no candidates from {n} attempts")
-            rows.append((task, 0, float("nan"), float("nan"), 0.0))
+            rows.append((task, 0, float("nan"), float("nan")))
             continue
         env = ppo_env(task, obj.folder, pose, hand.spec.name, dataclasses.replace(cfg, base="none"))
         t0 = time.perf_counter()
@@ -130,7 +130,7 @@ def main() -> None:
         print(f"{task}: {m} candidates ({t_syn:.0f} s synthesis); scripted {scripted:.2f} ({t_scr:.0f} s); "
               f"PPO {ppo:.2f} after {log[-1]['frames']} frames ({t_ppo:.0f} s, "
               f"{log[-1]['frames'] / t_ppo:.0f} frames/s); paper {PAPER.get(task, float('nan')):.2f}")
-        rows.append((task, m, scripted, ppo, log[-1]["frames"] / t_ppo))
+        rows.append((task, m, scripted, ppo))
         res.add(f"{task}: scripted success ({m} candidates)", scripted, "share")
         res.add(f"{task}: PPO success after {args.frames} frames", ppo, "share",
                 f">= {PAPER[task]:.2f} (paper)" if task in PAPER else "")
@@ -138,7 +138,7 @@ def main() -> None:
         if not args.no_save:  # after every task: a cut-off run keeps the tasks it finished
             res.save(keep=keep)
     print("\n| task | candidates | scripted | PPO | paper |\n|---|---|---|---|---|")
-    for task, m, s, p, _ in rows:
+    for task, m, s, p in rows:
         print(f"| {task} | {m} | {s:.2f} | {p:.2f} | {PAPER.get(task, float('nan')):.2f} |")
     if not args.no_save:
         res.save(keep=keep)

@@ -149,5 +149,4 @@ def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> DexTogEnv:
     policy's own config, not the current one."""
     return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq,
                      solver_iterations=ppo.solver_iterations, max_depenetration_velocity=ppo.max_depenetration_velocity,
-                     base=ppo.base,
-                     residual=ppo.residual, residual_scale=ppo.residual_scale, script=ppo.script)
+                     base=ppo.base, residual=ppo.residual, residual_scale=ppo.residual_scale, script=ppo.script)

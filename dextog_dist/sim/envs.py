@@ -47,10 +47,11 @@ CONTROL_FREQ = 20
 SIM_FREQ = 100
 SOLVER_POSITION_ITERATIONS = 100
 CONTACT_OFFSET_M = 0.005
-# The speed (m/s) at which PhysX may push the object's base out of an overlap with the hand, as
-# the lift test's 0.2 (sim.lift). PhysX's default is unbounded: a final pose a few mm inside a
-# sprayer sent it through the ground (1 of bench_ppo's 41 spray_trigger candidates of object 0
-# in the scripted verifier, 1-2 under other phase settings; 40 m down by the episode's end).
+# The speed (m/s) at which PhysX may push the object's base out of an overlap with the hand (the
+# lift test bounds every object link at it, sim.lift). PhysX's default is unbounded: a final
+# pose a few mm inside a sprayer sent it through the ground (1 of bench_ppo's 41 spray_trigger
+# candidates of object 0 in the scripted verifier, 1-2 under other phase settings; 40 m down by
+# the episode's end).
 # The moving part (cap, button, trigger, stapler arm) keeps PhysX's default. Session 27
 # (runs/s27/depen_all.sh), scripted successes with unbounded / every link at 0.2 / every link
 # at 1.0 / the base at 0.2: trigger_000 25 / 29 / 29 / 26 of 41, trigger_001 29 / 24 / 31 / 31

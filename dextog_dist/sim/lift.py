@@ -42,6 +42,7 @@ import torch
 
 from dextog_dist.config import LiftConfig
 from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.sim.envs import MAX_DEPENETRATION_M_S
 from dextog_dist.sim.floating import ROOT_JOINTS, floating_urdf, root_qpos
 
 _SELF_COLLISION_BIT = 29  # group-2 bit shared by every hand link: PhysX then skips those pairs
@@ -189,7 +190,9 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
         o.set_root_pose(sapien.Pose(offsets[i]))
         _object_joint_drives(o, stiffness)
         for link in o.get_links():
-            link.set_max_depenetration_velocity(0.2)  # a slightly penetrating grasp must not shoot it off
+            # A slightly penetrating grasp must not shoot the object off (every link here; the
+            # env bounds the base alone, at the same speed).
+            link.set_max_depenetration_velocity(MAX_DEPENETRATION_M_S)
         hl = scene.create_urdf_loader()
         hl.fix_root_link = True
         hl.set_material(cfg.friction, cfg.friction, 0.0)
