@@ -595,14 +595,6 @@ class ScriptConfig:
     # YAML: ppo.script.grip_squeeze: {spray_press: 0.05, stapler_click: 0.05} (a mapping replaces
     # this one whole; {} squeezes every pad squeeze_m).
     grip_squeeze: dict[str, float] = field(default_factory=lambda: {"spray_press": 0.05, "stapler_click": 0.05})
-    # Cap twisting: the squeeze (m) of the pads nearer the fixed bottle than the cap
-    # (ObjectModel.on_moving_part at the grasp); negative opens them off the bottle. A pad held on
-    # the body brakes the turn the other pads give the cap. Session 28 (runs/s28/capbody.py),
-    # scripted successes on the cap candidates of bottle_000 / 002 / 003 (33 / 26 / 30, guided
-    # synthesis, 256 / 128 / 128 attempts): the grip squeeze on every pad (before) 26 / 19 / 24
-    # (69 of 89), 0 m 27 on bottle_000, -3 mm 28 / 20 / 25 (73), -5 mm 29 / 20 / 25 (74), -10 mm 26
-    # on bottle_000. None: the grip squeeze, as before (what policies up to version 6 ran).
-    cap_body_squeeze_m: float | None = -0.005
 
     def __post_init__(self):
         if not self.close > 0:  # the closing's rate divides by it
@@ -615,8 +607,6 @@ class ScriptConfig:
                 raise ConfigError(f"ppo.script.{k} must be in [0, 0.3] m, got {getattr(self, k)!r}")
         if not abs(self.twist_rad) <= math.tau:
             raise ConfigError(f"ppo.script.twist_rad must be within one turn, got {self.twist_rad!r}")
-        if self.cap_body_squeeze_m is not None and not -0.03 <= self.cap_body_squeeze_m <= 0.1:
-            raise ConfigError(f"ppo.script.cap_body_squeeze_m must be in [-0.03, 0.1] m or null, got {self.cap_body_squeeze_m!r}")
         if self.press_along not in ("travel", "normal"):
             raise ConfigError(f"ppo.script.press_along must be 'travel' or 'normal', got {self.press_along!r}")
         from dextog_dist.tasks import TASKS

@@ -5,8 +5,7 @@ Phases, in control steps of the DexTOG-v1 env (actions are the normalised delta 
 agent's controllers):
 1. ``close`` steps moving the finger targets to the squeeze targets (every pad ``squeeze_m``
    along its normal, ``sim.lift.squeeze_targets``; the pads that only hold while others act go
-   the task's ``grip_squeeze``; in cap twisting the pads on the bottle rather than the cap
-   ``cap_body_squeeze_m``, off the body by default);
+   the task's ``grip_squeeze``);
 2. the wrist rises ``lift_m`` over ``lift`` steps (skipped when the task holds the object's
    base fixed);
 3. the task's action over ``act`` steps: the actuating fingers (``grasp.rules.actuating_fingers``:
@@ -166,16 +165,7 @@ class ScriptedPlan:
         # Per pad: the actuating ones squeeze_m, the holding ones the task's grip squeeze (every
         # pad holds in cap twisting, which turns the wrist).
         squeeze = grip if fingers is None or grip == p.squeeze_m else torch.where(fingers, p.squeeze_m, grip)
-        if task.id == "cap_twist" and p.cap_body_squeeze_m is not None:
-            # A pad on the fixed bottle would brake the turn: it gets its own squeeze (opened off
-            # the body by default; ScriptConfig.cap_body_squeeze_m).
-            tips, _ = hand.fingertips(hand.link_poses(pose))
-            on_cap = u.object_model.on_moving_part(tips.detach())
-            squeeze = torch.where(on_cap, torch.as_tensor(grip), torch.as_tensor(p.cap_body_squeeze_m))
-        if torch.as_tensor(squeeze).abs().max() > 0:
-            q_goal = squeeze_targets(hand, pose, squeeze)
-        else:
-            q_goal = pose.qpos
+        q_goal = squeeze_targets(hand, pose, squeeze) if max(p.squeeze_m, grip) > 0 else pose.qpos
         self.close_step[idx] = (q_goal - pose.qpos) / p.close / FINGER_DELTA_RAD
         if not task.task_oriented or p.act <= 0:
             return

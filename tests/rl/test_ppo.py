@@ -39,20 +39,14 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     out = verify(actor, env, seeds=1)
     assert out["success"].tolist() == [1.0] and torch.isfinite(out["return"]).all()
     env.close()
-    # A version-6 policy squeezed a cap-twisting pad on the bottle like the others; a version-5
-    # one ran PhysX's unbounded depenetration; a version-4 one acted in 50-iteration
+    # A version-5 policy ran PhysX's unbounded depenetration; a version-4 one acted in 50-iteration
     # physics; a version-3 one did not record its script (it gets the defaults); a version-2 one
     # added its residual to the scripted step; a version-1 policy (before the action base) acted alone.
     import json
 
     meta = json.loads((tmp_path / "policy.json").read_text())
-    assert meta["version"] == 7 and meta["config"]["solver_iterations"] == cfg.solver_iterations != 50
+    assert meta["version"] == 6 and meta["config"]["solver_iterations"] == cfg.solver_iterations != 50
     assert meta["config"]["max_depenetration_velocity"] == cfg.max_depenetration_velocity is not None
-    assert meta["config"]["script"]["cap_body_squeeze_m"] == cfg.script.cap_body_squeeze_m is not None
-    meta["version"] = 6
-    meta["config"]["script"].pop("cap_body_squeeze_m")
-    (tmp_path / "policy.json").write_text(json.dumps(meta))
-    assert load_policy(tmp_path)[2].script.cap_body_squeeze_m is None  # every cap pad squeezed alike
     meta["version"] = 5
     meta["config"].pop("max_depenetration_velocity")
     (tmp_path / "policy.json").write_text(json.dumps(meta))
@@ -64,7 +58,7 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     meta["version"] = 3
     meta["config"].pop("script")
     (tmp_path / "policy.json").write_text(json.dumps(meta))
-    assert load_policy(tmp_path)[2].script == ScriptParams(cap_body_squeeze_m=None)  # the defaults of then
+    assert load_policy(tmp_path)[2].script == ScriptParams()
     meta["version"] = 2
     for k in ("residual", "residual_scale"):
         meta["config"].pop(k)

@@ -209,48 +209,6 @@ def test_holding_pads_squeeze_by_the_tasks_grip_and_the_actuating_pad_by_squeeze
     assert (goals["grip"] - goals["uniform"]).abs().max() > 0.05  # the holding fingers close further
 
 
-def test_cap_twisting_opens_the_pads_on_the_bottle_and_squeezes_the_ones_on_the_cap(objects, shadow):
-    # A grasp with the index pad at the cap centre: index, middle and ring pads nearer the cap,
-    # thumb and little finger nearer the fixed bottle. The plan's closing targets are the squeeze
-    # targets with the grip squeeze on the cap pads and cap_body_squeeze_m on the others; None
-    # squeezes every pad alike (the plan before session 28).
-    from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.sim.agent import FINGER_DELTA_RAD
-    from dextog_dist.sim.envs import make_env
-    from dextog_dist.sim.lift import squeeze_targets
-    from dextog_dist.sim.scripted import ScriptedPlan, ScriptParams
-
-    obj = objects("bottle", 0)
-    pose = shadow.named_pose("open", 1)
-    pose.qpos = ((shadow.joint_lower + shadow.joint_upper) / 2)[None]
-    tips, _ = shadow.fingertips(shadow.link_poses(pose))
-    shift = obj.label_point("cap_centre", 0.0)[0] - tips[0, shadow.finger_roles.index("index")].detach()
-    grasp = GraspPose(trans=pose.trans + shift, rot6d=pose.rot6d, qpos=pose.qpos, batch_size=[1])
-    tips, _ = shadow.fingertips(shadow.link_poses(grasp))
-    on_cap = obj.on_moving_part(tips.detach())[0]
-    assert on_cap.any() and not on_cap.all()
-    env = make_env("cap_twist", obj.folder, grasp)
-    env.reset(seed=0, options={"grasp_index": 0})
-    goals = {}
-    for name, p in {"body": ScriptParams(cap_body_squeeze_m=-0.005), "alike": ScriptParams(cap_body_squeeze_m=None)}.items():
-        plan = ScriptedPlan(env, p)
-        plan.plan()
-        goals[name] = grasp.qpos[0] + plan.close_step[0] * p.close * FINGER_DELTA_RAD
-    env.close()
-    grip = ScriptParams().grip_squeeze_m("cap_twist")
-    want = squeeze_targets(shadow, grasp, torch.where(on_cap, grip, -0.005)[None])[0]
-    torch.testing.assert_close(goals["body"], want, atol=1e-4, rtol=0)
-    torch.testing.assert_close(goals["alike"], squeeze_targets(shadow, grasp, grip)[0], atol=1e-4, rtol=0)
-    prefix = {"thumb": "TH", "index": "FF", "middle": "MF", "ring": "RF", "little": "LF"}
-    for role, cap_pad in zip(shadow.finger_roles, on_cap.tolist()):
-        joints = torch.tensor([j.startswith(prefix[role]) for j in shadow.joint_names])
-        moved = (goals["body"] - goals["alike"])[joints].abs().max()
-        # a pad on the bottle opens instead of closing; a pad on the cap closes as before
-        assert moved > 0.05 if not cap_pad else moved < 1e-4, (role, float(moved))
-    with pytest.raises(ValueError, match="cap_body_squeeze_m"):
-        ScriptParams(cap_body_squeeze_m=-0.05)
-
-
 def test_grip_squeeze_names_only_task_oriented_tasks():
     from dextog_dist.config import ConfigError, load_config
     from dextog_dist.sim.scripted import ScriptParams
@@ -265,9 +223,7 @@ def test_grip_squeeze_names_only_task_oriented_tasks():
     script = load_config(overrides=["ppo.script.grip_squeeze={cap_twist: 0.04}", "ppo.script.twist_rad=2.5"]).ppo.script
     assert script.grip_squeeze == {"cap_twist": 0.04} and script.twist_rad == 2.5
     assert script.grip_squeeze_m("spray_press") == script.squeeze_m
-    assert load_config(overrides=["ppo.script.cap_body_squeeze_m=null"]).ppo.script.cap_body_squeeze_m is None
     for bad, what in (("grip_squeeze={lift_and_hold: 0.05}", "grip_squeeze"), ("press_along=sideways", "press_along"),
-                      ("close=0", "close"), ("squeeze_m=-0.01", "squeeze_m"), ("lfit=40", "lfit"),
-                      ("cap_body_squeeze_m=-0.05", "cap_body_squeeze_m")):
+                      ("close=0", "close"), ("squeeze_m=-0.01", "squeeze_m"), ("lfit=40", "lfit")):
         with pytest.raises(ConfigError, match=what):
             load_config(overrides=[f"ppo.script.{bad}"])
