@@ -79,6 +79,8 @@ class DexTogEnv(EnvBase):
         self._seed: int | None = None
         # Set to start the next reset from this grasp (verification walks the grasps in order).
         self.next_grasp_index: int | None = None
+        self.next_start_jitter: tuple[float, float] | None = None  # (m, rad) for the next resets (verification)
+        self.fresh_resets = False  # rebuild the scene at each reset (verification: see sim.envs)
 
     @property
     def unwrapped(self):
@@ -107,6 +109,10 @@ class DexTogEnv(EnvBase):
                 options["env_idx"] = idx
         if self.next_grasp_index is not None:
             options["grasp_index"] = self.next_grasp_index
+        if self.next_start_jitter is not None:
+            options["start_jitter"] = self.next_start_jitter
+        if self.fresh_resets:
+            options["reconfigure"] = True
         obs, info = self._env.reset(seed=self._seed, options=options)
         if self._plan is not None:
             self._plan.plan(options.get("env_idx"))

@@ -185,25 +185,33 @@ def load_policy(folder: str | Path):
 
 
 @torch.no_grad()
-def verify(actor, env, seeds: int = 1, max_steps: int = 100) -> dict:
+def verify(actor, env, seeds: int = 1, max_steps: int = 100, jitter: tuple[float, float] | None = None) -> dict:
     """Deterministic rollouts from every grasp of the env's table -> per-grasp success share
-    and mean return (env: a ``rl.env.DexTogEnv`` with batch size 1)."""
+    and mean return (env: a ``rl.env.DexTogEnv`` with batch size 1). Seed 0 starts at the grasp,
+    seeds 1.. from it perturbed by up to ``jitter`` (m, rad; default ``sim.envs.SEED_JITTER_M``
+    and ``SEED_JITTER_RAD``)."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from dextog_dist.sim.envs import SEED_JITTER_M, SEED_JITTER_RAD
+
+    jitter = (SEED_JITTER_M, SEED_JITTER_RAD) if jitter is None else jitter
 
     n = len(env.unwrapped.grasp_table)
     success, returns = torch.zeros(n), torch.zeros(n)
     ignore = env.ignore_terminations
     env.ignore_terminations = False  # an episode may end at success here
+    env.fresh_resets = True  # each episode in a rebuilt scene: the verdict is the grasp's (sim.envs)
     try:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             for g in range(n):
                 for s in range(seeds):
                     env.next_grasp_index = g
+                    env.next_start_jitter = jitter if s > 0 else None
                     env.set_seed(s)
                     td = env.rollout(max_steps, policy=actor, break_when_any_done=True)
                     success[g] += float(td["next", "success"].any()) / seeds
                     returns[g] += float(td["next", "reward"].sum()) / seeds
     finally:
-        env.next_grasp_index = None
-        env.ignore_terminations = ignore
+        env.next_grasp_index = env.next_start_jitter = None
+        env.ignore_terminations, env.fresh_resets = ignore, False
     return {"success": success, "return": returns}

@@ -62,6 +62,29 @@ CONTACT_OFFSET_M = 0.005
 # keeps the pooled figure and no object leaves through the ground. ``None``: unbounded.
 MAX_DEPENETRATION_M_S = 0.2
 
+# Verification from several seeds: seed 0 starts the hand exactly at the grasp, every other
+# seed from the grasp perturbed by up to this much (a translation uniform in a cube of this half
+# width, a rotation about a random axis through the hand root of up to this angle), drawn from
+# the episode RNG: a grasp that holds only from its exact pose is fragile, and without a
+# perturbation every seed replays the same deterministic episode. (Reset option
+# ``start_jitter=(m, rad)``; training resets start exactly.)
+SEED_JITTER_M = 0.002
+SEED_JITTER_RAD = 0.02
+
+# An episode on the CPU backend depends on the episodes before it: PhysX keeps state that a
+# reset's poses and velocities do not clear (not the object's root velocity: zeroing it, or
+# parting hand and object for a physics step first, leaves the difference). Session 28
+# (runs/s28/history.py): spray trigger grasp 1 of object 0 fails from a fresh env and succeeds
+# after grasp 13's episode; three of three grasps end with a different return after another
+# episode; one cap-twisting set of 33 scored 29 run one after the other and 26 with jittered
+# episodes between its episodes. Fresh, the scripted sets of bench_ppo's candidates moved by up to
+# 2 grasps (runs/s28/sets.sh: stapler 69 -> 69 of 72, spray press 73 -> 71 of 110, trigger 26 -> 28
+# of 41, cap 26 -> 25 of 33, lift-and-hold 25 -> 25 of 31, pen 2 -> 2 of 23). A reset with
+# ``options={"reconfigure": True}`` rebuilds the scene and reproduces the fresh env's episode
+# exactly, for ~0.3-0.4 s (runs/s28/fresh_time.py: a trigger episode 1.4-1.6 s plain, 1.8-1.9 s
+# fresh). Verification resets that way (``sim.scripted.scripted_episode``, ``rl.ppo.verify``),
+# so a grasp's verdict is its own; training resets do not (the difference is noise there).
+
 # Return springs of the objects' joints. Buttons (prismatic, N/m): stiff enough that gravity
 # does not sag the part (~mm), whatever the object states: a pump's preload holds its head up,
 # the 5-20 N/m the generated parts state would let it sink under its own weight. Hinges and caps
@@ -199,8 +222,11 @@ def register_env() -> str:
             self.obj.set_pose(Pose.create_from_pq(p=torch.zeros(b, 3), q=torch.tensor([[1.0, 0, 0, 0]]).expand(b, 4)))
             self.obj.set_qpos(torch.zeros(b, self.obj.max_dof))
             self.obj.set_qvel(torch.zeros(b, self.obj.max_dof))
+            start = table[gi]
+            if options.get("start_jitter") is not None:
+                start = _jittered(start, self._batched_episode_rng[env_idx], *options["start_jitter"])
             q = torch.zeros(b, len(self._order))
-            q[:, self._order] = table[gi].float()
+            q[:, self._order] = start.float()
             self.agent.reset(q)
             self.agent.robot.set_qpos(q)
             self.agent.controller.reset()
@@ -209,7 +235,7 @@ def register_env() -> str:
                 self.grasp_index = torch.zeros(self.num_envs, dtype=torch.long)
                 self.h0 = torch.zeros(self.num_envs)
                 self.theta0 = torch.zeros(self.num_envs)
-            self.goal[env_idx] = table[gi].float()
+            self.goal[env_idx] = start.float()  # where this episode's hand starts (the grasp, perturbed or not)
             self.grasp_index[env_idx] = gi
             self.h0[env_idx] = 0.0
             self.theta0[env_idx] = 0.0
@@ -248,6 +274,28 @@ def register_env() -> str:
 
     _registered = True
     return ENV_ID
+
+
+def _jittered(start: torch.Tensor, rngs, metres: float, radians: float) -> torch.Tensor:
+    """B,6+J starting grasps with each root pose perturbed from its env's episode RNG (``rngs``:
+    ManiSkill's batched RNG for those envs): a translation uniform in [-metres, metres]^3 and a
+    rotation about a uniformly random axis through the root by an angle uniform in
+    [-radians, radians]. Finger joints are kept."""
+    from scipy.spatial.transform import Rotation
+
+    from dextog_dist.sim.floating import root_pose, root_qpos
+
+    if not (metres >= 0 and radians >= 0):
+        raise ValueError(f"start_jitter must be two non-negative numbers (m, rad), got {(metres, radians)}")
+    q = start.double().clone()
+    R, t = root_pose(q[:, :6].numpy())
+    for i, rng in enumerate(rngs):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        dR = Rotation.from_rotvec(axis * rng.uniform(-radians, radians)).as_matrix()
+        R[i], t[i] = dR @ R[i], t[i] + rng.uniform(-metres, metres, size=3)
+    q[:, :6] = torch.as_tensor(root_qpos(R, t))
+    return q.to(start.dtype)
 
 
 def _grasp_table(hand, grasps, rot6d_to_matrix, root_qpos) -> torch.Tensor:

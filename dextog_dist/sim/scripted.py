@@ -39,7 +39,7 @@ import torch
 from dextog_dist.config import ScriptConfig
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d
 from dextog_dist.sim.agent import FINGER_DELTA_RAD, ROOT_DELTA_M, ROOT_DELTA_RAD
-from dextog_dist.sim.envs import HORIZON
+from dextog_dist.sim.envs import HORIZON, SEED_JITTER_M, SEED_JITTER_RAD
 from dextog_dist.sim.floating import root_pose, root_qpos
 from dextog_dist.sim.lift import squeeze_targets
 
@@ -205,10 +205,17 @@ class ScriptedPlan:
         return a.clamp(-1, 1)
 
 
-def scripted_episode(env, grasp_index: int, seed: int = 0, params: ScriptParams | None = None) -> dict:
-    """Run one episode from grasp ``grasp_index``; returns success and the last reward terms."""
+def scripted_episode(env, grasp_index: int, seed: int = 0, params: ScriptParams | None = None,
+                     jitter: tuple[float, float] | None = None, fresh: bool = True) -> dict:
+    """Run one episode from grasp ``grasp_index`` (its root pose perturbed by up to ``jitter`` =
+    (m, rad) from the seed's RNG when given, see ``sim.envs.SEED_JITTER_M``); returns success
+    and the last reward terms. ``fresh``: in a rebuilt scene (see ``sim.envs``), so
+    that the outcome is the grasp's and not the previous episode's."""
     u = env.unwrapped
-    _, info = env.reset(seed=seed, options={"grasp_index": grasp_index})
+    options = {"grasp_index": grasp_index, "reconfigure": bool(fresh)}
+    if jitter is not None:
+        options["start_jitter"] = jitter
+    _, info = env.reset(seed=seed, options=options)
     plan = ScriptedPlan(env, params)
     plan.plan()
     total, last = 0.0, info
@@ -222,9 +229,11 @@ def scripted_episode(env, grasp_index: int, seed: int = 0, params: ScriptParams 
             **{k: float(last[k].reshape(-1)[0]) for k in ("r_t", "r_l", "r_c", "p_d", "rise", "theta")}}
 
 
-def scripted_verify(env, seeds: int = 1, progress: bool = False, params: ScriptParams | None = None) -> dict:
+def scripted_verify(env, seeds: int = 1, progress: bool = False, params: ScriptParams | None = None,
+                    jitter: tuple[float, float] = (SEED_JITTER_M, SEED_JITTER_RAD)) -> dict:
     """Every grasp of the env's table, ``seeds`` episodes each -> per-grasp success share
-    (``params``: the phases, ``ppo.script``; None: the defaults)."""
+    (``params``: the phases, ``ppo.script``; None: the defaults). Seed 0 starts at the grasp,
+    seeds 1.. from it perturbed by up to ``jitter`` (m, rad)."""
     from tqdm import tqdm
 
     n = len(env.unwrapped.grasp_table)
@@ -232,7 +241,7 @@ def scripted_verify(env, seeds: int = 1, progress: bool = False, params: ScriptP
     returns = torch.zeros(n)
     for g in tqdm(range(n), desc="scripted verify", unit="grasp", disable=not progress):
         for s in range(seeds):
-            r = scripted_episode(env, g, seed=s, params=params)
+            r = scripted_episode(env, g, seed=s, params=params, jitter=jitter if s > 0 else None)
             success[g] += r["success"] / seeds
             returns[g] += r["return"] / seeds
     return {"success": success, "return": returns}

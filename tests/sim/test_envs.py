@@ -65,6 +65,51 @@ def test_scripted_verifier_lifts_the_wrap_and_not_the_open_hand(lift_env):
     assert not bad["success"] and abs(bad["rise"]) < 0.01
 
 
+def test_a_verification_episode_does_not_depend_on_the_one_before(lift_env):
+    # Each verification episode runs in a rebuilt scene: the wrap's episode is the same fresh,
+    # after the open hand's and after a jittered one of its own (without the rebuild PhysX keeps
+    # state across resets and the returns drift, see sim.envs).
+    from dextog_dist.sim.scripted import scripted_episode
+
+    first = scripted_episode(lift_env, 0)
+    scripted_episode(lift_env, 1)
+    after_open = scripted_episode(lift_env, 0)
+    scripted_episode(lift_env, 0, seed=1, jitter=(0.002, 0.02))
+    after_jitter = scripted_episode(lift_env, 0)
+    assert first == after_open == after_jitter
+
+
+def test_seed_zero_starts_at_the_grasp_and_other_seeds_nearby(lift_env, grasps):
+    # The start jitter: seed 0 exact; seeds 1 and 2 each move the root within the stated bounds
+    # (a cube of half width 2 mm, a turn of at most 0.02 rad), reproducibly and differently.
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from dextog_dist.sim.floating import root_pose
+
+    u = lift_env.unwrapped
+    table = u.grasp_table[0].double().numpy()
+    starts = {}
+    for seed, jitter in ((0, None), (1, (0.002, 0.02)), (2, (0.002, 0.02)), (1, (0.002, 0.02))):
+        opts = {"grasp_index": 0} if jitter is None else {"grasp_index": 0, "start_jitter": jitter}
+        lift_env.reset(seed=seed, options=opts)
+        starts.setdefault(seed, []).append(u.goal[0].double().numpy().copy())
+        q = u.agent.robot.get_qpos()[0][u._order].double().numpy()
+        np.testing.assert_allclose(q, starts[seed][-1], atol=1e-5)  # the hand is where the goal says
+    np.testing.assert_allclose(starts[0][0], table, atol=1e-6)
+    np.testing.assert_allclose(starts[1][0], starts[1][1], atol=1e-9)  # the same seed, the same start
+    R0, t0 = root_pose(table[None, :6])
+    for seed in (1, 2):
+        R, t = root_pose(starts[seed][0][None, :6])
+        shift = np.abs(t - t0).max()
+        turn = np.linalg.norm(Rotation.from_matrix(R[0] @ R0[0].T).as_rotvec())
+        assert 0 < shift <= 0.002 + 1e-9 and 0 < turn <= 0.02 + 1e-9
+        np.testing.assert_allclose(starts[seed][0][6:], table[6:], atol=1e-6)  # fingers as in the grasp
+    assert np.abs(starts[1][0] - starts[2][0]).max() > 1e-5
+    with pytest.raises(ValueError, match="start_jitter"):
+        lift_env.reset(seed=1, options={"grasp_index": 0, "start_jitter": (-0.001, 0.0)})
+
+
 def test_bad_env_arguments_fail_clearly(objects, grasps):
     from dextog_dist.sim.envs import make_env
 
