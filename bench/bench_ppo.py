@@ -2,6 +2,7 @@
 
     python bench/bench_ppo.py [--tasks ...] [--n 64] [--frames 20000] [--seeds 1] [--workers 1] [--out DIR]
                               [--n-for TASK=N ...] [--no-lift] [--set ppo.KEY=VALUE ...]
+                              [--reuse-candidates] [--verify-only]
 
 Per task, on the benchmark object of its family (seed 0): candidates are the final poses of
 task-guided synthesis (``n`` attempts, ``Synthesiser(task=T)``) that pass the task's rule (the
@@ -65,7 +66,11 @@ def main() -> None:
     ap.add_argument("--no-save", action="store_true", help="study runs: leave bench/results alone")
     ap.add_argument("--reuse-candidates", action="store_true",
                     help="read the candidates an earlier run saved under --out (same synthesis code only)")
+    ap.add_argument("--verify-only", action="store_true",
+                    help="verify the policies an earlier run saved under --out again, no training (after a "
+                         "verifier change; implies --reuse-candidates; the saved training speeds stay)")
     args = ap.parse_args()
+    args.reuse_candidates |= args.verify_only
     from dextog_dist.config import load_config
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.export import GENERATOR_VERSION
@@ -84,6 +89,8 @@ def main() -> None:
     mine = tuple(f"{t}:" for t in args.tasks)
 
     def keep(figure: str) -> bool:
+        if args.verify_only and figure.endswith("PPO training speed (collect + update)"):
+            return True  # nothing was trained: the speed of the run that trained the policy stays
         return not figure.startswith(mine) and figure != "PPO training speed (collect + update)"
 
     cfg = dataclasses.replace(load_config(overrides=args.set).ppo, total_frames=args.frames, workers=args.workers)
@@ -120,21 +127,27 @@ def main() -> None:
         t_scr = time.perf_counter() - t0
         env.close()
         folder = Path(args.out) / task
-        t0 = time.perf_counter()
-        log = train_ppo(functools.partial(ppo_env, task, obj.folder, pose, hand.spec.name, cfg), cfg, folder, seed=0)
-        t_ppo = time.perf_counter() - t0
-        env = ppo_env(task, obj.folder, pose, hand.spec.name, cfg)
-        actor, _, _ = load_policy(folder)
+        frames, t_ppo = args.frames, float("nan")
+        if not args.verify_only:
+            t0 = time.perf_counter()
+            log = train_ppo(functools.partial(ppo_env, task, obj.folder, pose, hand.spec.name, cfg), cfg, folder, seed=0)
+            t_ppo = time.perf_counter() - t0
+            frames = log[-1]["frames"]
+        actor, _, pcfg = load_policy(folder)  # its own physics and base (verify-only: as it was trained)
+        if args.verify_only:
+            frames = pcfg.total_frames
+        env = ppo_env(task, obj.folder, pose, hand.spec.name, pcfg)
         ppo = float(verify(actor, env, seeds=args.seeds)["success"].mean())
         env.close()
+        trained = "verified again" if args.verify_only else f"{t_ppo:.0f} s, {frames / t_ppo:.0f} frames/s"
         print(f"{task}: {m} candidates ({t_syn:.0f} s synthesis); scripted {scripted:.2f} ({t_scr:.0f} s); "
-              f"PPO {ppo:.2f} after {log[-1]['frames']} frames ({t_ppo:.0f} s, "
-              f"{log[-1]['frames'] / t_ppo:.0f} frames/s); paper {PAPER.get(task, float('nan')):.2f}")
+              f"PPO {ppo:.2f} after {frames} frames ({trained}); paper {PAPER.get(task, float('nan')):.2f}")
         rows.append((task, m, scripted, ppo))
         res.add(f"{task}: scripted success ({m} candidates)", scripted, "share")
-        res.add(f"{task}: PPO success after {args.frames} frames", ppo, "share",
+        res.add(f"{task}: PPO success after {frames} frames", ppo, "share",
                 f">= {PAPER[task]:.2f} (paper)" if task in PAPER else "")
-        res.add(f"{task}: PPO training speed (collect + update)", log[-1]["frames"] / t_ppo, "frames/s")
+        if not args.verify_only:
+            res.add(f"{task}: PPO training speed (collect + update)", frames / t_ppo, "frames/s")
         if not args.no_save:  # after every task: a cut-off run keeps the tasks it finished
             res.save(keep=keep)
     print("\n| task | candidates | scripted | PPO | paper |\n|---|---|---|---|---|")
