@@ -127,15 +127,12 @@ def main() -> None:
         t_scr = time.perf_counter() - t0
         env.close()
         folder = Path(args.out) / task
-        frames, t_ppo = args.frames, float("nan")
         if not args.verify_only:
             t0 = time.perf_counter()
             log = train_ppo(functools.partial(ppo_env, task, obj.folder, pose, hand.spec.name, cfg), cfg, folder, seed=0)
             t_ppo = time.perf_counter() - t0
-            frames = log[-1]["frames"]
         actor, _, pcfg = load_policy(folder)  # its own physics and base (verify-only: as it was trained)
-        if args.verify_only:
-            frames = pcfg.total_frames
+        frames = pcfg.total_frames if args.verify_only else log[-1]["frames"]
         env = ppo_env(task, obj.folder, pose, hand.spec.name, pcfg)
         ppo = float(verify(actor, env, seeds=args.seeds)["success"].mean())
         env.close()

@@ -21,6 +21,7 @@ from torch import nn
 
 from dextog_dist.config import PPOConfig
 from dextog_dist.io import atomic_write_bytes, atomic_write_csv, atomic_write_text
+from dextog_dist.sim.envs import SEED_JITTER_M, SEED_JITTER_RAD
 
 
 def build_policy(obs_dim: int, act_dim: int, hidden: int = 256, init_scale: float = 0.3):
@@ -185,16 +186,12 @@ def load_policy(folder: str | Path):
 
 
 @torch.no_grad()
-def verify(actor, env, seeds: int = 1, max_steps: int = 100, jitter: tuple[float, float] | None = None) -> dict:
+def verify(actor, env, seeds: int = 1, max_steps: int = 100,
+           jitter: tuple[float, float] = (SEED_JITTER_M, SEED_JITTER_RAD)) -> dict:
     """Deterministic rollouts from every grasp of the env's table -> per-grasp success share
     and mean return (env: a ``rl.env.DexTogEnv`` with batch size 1). Seed 0 starts at the grasp,
-    seeds 1.. from it perturbed by up to ``jitter`` (m, rad; default ``sim.envs.SEED_JITTER_M``
-    and ``SEED_JITTER_RAD``)."""
+    seeds 1.. from it perturbed by up to ``jitter`` (m, rad), as ``sim.scripted.scripted_verify``."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-    from dextog_dist.sim.envs import SEED_JITTER_M, SEED_JITTER_RAD
-
-    jitter = (SEED_JITTER_M, SEED_JITTER_RAD) if jitter is None else jitter
 
     n = len(env.unwrapped.grasp_table)
     success, returns = torch.zeros(n), torch.zeros(n)
