@@ -594,20 +594,7 @@ class ScriptConfig:
     # 21 at 2 cm): both keep squeeze_m.
     # YAML: ppo.script.grip_squeeze: {spray_press: 0.05, stapler_click: 0.05} (a mapping replaces
     # this one whole; {} squeezes every pad squeeze_m).
-    grip_squeeze: dict[str, float] = field(
-        default_factory=lambda: {"spray_press": 0.05, "stapler_click": 0.05, "pen_press": 0.025})
-    # The actuating pads' closing squeeze and their press, per task-oriented task (task id -> m;
-    # squeeze_m and press_m for the tasks not named). A pen's index on the button end, squeezed
-    # 3 cm along its pad in the closing, pushed the pen along its axis out of the pinch and slid
-    # off the button. Session 29 (runs/s29/ssweep.py, sweep_all.sh: guided pen candidates with
-    # the pen grip term, rule and lift test passed, 128 attempts each; pen_000 / 001 / 002, 23 /
-    # 23 / 27 grasps): every pad 3 cm, press 2 cm: 0 of 23 on pen_000. Closing squeeze 0 for the
-    # pressing pad, holding pads h cm, press p cm: h 3 p 2: 4 of 23 on pen_000; h 3 p 4: 18 / 9 /
-    # 22; h 3 p 6: 19 / 15 / 22; h 2.5 p 5: 21 / 18 / 23 (62 of 73, chosen); h 2.5 p 6: 19 / 17 /
-    # 24; h 3.5 p 5: 19 / 14 / 23; h 2 p 5: 10 / 18 / 15; h 4 p 4: 4 of 23 on pen_000; a 5 mm
-    # closing squeeze (h 3 p 4): 16 of 23. Spraying, stapling and triggers keep squeeze_m, press_m.
-    act_squeeze: dict[str, float] = field(default_factory=lambda: {"pen_press": 0.0})
-    task_press: dict[str, float] = field(default_factory=lambda: {"pen_press": 0.05})
+    grip_squeeze: dict[str, float] = field(default_factory=lambda: {"spray_press": 0.05, "stapler_click": 0.05})
 
     def __post_init__(self):
         if not self.close > 0:  # the closing's rate divides by it
@@ -624,30 +611,19 @@ class ScriptConfig:
             raise ConfigError(f"ppo.script.press_along must be 'travel' or 'normal', got {self.press_along!r}")
         from dextog_dist.tasks import TASKS
 
-        for name, top in (("grip_squeeze", 0.1), ("act_squeeze", 0.1), ("task_press", 0.3)):
-            per_task = getattr(self, name)
-            if not isinstance(per_task, dict):  # (task, m) pairs, as grip_squeeze was before session 22
-                per_task = dict(per_task)
-                setattr(self, name, per_task)
-            for task, m in per_task.items():
-                if task not in TASKS or not TASKS[task].task_oriented:
-                    # Lift-and-hold keeps squeeze_m: the lift test's squeeze was chosen by agreement with it.
-                    raise ConfigError(f"ppo.script.{name}: {task!r} is not a task-oriented task; "
-                                      f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
-                if not 0 <= m <= top:
-                    raise ConfigError(f"ppo.script.{name}: {task}'s distance must be in [0, {top}] m, got {m!r}")
+        if not isinstance(self.grip_squeeze, dict):  # (task, m) pairs, as before session 22
+            self.grip_squeeze = dict(self.grip_squeeze)
+        for task, m in self.grip_squeeze.items():
+            if task not in TASKS or not TASKS[task].task_oriented:
+                # Lift-and-hold keeps squeeze_m: the lift test's squeeze was chosen by agreement with it.
+                raise ConfigError(f"ppo.script.grip_squeeze: {task!r} is not a task-oriented task; "
+                                  f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
+            if not 0 <= m <= 0.1:
+                raise ConfigError(f"ppo.script.grip_squeeze: {task}'s squeeze must be in [0, 0.1] m, got {m!r}")
 
     def grip_squeeze_m(self, task_id: str) -> float:
         """The holding pads' squeeze (m) in task ``task_id``."""
         return self.grip_squeeze.get(task_id, self.squeeze_m)
-
-    def act_squeeze_m(self, task_id: str) -> float:
-        """The actuating pads' closing squeeze (m) in task ``task_id``."""
-        return self.act_squeeze.get(task_id, self.squeeze_m)
-
-    def press_m_for(self, task_id: str) -> float:
-        """How far (m) the actuating pads press in task ``task_id``'s action phase."""
-        return self.task_press.get(task_id, self.press_m)
 
 
 @dataclass

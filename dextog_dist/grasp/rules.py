@@ -148,17 +148,6 @@ CAP_SOFT = 0.8  # the cap rule's soft energy is zero with every fingertip within
 # 23 of 44 -> 25 of 41 at 0.6, 27 of 47 at 0.8; spray_trigger_001 26 of 50 -> 29 of 47 at 0.6.
 FACING = 0.3
 TRIGGER_FACING = 0.6
-# A pen's soft rule also holds it: the paper's rule asks only for a thumb or index pad at the
-# button, and with that alone the guided pinches left the thumb floating (median 16.9 mm off the
-# pen, the pen yawing up to 80 deg in the closing; sessions 27-28). PEN_GRIP weighs (against the
-# button term) how far the holding pads, the other of thumb and index and the middle finger,
-# are beyond PEN_GRIP_MM of the pen, plus 0.01 per unit of cosine that their pads face away
-# from it beyond FACING. Session 29 (runs/s29/pengrip.py, pen_000, 128 attempts, seed 0): rule
-# passes 101 -> 25, lift test 11 -> 23, holding tips a median 16.9 / 7.0 -> 0.9 / 0.9 mm off,
-# scripted successes 0 of 11 -> 18 of 23 with the pen's press settings (ppo.script); weight 1:
-# thumb still 14.5 mm off, 3 of 8.
-PEN_GRIP = 10.0
-PEN_GRIP_MM = 1.0
 
 
 def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | None = None) -> torch.Tensor:
@@ -191,8 +180,7 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
     if task_id in ("spray_press", "pen_press"):
         button = surface("button_top_surface")
         thr = (cfg.spray_press_mm if task_id == "spray_press" else cfg.pen_mm) * mm
-        on_button = torch.minimum(near("thumb", button, thr), near("index", button, thr))
-        return on_button if task_id == "spray_press" else on_button + PEN_GRIP * pen_grip(obj, tips, pads, roles, button, q)
+        return torch.minimum(near("thumb", button, thr), near("index", button, thr))
     if task_id == "spray_trigger":
         trig = surface("trigger_outer_surface")
         return near("index", trig, cfg.trigger_mm * mm) + 0.01 * facing("index", trig, TRIGGER_FACING)
@@ -212,27 +200,6 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
         centre = obj.label_point("cap_centre", q)
         return relu((tips - centre[:, None]).norm(dim=-1) - CAP_SOFT * cfg.cap_cm * 1e-2).sum(-1)
     raise ValueError(f"no rule written for task {task_id!r}")
-
-
-def pen_grip(obj, tips, pads, roles, button: Surface, q) -> torch.Tensor:
-    """B: how far the pads that hold a pen while another presses its button (the other of thumb
-    and index, and the middle finger where the hand has one) are beyond PEN_GRIP_MM of it (m),
-    plus 0.01 per unit of cosine their pads face away from it beyond FACING."""
-    th, ix = roles.index("thumb"), roles.index("index")
-    d = surface_distance(tips[:, [th, ix]], button)
-    B = tips.shape[0]
-    holder = torch.where(d[:, 0] < d[:, 1], ix, th)  # the one farther from the button holds
-    picks = [holder] + ([torch.full((B,), roles.index("middle"))] if "middle" in roles else [])
-    rows = torch.arange(B)
-    hold = torch.stack([tips[rows, k] for k in picks], 1)  # B,H,3
-    hold_pads = torch.stack([pads[rows, k] for k in picks], 1)
-    with torch.enable_grad():  # the surface's outward normal there: a direction, not a variable
-        probe = hold.detach().requires_grad_(True)
-        (g,) = torch.autograd.grad(obj.signed_distance(probe, q).sum(), probe)
-    outward = torch.nn.functional.normalize(g, dim=-1)
-    far = torch.relu(obj.signed_distance(hold, q) - PEN_GRIP_MM * 1e-3)
-    away = torch.relu((hold_pads * outward).sum(-1) + FACING)
-    return (far + 0.01 * away).sum(-1)
 
 
 def task_region(task_id: str, obj) -> torch.Tensor:

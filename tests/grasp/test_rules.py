@@ -37,43 +37,6 @@ def test_pen_rule_thumb_on_the_button_passes_3mm_away_fails(shadow):
     assert rule_pass("pen_press", shadow, pen, _thumb_at(shadow, targets[1:2]), cfg=RuleConfig(pen_mm=3.5)).item()
 
 
-def test_pen_grip_wants_the_holding_pads_on_the_pen_facing_it(objects):
-    """The pen's soft grip term: zero with the index on the button and thumb and middle pads on
-    the barrel facing it; the far thumb's distance beyond PEN_GRIP_MM (m) once it lifts off, 0.01
-    per unit of cosine once its pad turns away; when the thumb presses, the index holds instead."""
-    from dextog_dist.grasp.rules import FACING, PEN_GRIP_MM, label_surface, pen_grip
-
-    pen = objects("pen", 0)
-    roles = ("thumb", "index", "middle", "ring", "little")
-    button = label_surface(pen, "button_top_surface", torch.zeros(1))
-    centre = button.points[0].mean(0)
-    surf, nrm = (x[0] for x in pen.surface_points(0.0, 4096, seed=0))
-    # Two barrel points 3-5 cm behind the button, on either side of the pen (normals along -y, +y).
-    behind = (surf[:, 0] < centre[0] - 0.03) & (surf[:, 0] > centre[0] - 0.05)
-    a = torch.nonzero(behind & (nrm[:, 1] < -0.9))[0, 0]
-    b = torch.nonzero(behind & (nrm[:, 1] > 0.9))[0, 0]
-    tips = torch.full((1, 5, 3), 1.0)  # ring and little far away: not holders
-    pads = torch.tensor([0.0, 0.0, 1.0]).expand(1, 5, 3).clone()
-    tips[0, 0], pads[0, 0] = surf[a] + 0.0005 * nrm[a], -nrm[a]  # thumb
-    tips[0, 1], pads[0, 1] = centre + 0.0005 * button.mean_normal[0], -button.mean_normal[0]  # index on the button
-    tips[0, 2], pads[0, 2] = surf[b] + 0.0005 * nrm[b], -nrm[b]  # middle
-    assert float(pen_grip(pen, tips, pads, roles, button, torch.zeros(1))[0]) == 0.0
-    off = tips.clone()
-    off[0, 0] = surf[a] + 0.01 * nrm[a]  # the thumb 1 cm off the barrel
-    assert float(pen_grip(pen, off, pads, roles, button, torch.zeros(1))[0]) == pytest.approx(0.01 - PEN_GRIP_MM * 1e-3, abs=5e-4)
-    away = pads.clone()
-    away[0, 0] = nrm[a]  # the thumb's pad facing away from the pen
-    assert float(pen_grip(pen, tips, away, roles, button, torch.zeros(1))[0]) == pytest.approx(0.01 * (1 + FACING), abs=1e-4)
-    # The thumb on the button, the index on the barrel: the index holds, the thumb is free.
-    swap = tips.clone()
-    swap[0, 0], swap[0, 1] = tips[0, 1], tips[0, 0]
-    swapped_pads = pads.clone()
-    swapped_pads[0, 0], swapped_pads[0, 1] = pads[0, 1], pads[0, 0]
-    assert float(pen_grip(pen, swap, swapped_pads, roles, button, torch.zeros(1))[0]) == 0.0
-    swap[0, 1] = surf[a] + 0.01 * nrm[a]
-    assert float(pen_grip(pen, swap, swapped_pads, roles, button, torch.zeros(1))[0]) == pytest.approx(0.009, abs=5e-4)
-
-
 def test_spray_press_rule_follows_the_pressed_button(shadow):
     from dextog_dist.objects.model import ObjectModel
 
@@ -197,7 +160,7 @@ def test_rule_refuses_the_wrong_family_and_agnostic_task(shadow):
 
 
 def test_rule_energy_is_zero_on_the_button_and_grows_off_it(shadow):
-    from dextog_dist.grasp.rules import PEN_GRIP, label_surface, pen_grip, rule_energy
+    from dextog_dist.grasp.rules import rule_energy
     from dextog_dist.objects.model import ObjectModel
 
     pen = ObjectModel.generated("pen", 0)
@@ -205,25 +168,15 @@ def test_rule_energy_is_zero_on_the_button_and_grows_off_it(shadow):
     centre = button[0].mean(0)
     up = pen.labels["button_top_surface"][3]
     pose = _thumb_at(shadow, torch.stack([centre, centre + 0.01 * up, centre + 0.02 * up]))
-    lp = shadow.link_poses(pose)
-    # Less the pen's grip term (the open hand holds nothing: test_pen_grip_... covers it).
-    tips, pads = shadow.fingertips(lp)
-    grip = pen_grip(pen, tips, pads, shadow.finger_roles, label_surface(pen, "button_top_surface", torch.zeros(3)),
-                    torch.zeros(3))
-    assert (grip > 0).all()
-    e = rule_energy("pen_press", shadow, pen, lp) - PEN_GRIP * grip
-    assert abs(float(e[0])) < 1e-6  # on the button: the soft rule's press term is met
+    e = rule_energy("pen_press", shadow, pen, shadow.link_poses(pose))
+    assert e[0] == 0  # on the button: the soft rule is met
     # Off it, the energy is the height above half the threshold (thumb or index, the nearer).
     half = 0.5 * RuleConfig().pen_mm * 1e-3
     assert abs(float(e[1]) - (0.01 - half)) < 1e-3 and abs(float(e[2]) - (0.02 - half)) < 1e-3
     # Differentiable in the pose: the gradient of the height moves the thumb towards the button.
     p = pose[1:2].clone()
     p.trans = p.trans.clone().requires_grad_(True)
-    lp = shadow.link_poses(p)
-    tips, pads = shadow.fingertips(lp)
-    grip = pen_grip(pen, tips, pads, shadow.finger_roles, label_surface(pen, "button_top_surface", torch.zeros(1)),
-                    torch.zeros(1))
-    (rule_energy("pen_press", shadow, pen, lp) - PEN_GRIP * grip).sum().backward()
+    rule_energy("pen_press", shadow, pen, shadow.link_poses(p)).sum().backward()
     assert float((p.trans.grad[0] * up).sum()) > 0.5
 
 

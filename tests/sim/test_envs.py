@@ -240,8 +240,7 @@ def test_holding_pads_squeeze_by_the_tasks_grip_and_the_actuating_pad_by_squeeze
     env = make_env("spray_press", obj.folder, grasps[:1])
     env.reset(seed=0, options={"grasp_index": 0})
     goals = {}
-    params = {"grip": ScriptParams(grip_squeeze=(("spray_press", 0.05),)), "uniform": ScriptParams(grip_squeeze=()),
-              "act": ScriptParams(grip_squeeze={"spray_press": 0.05}, act_squeeze={"spray_press": 0.01})}
+    params = {"grip": ScriptParams(grip_squeeze=(("spray_press", 0.05),)), "uniform": ScriptParams(grip_squeeze=())}
     for name, p in params.items():
         plan = ScriptedPlan(env, p)
         plan.plan()
@@ -252,37 +251,7 @@ def test_holding_pads_squeeze_by_the_tasks_grip_and_the_actuating_pad_by_squeeze
     want = squeeze_targets(shadow, grasps[:1], torch.where(fingers, 0.03, 0.05))[0]
     torch.testing.assert_close(goals["grip"], want, atol=1e-4, rtol=0)
     torch.testing.assert_close(goals["uniform"], squeeze_targets(shadow, grasps[:1], 0.03)[0], atol=1e-4, rtol=0)
-    # The task's act squeeze moves the actuating pad's closing target alone.
-    torch.testing.assert_close(goals["act"], squeeze_targets(shadow, grasps[:1], torch.where(fingers, 0.01, 0.05))[0],
-                               atol=1e-4, rtol=0)
     assert (goals["grip"] - goals["uniform"]).abs().max() > 0.05  # the holding fingers close further
-
-
-def test_the_tasks_press_distance_sets_the_press_phase(objects, grasps, shadow):
-    # The press phase moves the actuating pad its task's press distance (task_press; press_m
-    # for the tasks not named) the way the button travels, from the closing's targets.
-    from dextog_dist.grasp.rules import actuating_fingers
-    from dextog_dist.sim.agent import FINGER_DELTA_RAD
-    from dextog_dist.sim.envs import make_env
-    from dextog_dist.sim.lift import squeeze_targets
-    from dextog_dist.sim.scripted import ScriptedPlan, ScriptParams
-
-    obj = objects("spray_press", 0)
-    env = make_env("spray_press", obj.folder, grasps[:1])
-    env.reset(seed=0, options={"grasp_index": 0})
-    fingers = actuating_fingers("spray_press", shadow, obj, grasps[:1])
-    tips, _ = shadow.fingertips(shadow.link_poses(grasps[:1]))
-    way = obj.joint_motion(tips.detach())
-    for p, press in ((ScriptParams(), 0.02), (ScriptParams(task_press={"spray_press": 0.05}), 0.05),
-                     (ScriptParams(task_press={"pen_press": 0.05}), 0.02)):
-        assert p.press_m_for("spray_press") == press
-        plan = ScriptedPlan(env, p)
-        plan.plan()
-        squeeze = torch.where(fingers, p.act_squeeze_m("spray_press"), p.grip_squeeze_m("spray_press"))
-        q_goal = squeeze_targets(shadow, grasps[:1], squeeze)
-        want = squeeze_targets(shadow, grasps[:1], squeeze, offset=torch.where(fingers[..., None], press * way, 0 * way))
-        torch.testing.assert_close(q_goal[0] + plan.press_step[0] * p.act * FINGER_DELTA_RAD, want[0], atol=1e-4, rtol=0)
-    env.close()
 
 
 def test_grip_squeeze_names_only_task_oriented_tasks():
@@ -299,10 +268,7 @@ def test_grip_squeeze_names_only_task_oriented_tasks():
     script = load_config(overrides=["ppo.script.grip_squeeze={cap_twist: 0.04}", "ppo.script.twist_rad=2.5"]).ppo.script
     assert script.grip_squeeze == {"cap_twist": 0.04} and script.twist_rad == 2.5
     assert script.grip_squeeze_m("spray_press") == script.squeeze_m
-    assert ScriptParams().act_squeeze_m("pen_press") == 0.0 and ScriptParams().press_m_for("pen_press") == 0.05
-    assert ScriptParams().act_squeeze_m("spray_press") == ScriptParams().squeeze_m
     for bad, what in (("grip_squeeze={lift_and_hold: 0.05}", "grip_squeeze"), ("press_along=sideways", "press_along"),
-                      ("act_squeeze={pen: 0.0}", "act_squeeze"), ("task_press={pen_press: 0.5}", "task_press"),
                       ("close=0", "close"), ("squeeze_m=-0.01", "squeeze_m"), ("lfit=40", "lfit")):
         with pytest.raises(ConfigError, match=what):
             load_config(overrides=[f"ppo.script.{bad}"])
