@@ -10,6 +10,8 @@ energy thresholds are not applied: on two cores they leave a handful per task) a
 paper's rule stage checks its grasps, the lift test (``sim.lift``; not for cap twisting, whose
 bottle is fixed; ``--no-lift`` skips it: on spray_press_000 77% of the rule-passing final poses
 drop the pump when lifted, so without it the figure mostly measures the grasps). Then
+* how deep the candidates' hands reach under the table top (the deepest collision primitive,
+  median over the candidates; the episode starts there and PhysX pushes the links out);
 * the scripted verifier's success share over the candidates;
 * PPO (TorchRL, ``ppo`` config defaults: a residual on the scripted base) trained ``frames``
   frames over all candidates (goal-conditioned: one policy per task), then the deterministic
@@ -117,6 +119,10 @@ def main() -> None:
             print(f"{task}: {n_rule} rule-passing candidates, {pose.batch_size[0]} pass the lift test")
         t_syn = time.perf_counter() - t0
         m = pose.batch_size[0]
+        # How deep the recorded hands reach into the table (the episode starts there; PhysX
+        # pushes the links out at the first step): a grasp that relies on it is not one a real
+        # hand could take.
+        sunk = (torch.relu(-hand.lowest_z(hand.link_poses(pose))).amax(-1) * 1e3) if m else torch.zeros(1)
         if m == 0:
             print(f"{task}: no candidates from {n} attempts")
             rows.append((task, 0, float("nan"), float("nan")))
@@ -137,10 +143,13 @@ def main() -> None:
         ppo = float(verify(actor, env, seeds=args.seeds)["success"].mean())
         env.close()
         trained = "verified again" if args.verify_only else f"{t_ppo:.0f} s, {frames / t_ppo:.0f} frames/s"
+        print(f"{task}: the hand's deepest point under the table top: median {sunk.median():.1f} mm, "
+              f"max {sunk.max():.1f} mm, {int((sunk > 5).sum())} of {m} deeper than 5 mm")
         print(f"{task}: {m} candidates ({t_syn:.0f} s synthesis); scripted {scripted:.2f} ({t_scr:.0f} s); "
               f"PPO {ppo:.2f} after {frames} frames ({trained}); paper {PAPER.get(task, float('nan')):.2f}")
         rows.append((task, m, scripted, ppo))
         res.add(f"{task}: scripted success ({m} candidates)", scripted, "share")
+        res.add(f"{task}: candidates' deepest hand point under the table (median)", float(sunk.median()), "mm")
         res.add(f"{task}: PPO success after {frames} frames", ppo, "share",
                 f">= {PAPER[task]:.2f} (paper)" if task in PAPER else "")
         if not args.verify_only:
