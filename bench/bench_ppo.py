@@ -119,14 +119,14 @@ def main() -> None:
             print(f"{task}: {n_rule} rule-passing candidates, {pose.batch_size[0]} pass the lift test")
         t_syn = time.perf_counter() - t0
         m = pose.batch_size[0]
-        # How deep the recorded hands reach into the table (the episode starts there; PhysX
-        # pushes the links out at the first step): a grasp that relies on it is not one a real
-        # hand could take.
-        sunk = (torch.relu(-hand.lowest_z(hand.link_poses(pose))).amax(-1) * 1e3) if m else torch.zeros(1)
         if m == 0:
             print(f"{task}: no candidates from {n} attempts")
             rows.append((task, 0, float("nan"), float("nan")))
             continue
+        # How deep the recorded hands reach into the table (mm; the episode starts there and
+        # PhysX pushes the links out at the first step): a grasp that needs it is not one a
+        # real hand could take.
+        sunk = torch.relu(-hand.lowest_z(hand.link_poses(pose))).amax(-1) * 1e3
         env = ppo_env(task, obj.folder, pose, hand.spec.name, dataclasses.replace(cfg, base="none"))
         t0 = time.perf_counter()
         scripted = float(scripted_verify(env._env, seeds=args.seeds, progress=True, params=cfg.script)["success"].mean())
