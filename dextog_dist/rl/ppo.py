@@ -195,7 +195,7 @@ def verify(actor, env, seeds: int = 1, max_steps: int = 100,
 
     n = len(env.unwrapped.grasp_table)
     success, returns = torch.zeros(n), torch.zeros(n)
-    ignore = env.ignore_terminations
+    ignore, fresh = env.ignore_terminations, env.fresh_resets
     env.ignore_terminations = False  # an episode may end at success here
     env.fresh_resets = True  # each episode in a rebuilt scene: the verdict is the grasp's (sim.envs)
     try:
@@ -210,5 +210,5 @@ def verify(actor, env, seeds: int = 1, max_steps: int = 100,
                     returns[g] += float(td["next", "reward"].sum()) / seeds
     finally:
         env.next_grasp_index = env.next_start_jitter = None
-        env.ignore_terminations, env.fresh_resets = ignore, False
+        env.ignore_terminations, env.fresh_resets = ignore, fresh
     return {"success": success, "return": returns}
