@@ -81,7 +81,7 @@ def main() -> None:
     from dextog_dist.rl.ppo import load_policy, train_ppo, verify
     from dextog_dist.sim.lift import lift_test
     from dextog_dist.sim.scripted import scripted_verify
-    from dextog_dist.tasks import get_task
+    from dextog_dist.tasks import get_task, hand_clears_table
 
     hand = HandModel.from_name("shadow")
     res = Results("ppo")
@@ -126,7 +126,9 @@ def main() -> None:
         # How deep the recorded hands reach into the table (mm; the episode starts there and
         # PhysX pushes the links out at the first step): a grasp that needs it is not one a
         # real hand could take.
-        sunk = torch.relu(-hand.lowest_z(hand.link_poses(pose))).amax(-1) * 1e3
+        # A held start's support (tasks.Task.support: the pen) does not touch the hand: no depth.
+        sunk = (torch.relu(-hand.lowest_z(hand.link_poses(pose))).amax(-1) * 1e3
+                if hand_clears_table(FAMILY[task]) else None)
         env = ppo_env(task, obj.folder, pose, hand.spec.name, dataclasses.replace(cfg, base="none"))
         t0 = time.perf_counter()
         scripted = float(scripted_verify(env._env, seeds=args.seeds, progress=True, params=cfg.script)["success"].mean())
@@ -143,13 +145,17 @@ def main() -> None:
         ppo = float(verify(actor, env, seeds=args.seeds)["success"].mean())
         env.close()
         trained = "verified again" if args.verify_only else f"{t_ppo:.0f} s, {frames / t_ppo:.0f} frames/s"
-        print(f"{task}: the hand's deepest point under the table top: median {sunk.median():.1f} mm, "
-              f"max {sunk.max():.1f} mm, {int((sunk > 5).sum())} of {m} deeper than 5 mm")
+        if sunk is not None:
+            print(f"{task}: the hand's deepest point under the table top: median {sunk.median():.1f} mm, "
+                  f"max {sunk.max():.1f} mm, {int((sunk > 5).sum())} of {m} deeper than 5 mm")
+        else:
+            print(f"{task}: held start (the object's support does not touch the hand): no table depth")
         print(f"{task}: {m} candidates ({t_syn:.0f} s synthesis); scripted {scripted:.2f} ({t_scr:.0f} s); "
               f"PPO {ppo:.2f} after {frames} frames ({trained}); paper {PAPER.get(task, float('nan')):.2f}")
         rows.append((task, m, scripted, ppo))
         res.add(f"{task}: scripted success ({m} candidates)", scripted, "share")
-        res.add(f"{task}: candidates' deepest hand point under the table (median)", float(sunk.median()), "mm")
+        if sunk is not None:
+            res.add(f"{task}: candidates' deepest hand point under the table (median)", float(sunk.median()), "mm")
         res.add(f"{task}: PPO success after {frames} frames", ppo, "share",
                 f">= {PAPER[task]:.2f} (paper)" if task in PAPER else "")
         if not args.verify_only:

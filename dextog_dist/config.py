@@ -51,11 +51,21 @@ class RuleConfig:
     trigger_mm: float = 5.0  # index tip to the trigger's outer surface
     cap_cm: float = 2.5  # every fingertip to the cap centre
     pen_mm: float = 2.5  # thumb or index tip to the button top
+    # The pen's soft rule (grasp.rules.rule_energy, guided synthesis and task refinement only;
+    # the rule filter is the paper's) also asks the pads that do not press to hold the barrel:
+    # within pen_grip_mm of it and facing it, this weight relative to the button term; 0 = off.
+    # Session 30 (held start, runs/s30/held.py + ssweep.py: 128 guided attempts, seed 0, rule and
+    # lift test, scripted verifier with the 5 cm pen press), pen_000 / 001 / 002, scripted
+    # successes of candidates: weight 0: 19 / 55, 21 / 66, 20 / 51 (0.35 pooled); 2: 22 / 44,
+    # 19 / 47, 18 / 40 (0.45); 10: 4 / 17, 7 / 24 (pen_000 / 001; 0.5: 15 / 57 on pen_000). As
+    # many successes per attempt at 0 and 2; at 2 fewer candidates fail.
+    pen_grip_mm: float = 1.0
+    pen_grip_weight: float = 2.0
 
     def __post_init__(self):
         for k, v in vars(self).items():
-            if not v > 0:
-                raise ConfigError(f"rules.{k} must be positive, got {v}")
+            if not (v >= 0 if k == "pen_grip_weight" else v > 0):
+                raise ConfigError(f"rules.{k} must be {'>= 0' if k == 'pen_grip_weight' else 'positive'}, got {v}")
 
 
 @dataclass
@@ -595,6 +605,17 @@ class ScriptConfig:
     # YAML: ppo.script.grip_squeeze: {spray_press: 0.05, stapler_click: 0.05} (a mapping replaces
     # this one whole; {} squeezes every pad squeeze_m).
     grip_squeeze: dict[str, float] = field(default_factory=lambda: {"spray_press": 0.05, "stapler_click": 0.05})
+    # The actuating pads' squeeze in the closing, and how far they press in the task's action,
+    # per task-oriented task (m; squeeze_m and press_m for the tasks not named). Same YAML form as
+    # grip_squeeze; {} gives every task squeeze_m and press_m.
+    # Pen (held start, session 30, runs/s30/ssweep.py; candidates of 128 guided attempts on
+    # pen_000/001/002 passing rule and lift test, before the soft rule's holding term): press 2
+    # cm 11 / 15 / 12 of 55 / 66 / 51, 5 cm 19 / 21 / 20 (pen_000: 3.5 cm 17, 8 cm 18; a 0 or 1 cm
+    # closing squeeze of the pressing pad with the 5 cm press 11, 5 cm 8; holding pads at 5 cm 3 of
+    # 55 with the 2 cm press, 2 cm with the 5 cm press 13). Most failures lift the pen with the
+    # button untouched: the pen slides in the grip as it rises and leaves the pressing pad.
+    act_squeeze: dict[str, float] = field(default_factory=dict)
+    press: dict[str, float] = field(default_factory=lambda: {"pen_press": 0.05})
 
     def __post_init__(self):
         if not self.close > 0:  # the closing's rate divides by it
@@ -611,19 +632,28 @@ class ScriptConfig:
             raise ConfigError(f"ppo.script.press_along must be 'travel' or 'normal', got {self.press_along!r}")
         from dextog_dist.tasks import TASKS
 
-        if not isinstance(self.grip_squeeze, dict):  # (task, m) pairs, as before session 22
-            self.grip_squeeze = dict(self.grip_squeeze)
-        for task, m in self.grip_squeeze.items():
-            if task not in TASKS or not TASKS[task].task_oriented:
-                # Lift-and-hold keeps squeeze_m: the lift test's squeeze was chosen by agreement with it.
-                raise ConfigError(f"ppo.script.grip_squeeze: {task!r} is not a task-oriented task; "
-                                  f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
-            if not 0 <= m <= 0.1:
-                raise ConfigError(f"ppo.script.grip_squeeze: {task}'s squeeze must be in [0, 0.1] m, got {m!r}")
+        for name in ("grip_squeeze", "act_squeeze", "press"):
+            if not isinstance(getattr(self, name), dict):  # (task, m) pairs, as before session 22
+                setattr(self, name, dict(getattr(self, name)))
+            for task, m in getattr(self, name).items():
+                if task not in TASKS or not TASKS[task].task_oriented:
+                    # Lift-and-hold keeps squeeze_m: the lift test's squeeze was chosen by agreement with it.
+                    raise ConfigError(f"ppo.script.{name}: {task!r} is not a task-oriented task; "
+                                      f"tasks: {sorted(t for t in TASKS if TASKS[t].task_oriented)}")
+                if not 0 <= m <= 0.1:
+                    raise ConfigError(f"ppo.script.{name}: {task}'s distance must be in [0, 0.1] m, got {m!r}")
 
     def grip_squeeze_m(self, task_id: str) -> float:
         """The holding pads' squeeze (m) in task ``task_id``."""
         return self.grip_squeeze.get(task_id, self.squeeze_m)
+
+    def act_squeeze_m(self, task_id: str) -> float:
+        """The actuating pads' closing squeeze (m) in task ``task_id``."""
+        return self.act_squeeze.get(task_id, self.squeeze_m)
+
+    def press_for(self, task_id: str) -> float:
+        """How far (m) the actuating pads press in task ``task_id``."""
+        return self.press.get(task_id, self.press_m)
 
 
 @dataclass

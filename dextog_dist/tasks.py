@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 from dextog_dist.language.templates import TASK_AGNOSTIC
 
+SUPPORTS = ("table", "held")
+
 
 @dataclass(frozen=True)
 class Reward:
@@ -32,7 +34,21 @@ class Task:
     success_theta: float | None  # normalised joint; None: joint not required
     placement: str  # "upright" | "random_on_ground"
     fixed_base: bool = False  # the object's base is held fixed (cap twisting)
+    # What the object rests on where the task starts. "table": a table the hand must stay above
+    # (synthesis keeps every hand primitive over z = 0; the hand collides with it in simulation).
+    # "held": the task starts with the object in the hand, the paper's pen ("a ballpoint pen is
+    # held, and one of the fingers is ready to press the button"): it rests at the same pose on a
+    # support that only the object touches, which stands in for the hand's hold until the grip
+    # closes (the hand lifts it off, so success still asks the 10 cm rise), and synthesis floats
+    # the object as the paper's synthesis does. Why the pen (session 29): lying on a table its
+    # button centre is 6 mm up, and no Shadow-hand pose has a pad on the button and the thumb on
+    # the barrel without its distal links 12-16 mm under the table top.
+    support: str = "table"
     reward: Reward = Reward()
+
+    def __post_init__(self):
+        if self.support not in SUPPORTS:
+            raise ValueError(f"task {self.id!r}: support must be one of {SUPPORTS}, got {self.support!r}")
 
     @property
     def task_oriented(self) -> bool:
@@ -49,7 +65,7 @@ TASKS: dict[str, Task] = {t.id: t for t in (
     Task("cap_twist", "bottle", "bottle cap twisting", ("cap_centre",),
          ("thumb", "index", "middle", "ring", "little"), None, 0.6, "upright", fixed_base=True),
     Task("pen_press", "pen", "ballpoint pen pressing", ("button_top_surface",),
-         ("thumb", "index"), 0.10, 0.6, "random_on_ground"),
+         ("thumb", "index"), 0.10, 0.6, "random_on_ground", support="held"),
     Task(TASK_AGNOSTIC, None, "lift and hold", (), (), 0.10, None, "upright"),
 )}
 
@@ -59,6 +75,13 @@ FAMILY_TASK = {t.family: t.id for t in TASKS.values() if t.family is not None}
 class UnknownTaskError(KeyError):
     def __str__(self) -> str:
         return str(self.args[0])
+
+
+def hand_clears_table(family: str | None) -> bool:
+    """Whether grasps of ``family``'s objects keep the hand above the table they rest on (False
+    for a family whose task starts held, ``Task.support``; True for the task-agnostic None)."""
+    task = TASKS.get(FAMILY_TASK.get(family, TASK_AGNOSTIC))
+    return task is None or task.support == "table"
 
 
 def get_task(task_id: str) -> Task:

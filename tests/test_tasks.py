@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from dextog_dist.objects.families import FAMILIES
-from dextog_dist.tasks import FAMILY_TASK, TASKS, UnknownTaskError, get_task
+from dextog_dist.tasks import FAMILY_TASK, TASKS, Task, UnknownTaskError, get_task, hand_clears_table
 
 
 def test_six_tasks_with_the_papers_constants():
@@ -32,3 +32,14 @@ def test_every_family_has_one_task_whose_parts_it_labels(objects):
 def test_unknown_task_is_named():
     with pytest.raises(UnknownTaskError, match="juggle"):
         get_task("juggle")
+
+
+def test_the_pen_starts_held_and_every_other_object_on_a_table():
+    """Only the pen's task starts held (its support leaves the hand alone); grasps of every other
+    family, and task-agnostic ones of an unnamed family, keep the hand above the table."""
+    assert {t.id for t in TASKS.values() if t.support == "held"} == {"pen_press"}
+    assert not hand_clears_table("pen")
+    assert all(hand_clears_table(f) for f in FAMILIES if f != "pen")
+    assert hand_clears_table(None) and hand_clears_table("external")
+    with pytest.raises(ValueError, match="support must be one of"):
+        Task("x", None, "x", (), (), 0.1, None, "upright", support="shelf")

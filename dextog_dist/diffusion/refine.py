@@ -59,6 +59,7 @@ nothing to fix), and so is one whose E_pen descent stalls (``refine_patience``).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import torch
@@ -67,6 +68,7 @@ from dextog_dist.config import DiffusionConfig
 from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import collision_free_rate, penetration_depth_cm
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
+from dextog_dist.tasks import hand_clears_table
 
 REFINE_MAX_STEP_M = 0.005  # a Polyak step moves the wrist at most 5 mm ...
 REFINE_MAX_STEP_RAD = 0.1  # ... and a joint (or a rotation column entry) at most 0.1 rad
@@ -237,6 +239,8 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
     poses and penetration / eta_f before and after (``measure``), and the table depth before and
     after with cfg.refine_table."""
     cfg = cfg or DiffusionConfig()
+    if cfg.refine_table and not hand_clears_table(obj.family):  # a held object (a pen) has no table
+        cfg = dataclasses.replace(cfg, refine_table=False)
     steps = cfg.refine_steps if steps is None else steps
     lp0 = hand.link_poses(pose) if measure else None
     before = penetration_depth_cm(hand, lp0, obj, object_q) if measure else None

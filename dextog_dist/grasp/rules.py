@@ -180,7 +180,17 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
     if task_id in ("spray_press", "pen_press"):
         button = surface("button_top_surface")
         thr = (cfg.spray_press_mm if task_id == "spray_press" else cfg.pen_mm) * mm
-        return torch.minimum(near("thumb", button, thr), near("index", button, thr))
+        if task_id == "spray_press" or cfg.pen_grip_weight == 0:
+            return torch.minimum(near("thumb", button, thr), near("index", button, thr))
+        # A pen is held by the pads that do not press: the other of thumb and index, and the
+        # middle finger, each on the barrel (within pen_grip_mm) and facing it. Without this
+        # term the pinch holds the pen with the pressing pad and one other, and the press pushes
+        # it out of the grip (session 28: the thumb a median 16.9 mm off the barrel).
+        w = cfg.pen_grip_weight
+        hold = {f: _holding(obj, tips[:, roles.index(f)], pads[:, roles.index(f)], q, cfg.pen_grip_mm * mm)
+                for f in ("thumb", "index", "middle")}
+        return torch.minimum(near("thumb", button, thr) + w * (hold["index"] + hold["middle"]),
+                             near("index", button, thr) + w * (hold["thumb"] + hold["middle"]))
     if task_id == "spray_trigger":
         trig = surface("trigger_outer_surface")
         return near("index", trig, cfg.trigger_mm * mm) + 0.01 * facing("index", trig, TRIGGER_FACING)
@@ -200,6 +210,18 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
         centre = obj.label_point("cap_centre", q)
         return relu((tips - centre[:, None]).norm(dim=-1) - CAP_SOFT * cfg.cap_cm * 1e-2).sum(-1)
     raise ValueError(f"no rule written for task {task_id!r}")
+
+
+def _holding(obj, tip: torch.Tensor, pad: torch.Tensor, q, tol: float) -> torch.Tensor:
+    """B: how far a fingertip (B,3, its pad normal B,3) is from holding the object: its signed
+    distance beyond ``tol`` (m), plus 0.01 x how far its pad is from facing the surface (cosine
+    to the outward normal at most -FACING; the normal is the distance's gradient, held fixed)."""
+    d = obj.signed_distance(tip[:, None], q)[:, 0]
+    with torch.enable_grad():
+        x = tip.detach()[:, None].clone().requires_grad_(True)
+        normal = torch.autograd.grad(obj.signed_distance(x, q).sum(), x)[0][:, 0]
+    normal = torch.nn.functional.normalize(normal, dim=-1)
+    return torch.relu(d - tol) + 0.01 * torch.relu((pad * normal).sum(-1) + FACING)
 
 
 def task_region(task_id: str, obj) -> torch.Tensor:

@@ -29,6 +29,7 @@ from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import object_frame_info
 from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
 from dextog_dist.hand.primitives import depth_inside, inflated
+from dextog_dist.tasks import hand_clears_table
 
 
 @dataclass
@@ -79,7 +80,7 @@ def initial_poses(hand, obj, n: int, cfg: SynthesisConfig, generator: torch.Gene
     surf, normals = obj.surface_points(0.0, 4096, seed=int(torch.randint(1 << 30, (1,), generator=generator)))
     surf, normals = surf[0], normals[0]
     ok = torch.ones(len(surf), dtype=torch.bool)
-    if cfg.table:  # no approach from under the table (pens: from above only)
+    if cfg.table:  # no approach from under the table, or a held object's support (pens: from above only)
         up = normals[:, 2] > cfg.init_normal_min_z
         if not up.any():  # e.g. an imported pen without a flat-topped surface: the plain rule
             warnings.warn(f"{obj.id}: no surface point faces up more steeply than synthesis.init_normal_min_z="
@@ -141,6 +142,12 @@ class Synthesiser:
         and acceptance also requires the rule)."""
         self.hand, self.obj, self.task = hand, obj, task
         self.cfg = (cfg or SynthesisConfig()).for_family(obj.family).for_task(task)
+        # The energy's table terms: not for a held object (tasks.Task.support: a pen), which
+        # floats as in the paper's synthesis. Its palms still start on the side away from its
+        # support (initial_poses; pens from above): pen_000, 128 task-guided attempts, seed 0,
+        # without a table (session 30, runs/s30/held.py): from above 55 pass rule and lift
+        # test, 11 the scripted pen press; from any side 33 and 2.
+        self.table = self.cfg.table and hand_clears_table(obj.family)
         pts, _ = obj.surface_points(0.0, self.cfg.object_points, seed=1)
         self.object_points = pts[0]
         # The object-in-hand sum counts per OBJECT_POINTS_REF samples, so that its weight and
@@ -217,12 +224,12 @@ class Synthesiser:
             "spen": hand.self_penetration(lp, hand_pts),
             "joints": energies.joint_limit_violation(qpos, hand.joint_lower, hand.joint_upper),
         }
-        press = cfg.table and cfg.w_press > 0
+        press = self.table and cfg.w_press > 0
         part = cfg.w_part > 0 and self.task is None  # a task's grasp is meant to move its part
         if press or part:  # which pads are near (and on the part) is a selection, not a variable: detached
             tips, pads = hand.fingertips(lp)
             near = (obj.signed_distance(tips.detach()) < cfg.press_near_mm * 1e-3).to(pads.dtype)
-        if cfg.table:
+        if self.table:
             # The primitives' exact lowest points, not the collision samples: those missed the
             # palm box's corners and the capsules' undersides, and accepted grasps sank up to 1 cm
             # into the table (session 22), where the lift test's ground shoved the hand off.

@@ -145,7 +145,7 @@ def save_policy(out: Path, actor, critic, cfg: PPOConfig, obs_dim: int, act_dim:
     tensors = {f"actor.{k}": v.contiguous() for k, v in actor.state_dict().items()}
     tensors.update({f"critic.{k}": v.contiguous() for k, v in critic.state_dict().items()})
     atomic_write_bytes(Path(out) / "policy.safetensors", save(tensors))
-    atomic_write_text(Path(out) / "policy.json", json.dumps({"format": "dextog-policy", "version": 6, "obs_dim": obs_dim,
+    atomic_write_text(Path(out) / "policy.json", json.dumps({"format": "dextog-policy", "version": 7, "obs_dim": obs_dim,
                                                              "act_dim": act_dim, "config": dataclasses.asdict(cfg)}))
 
 
@@ -160,15 +160,19 @@ def load_policy(folder: str | Path):
     if not (folder / "policy.json").is_file():
         raise CheckpointError(f"{folder}: not a policy folder (no policy.json)")
     meta = read_document(folder / "policy.json", CheckpointError, "dextog-policy", None, ("obs_dim", "act_dim", "config"))
-    if meta.get("version") not in (1, 2, 3, 4, 5, 6):
-        raise CheckpointError(f"{folder / 'policy.json'}: version {meta.get('version')!r}; this reader reads 1 to 6")
+    if meta.get("version") not in (1, 2, 3, 4, 5, 6, 7):
+        raise CheckpointError(f"{folder / 'policy.json'}: version {meta.get('version')!r}; this reader reads 1 to 7")
     # Version 1 policies predate the action base (they acted alone) and the init_std setting;
     # version 2 ones added their residual to the scripted step (residual "delta"); versions 1-3
     # did not record the scripted phases of their base (ppo.script): they get today's
     # defaults, which may not be the script they were trained on. Versions 1-4 acted in physics
     # with 50 solver position iterations (ppo.solver_iterations, new in version 5), versions 1-5
     # with PhysX's unbounded depenetration speed (ppo.max_depenetration_velocity, version 6).
+    # Versions 4-6 recorded a script without per-task actuating squeezes and presses
+    # (ppo.script.act_squeeze / press, version 7): every task pressed with squeeze_m and press_m.
     conf = dict(meta["config"])
+    if meta["version"] <= 6 and isinstance(conf.get("script"), dict):
+        conf["script"] = {**conf["script"], "act_squeeze": {}, "press": {}}
     if meta["version"] <= 5:
         conf.update(max_depenetration_velocity=None)
     if meta["version"] <= 4:

@@ -1,8 +1,9 @@
 """ManiSkill tasks for DexTOG: one environment class, parameterised by the task id (the five
 task-oriented tasks and lift-and-hold), the object folder and the grasp records to start from.
 
-Episode: the object at rest at the origin (its base frame on the ground; fixed for cap twisting),
-the floating hand set at one of the grasps (drawn with the episode RNG, or ``options
+Episode: the object at rest at the origin (its base frame on the ground; fixed for cap twisting;
+for a task that starts held, ``tasks.Task.support``, the pen's, the ground touches the object
+only, so the hand can hold it from below), the floating hand set at one of the grasps (drawn with the episode RNG, or ``options
 ["grasp_index"]``) and its drive targets there; 100 control steps at 20 Hz (physics SIM_FREQ).
 Observation (state): hand qpos/qvel (the agent's), object base pose, object joint value and
 theta, the palm centre relative to the object centre, the object's rise, and the starting grasp
@@ -123,6 +124,22 @@ def stated_stiffness(object_folder) -> float | None:
 
     return json.loads((Path(object_folder) / "parts.json").read_text())["joint"].get("stiffness")
 
+
+def hand_hits_support(object_folder) -> bool:
+    """Whether the hand collides with what the object rests on (``tasks.Task.support``: a
+    table, yes; a held object's stand-in support, no), from the folder's stated family."""
+    import json
+
+    from dextog_dist.tasks import hand_clears_table
+
+    return hand_clears_table(json.loads((Path(object_folder) / "parts.json").read_text()).get("family"))
+
+
+# Collision group 2 bit that the hand's links and a held object's support share: PhysX skips the
+# pairs of shapes with a common bit there (ManiSkill's own ground-ignoring bit; 29 is its
+# self-collision bit, which the hand also carries).
+SUPPORT_IGNORE_BIT = 30
+
 _registered = False
 
 
@@ -196,6 +213,10 @@ def register_env() -> str:
             b.add_box_collision(sapien.Pose(p=[0, 0, -0.05]), half_size=[2.0, 2.0, 0.05])
             b.initial_pose = sapien.Pose()
             self.ground = b.build_static(name="ground")
+            if not hand_hits_support(self.object_model.folder):  # a held object's support: the object's alone
+                self.ground.set_collision_group_bit(2, SUPPORT_IGNORE_BIT, 1)
+                for link in self.agent.robot.links:
+                    link.set_collision_group_bit(2, SUPPORT_IGNORE_BIT, 1)
             loader = self.scene.create_urdf_loader()
             loader.fix_root_link = self.task.fixed_base
             loader.set_material(self.friction, self.friction, 0.0)  # as the lift test: rubber on plastic

@@ -3,6 +3,7 @@
 Protocol, on SAPIEN's CPU backend without a render device:
 * the object stands at rest on the ground (its base frame on z = 0, as synthesis assumes), free,
   with its joint held at rest by the springs of the task environments (``sim.envs.joint_drive``);
+  the ground touches the object only when its task starts held (``tasks.Task.support``: pens);
 * the floating hand (``sim.floating``) is set at the grasp pose, gravity off for the hand (an
   arm would carry it), self-collision off; finger drive targets are the grasp joints moved so
   that every fingertip pad goes ``squeeze_m`` further along its pad normal (damped least squares
@@ -171,6 +172,14 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
     scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
     scene.set_timestep(cfg.timestep)
     ground = scene.add_ground(0.0, render=False)
+    from dextog_dist.sim.envs import SUPPORT_IGNORE_BIT, hand_hits_support
+
+    # A held object's support (tasks.Task.support) is the object's alone: the hand passes through.
+    ignore = 0 if hand_hits_support(obj_folder) else 1 << SUPPORT_IGNORE_BIT
+    for shape in ground.find_component_by_type(sapien.physx.PhysxRigidStaticComponent).get_collision_shapes():
+        g = shape.get_collision_groups()
+        g[2] |= ignore
+        shape.set_collision_groups(g)
     hand_urdf = str(floating_urdf(hand))
     obj_urdf = str(Path(obj_folder) / "object_novisual.urdf")
     from dextog_dist.sim.envs import stated_stiffness
@@ -202,7 +211,7 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
             link.set_disable_gravity(True)
             for shape in link.get_collision_shapes():
                 g = shape.get_collision_groups()
-                g[2] |= 1 << _SELF_COLLISION_BIT
+                g[2] |= (1 << _SELF_COLLISION_BIT) | ignore
                 shape.set_collision_groups(g)
         names = [j.name for j in h.get_active_joints()]
         value = dict(zip(ROOT_JOINTS, root6[i]))

@@ -5,12 +5,12 @@ Phases, in control steps of the DexTOG-v1 env (actions are the normalised delta 
 agent's controllers):
 1. ``close`` steps moving the finger targets to the squeeze targets (every pad ``squeeze_m``
    along its normal, ``sim.lift.squeeze_targets``; the pads that only hold while others act go
-   the task's ``grip_squeeze``);
+   the task's ``grip_squeeze``, the actuating ones its ``act_squeeze``);
 2. the wrist rises ``lift_m`` over ``lift`` steps (skipped when the task holds the object's
    base fixed);
 3. the task's action over ``act`` steps: the actuating fingers (``grasp.rules.actuating_fingers``:
    the finger on the button or trigger, thumb and index/middle on a stapler) press a further
-   ``press_m``: a button or trigger the way it moves under the fingertip (``press_along``), a
+   ``press_m`` (the task's ``press`` where it names one): a button or trigger the way it moves under the fingertip (``press_along``), a
    stapler's pads along their normals; for cap twisting the wrist turns ``twist_rad``
    about the object's vertical axis through the cap centre, fingers holding, over as many steps
    as the root's rotation limit needs (``twist_actions``: 86 for 3 rad);
@@ -161,11 +161,11 @@ class ScriptedPlan:
                          qpos=start[:, 6:].float(), batch_size=[len(idx)])
         fingers = (actuating_fingers(task.id, hand, u.object_model, pose)
                    if task.task_oriented and task.id != "cap_twist" else None)
-        grip = p.grip_squeeze_m(task.id)
-        # Per pad: the actuating ones squeeze_m, the holding ones the task's grip squeeze (every
-        # pad holds in cap twisting, which turns the wrist).
-        squeeze = grip if fingers is None or grip == p.squeeze_m else torch.where(fingers, p.squeeze_m, grip)
-        q_goal = squeeze_targets(hand, pose, squeeze) if max(p.squeeze_m, grip) > 0 else pose.qpos
+        grip, act, press = p.grip_squeeze_m(task.id), p.act_squeeze_m(task.id), p.press_for(task.id)
+        # Per pad: the actuating ones the task's act squeeze, the holding ones its grip squeeze
+        # (every pad holds in cap twisting, which turns the wrist).
+        squeeze = grip if fingers is None or grip == act else torch.where(fingers, act, grip)
+        q_goal = squeeze_targets(hand, pose, squeeze) if max(act, grip) > 0 else pose.qpos
         self.close_step[idx] = (q_goal - pose.qpos) / p.close / FINGER_DELTA_RAD
         if not task.task_oriented or p.act <= 0:
             return
@@ -180,10 +180,10 @@ class ScriptedPlan:
                 # the head's axis pushes it sideways and tips the sprayer in the grip.
                 tips, _ = hand.fingertips(hand.link_poses(pose))
                 way = u.object_model.joint_motion(tips.detach())
-                offset = torch.where(fingers[..., None], p.press_m * way, torch.zeros_like(way))
+                offset = torch.where(fingers[..., None], press * way, torch.zeros_like(way))
                 q_press = squeeze_targets(hand, pose, squeeze, offset=offset)
             else:  # a stapler: thumb and index / middle close on each other along their pads
-                q_press = squeeze_targets(hand, pose, torch.where(fingers, p.squeeze_m + p.press_m, grip))
+                q_press = squeeze_targets(hand, pose, torch.where(fingers, act + press, grip))
             self.press_step[idx] = (q_press - q_goal) / p.act / FINGER_DELTA_RAD
 
     def action(self, k: torch.Tensor) -> torch.Tensor:

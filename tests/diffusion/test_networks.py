@@ -299,3 +299,7 @@ def test_refinement_lifts_a_hand_out_of_the_table_only_when_asked(shadow, object
     out, rep = refine(shadow, bottle, pose, DiffusionConfig(refine_steps=50, refine_table=False))
     assert rep.table_before_cm is None
     torch.testing.assert_close(out.trans, pose.trans)
+    # A pen starts held (tasks.Task.support): no table under it, so refine_table leaves it alone.
+    out, rep = refine(shadow, objects("pen", 0), pose, DiffusionConfig(refine_steps=50))
+    assert rep.table_before_cm is None
+    torch.testing.assert_close(out.trans, pose.trans)

@@ -168,7 +168,8 @@ def test_rule_energy_is_zero_on_the_button_and_grows_off_it(shadow):
     centre = button[0].mean(0)
     up = pen.labels["button_top_surface"][3]
     pose = _thumb_at(shadow, torch.stack([centre, centre + 0.01 * up, centre + 0.02 * up]))
-    e = rule_energy("pen_press", shadow, pen, shadow.link_poses(pose))
+    button_only = RuleConfig(pen_grip_weight=0.0)  # the holding pads' term is tested below
+    e = rule_energy("pen_press", shadow, pen, shadow.link_poses(pose), cfg=button_only)
     assert e[0] == 0  # on the button: the soft rule is met
     # Off it, the energy is the height above half the threshold (thumb or index, the nearer).
     half = 0.5 * RuleConfig().pen_mm * 1e-3
@@ -176,8 +177,30 @@ def test_rule_energy_is_zero_on_the_button_and_grows_off_it(shadow):
     # Differentiable in the pose: the gradient of the height moves the thumb towards the button.
     p = pose[1:2].clone()
     p.trans = p.trans.clone().requires_grad_(True)
-    rule_energy("pen_press", shadow, pen, shadow.link_poses(p)).sum().backward()
+    rule_energy("pen_press", shadow, pen, shadow.link_poses(p), cfg=button_only).sum().backward()
     assert float((p.trans.grad[0] * up).sum()) > 0.5
+    # With the holding term (the default), the open hand's index and middle, off the barrel, add
+    # their distances: the thumb on the button no longer meets the soft rule.
+    full = rule_energy("pen_press", shadow, pen, shadow.link_poses(pose))
+    assert (full > e + 0.01).all()
+
+
+def test_pen_holding_term_is_the_distance_beyond_the_tolerance_and_the_pads_facing():
+    """A fingertip 0.5 mm off the pen's surface with its pad facing it holds (0); 5 mm off it
+    is 4 mm short (tolerance 1 mm); a pad facing away adds 0.01 x (1 + FACING)."""
+    from dextog_dist.grasp.rules import FACING, _holding
+    from dextog_dist.objects.model import ObjectModel
+
+    pen = ObjectModel.generated("pen", 0)
+    pts, nrm = pen.surface_points(0.0, 256, seed=0)
+    barrel = (pts[0, :, 0].abs() < 0.03) & (nrm[0, :, 2].abs() < 0.5)  # the barrel's sides, away from its ends
+    p, n = pts[0, barrel][:8], nrm[0, barrel][:8]
+    h = _holding(pen, torch.cat([p + 0.0005 * n, p + 0.005 * n, p + 0.0005 * n]), torch.cat([-n, -n, n]), 0.0, 1e-3)
+    torch.testing.assert_close(h[:8], torch.zeros(8), atol=2e-4, rtol=0)
+    torch.testing.assert_close(h[8:16], torch.full((8,), 0.004), atol=3e-4, rtol=0)
+    # (the normal is the distance field's gradient: on the barrel's flats it leans a little
+    # from the mesh normal near an edge)
+    torch.testing.assert_close(h[16:], torch.full((8,), 0.01 * (1 + FACING)), atol=2e-3, rtol=0)
 
 
 def test_actuating_fingers_pick_the_finger_on_the_part(shadow):

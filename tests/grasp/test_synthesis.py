@@ -83,10 +83,16 @@ def test_ground_term_reads_the_primitives_lowest_points_not_the_samples(shadow, 
     assert torch.allclose(shadow.collision_points(lp)[..., 2].min(-1).values, torch.tensor(5e-4), atol=1e-6)
     depth = torch.relu(-shadow.lowest_z(lp)).sum(-1)
     assert (depth > 2e-3).any()  # the samples alone would have seen no penetration at all
-    s = Synthesiser(shadow, objects("pen", 0), SynthesisConfig())
-    terms = s.energy(pose.trans, pose.rot6d, pose.qpos, s.draw_contacts((8, 3), torch.Generator().manual_seed(0)))
+    s = Synthesiser(shadow, objects("stapler", 0), SynthesisConfig())
+    contacts = s.draw_contacts((8, s.cfg.n_contacts), torch.Generator().manual_seed(0))
+    terms = s.energy(pose.trans, pose.rot6d, pose.qpos, contacts)
     torch.testing.assert_close(terms["ground"], depth)
     assert not s.accepted(terms)[depth > 1e-3].any()
+    # A pen starts held (tasks.Task.support): it floats, no ground or press term, though its
+    # palms still start from above (initial_poses reads the config's table).
+    s = Synthesiser(shadow, objects("pen", 0), SynthesisConfig())
+    terms = s.energy(pose.trans, pose.rot6d, pose.qpos, s.draw_contacts((8, 3), torch.Generator().manual_seed(0)))
+    assert "ground" not in terms and "press" not in terms and s.cfg.table
 
 
 def test_press_term_counts_the_near_fingertip_pads_pointing_down(shadow, objects):

@@ -39,14 +39,22 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     out = verify(actor, env, seeds=1)
     assert out["success"].tolist() == [1.0] and torch.isfinite(out["return"]).all()
     env.close()
-    # A version-5 policy ran PhysX's unbounded depenetration; a version-4 one acted in 50-iteration
+    # A version-6 policy pressed with the uniform script; a version-5 policy ran PhysX's unbounded depenetration; a version-4 one acted in 50-iteration
     # physics; a version-3 one did not record its script (it gets the defaults); a version-2 one
     # added its residual to the scripted step; a version-1 policy (before the action base) acted alone.
     import json
 
     meta = json.loads((tmp_path / "policy.json").read_text())
-    assert meta["version"] == 6 and meta["config"]["solver_iterations"] == cfg.solver_iterations != 50
+    assert meta["version"] == 7 and meta["config"]["solver_iterations"] == cfg.solver_iterations != 50
     assert meta["config"]["max_depenetration_velocity"] == cfg.max_depenetration_velocity is not None
+    # A version-6 policy's base pressed every task with squeeze_m and press_m, whatever today's
+    # per-task defaults say.
+    meta["version"] = 6
+    for k in ("act_squeeze", "press"):
+        meta["config"]["script"].pop(k)
+    (tmp_path / "policy.json").write_text(json.dumps(meta))
+    old = load_policy(tmp_path)[2].script
+    assert old.act_squeeze == {} and old.press == {} and old.squeeze_m == cfg.script.squeeze_m
     meta["version"] = 5
     meta["config"].pop("max_depenetration_velocity")
     (tmp_path / "policy.json").write_text(json.dumps(meta))

@@ -254,6 +254,36 @@ def test_holding_pads_squeeze_by_the_tasks_grip_and_the_actuating_pad_by_squeeze
     assert (goals["grip"] - goals["uniform"]).abs().max() > 0.05  # the holding fingers close further
 
 
+def test_the_actuating_pad_closes_by_the_tasks_act_squeeze_and_presses_by_its_press(objects, grasps, shadow):
+    """ScriptParams.act_squeeze / press name the actuating pad's closing squeeze and press per
+    task: the plan's closing and pressing targets are the squeeze targets with those distances
+    (the press along the button's travel), and the tasks not named keep squeeze_m and press_m."""
+    from dextog_dist.grasp.rules import actuating_fingers
+    from dextog_dist.sim.agent import FINGER_DELTA_RAD
+    from dextog_dist.sim.envs import make_env
+    from dextog_dist.sim.lift import squeeze_targets
+    from dextog_dist.sim.scripted import ScriptedPlan, ScriptParams
+
+    obj = objects("spray_press", 0)
+    env = make_env("spray_press", obj.folder, grasps[:1])
+    env.reset(seed=0, options={"grasp_index": 0})
+    p = ScriptParams(grip_squeeze={}, act_squeeze={"spray_press": 0.01}, press={"spray_press": 0.04, "pen_press": 0.07})
+    plan = ScriptedPlan(env, p)
+    plan.plan()
+    close = grasps.qpos[0] + plan.close_step[0] * p.close * FINGER_DELTA_RAD
+    pressed = close + plan.press_step[0] * p.act * FINGER_DELTA_RAD
+    env.close()
+    fingers = actuating_fingers("spray_press", shadow, obj, grasps[:1])
+    squeeze = torch.where(fingers, 0.01, 0.03)
+    torch.testing.assert_close(close, squeeze_targets(shadow, grasps[:1], squeeze)[0], atol=1e-4, rtol=0)
+    tips, _ = shadow.fingertips(shadow.link_poses(grasps[:1]))
+    way = obj.joint_motion(tips)
+    offset = torch.where(fingers[..., None], 0.04 * way, torch.zeros_like(way))
+    torch.testing.assert_close(pressed, squeeze_targets(shadow, grasps[:1], squeeze, offset=offset)[0], atol=1e-4, rtol=0)
+    assert p.press_for("spray_trigger") == p.press_m and p.act_squeeze_m("pen_press") == p.squeeze_m
+    assert ScriptParams().press_for("pen_press") == 0.05  # the held pen's default (config.ScriptConfig)
+
+
 def test_grip_squeeze_names_only_task_oriented_tasks():
     from dextog_dist.config import ConfigError, load_config
     from dextog_dist.sim.scripted import ScriptParams
@@ -268,7 +298,39 @@ def test_grip_squeeze_names_only_task_oriented_tasks():
     script = load_config(overrides=["ppo.script.grip_squeeze={cap_twist: 0.04}", "ppo.script.twist_rad=2.5"]).ppo.script
     assert script.grip_squeeze == {"cap_twist": 0.04} and script.twist_rad == 2.5
     assert script.grip_squeeze_m("spray_press") == script.squeeze_m
-    for bad, what in (("grip_squeeze={lift_and_hold: 0.05}", "grip_squeeze"), ("press_along=sideways", "press_along"),
+    for bad, what in (("grip_squeeze={lift_and_hold: 0.05}", "grip_squeeze"), ("press={pen: 0.05}", "press"),
+                      ("act_squeeze={pen_press: 0.2}", "act_squeeze"), ("press_along=sideways", "press_along"),
                       ("close=0", "close"), ("squeeze_m=-0.01", "squeeze_m"), ("lfit=40", "lfit")):
         with pytest.raises(ConfigError, match=what):
             load_config(overrides=[f"ppo.script.{bad}"])
+
+
+def _hand_ground_contacts(env) -> int:
+    """Contact pairs between the hand's links and the ground in the env's scene now."""
+    u = env.unwrapped
+    ground = {b.entity for b in u.ground._bodies}
+    hand = {link._objs[0].entity for link in u.agent.robot.links}
+    n = 0
+    for c in u.scene.px.get_contacts():
+        ents = {b.entity for b in c.bodies}
+        n += bool(ents & ground) and bool(ents & hand) and any(p.separation < 0 for p in c.points)
+    return n
+
+
+def test_a_held_objects_support_leaves_the_hand_alone(objects, shadow):
+    """A pen starts held (tasks.Task.support): the open hand posed 3 cm into the ground beside
+    it touches nothing; the same pose beside a bottle, which stands on a table, is in contact
+    with the ground from the first step."""
+    from dextog_dist.sim.envs import make_env
+
+    pose = GraspPose.from_matrix(torch.eye(3)[None], torch.tensor([[0.3, 0.0, 0.0]]), torch.zeros(1, 22))
+    low = float(shadow.lowest_z(shadow.link_poses(pose)).min())
+    pose.trans[0, 2] -= low + 0.03
+    seen = {}
+    for family, task in (("pen", "pen_press"), ("bottle", "lift_and_hold")):
+        env = make_env(task, objects(family, 0).folder, pose)
+        env.reset(seed=0, options={"grasp_index": 0})
+        env.step(torch.zeros(env.action_space.shape))
+        seen[family] = _hand_ground_contacts(env)
+        env.close()
+    assert seen["pen"] == 0 and seen["bottle"] > 0
