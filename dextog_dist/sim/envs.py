@@ -3,8 +3,9 @@ task-oriented tasks and lift-and-hold), the object folder and the grasp records 
 
 Episode: the object at rest at the origin (its base frame on the ground; fixed for cap twisting;
 for a task that starts held, ``tasks.Task.support``, the pen's, the ground touches the object
-only, so the hand can hold it from below), the floating hand set at one of the grasps (drawn with the episode RNG, or ``options
-["grasp_index"]``) and its drive targets there; 100 control steps at 20 Hz (physics SIM_FREQ).
+only, so the hand can hold it from below), the floating hand set at one of the grasps (drawn
+with the episode RNG, or ``options["grasp_index"]``) and its drive targets there; 100 control
+steps at 20 Hz (physics SIM_FREQ).
 Observation (state): hand qpos/qvel (the agent's), object base pose, object joint value and
 theta, the palm centre relative to the object centre, the object's rise, and the starting grasp
 (root joints + grasp joints: the goal a goal-conditioned policy reads). Reward and success:

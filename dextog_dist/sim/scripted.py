@@ -10,8 +10,8 @@ agent's controllers):
    base fixed);
 3. the task's action over ``act`` steps: the actuating fingers (``grasp.rules.actuating_fingers``:
    the finger on the button or trigger, thumb and index/middle on a stapler) press a further
-   ``press_m`` (the task's ``press`` where it names one): a button or trigger the way it moves under the fingertip (``press_along``), a
-   stapler's pads along their normals; for cap twisting the wrist turns ``twist_rad``
+   ``press_m`` (the task's ``press`` where it names one): a button or trigger the way it moves
+   under the fingertip (``press_along``), a stapler's pads along their normals; for cap twisting the wrist turns ``twist_rad``
    about the object's vertical axis through the cap centre, fingers holding, over as many steps
    as the root's rotation limit needs (``twist_actions``: 86 for 3 rad);
 4. hold until the horizon (or success: ManiSkill ends the episode on it).
