@@ -7,6 +7,12 @@ steps pulling every distal and middle phalanx onto the surface from a thumb-oppo
 It touches the bottle with 15 links, the fingers wrap past the far side and the thumb holds the
 near side; it passes the lift test and the scripted verifier's lift.
 
+``pen_held_pinch``: a Shadow pinch of pen_000 (generator version 4) from the held start
+(``tasks.Task.support``): the index pad on the button, thumb and middle on the barrel, the hand's
+lowest link 17 mm under the support's top. One of session 30's guided pen grasps (128 attempts,
+seed 0, rule and lift test passed); the scripted pen press succeeds from it at seed 0 and at two
+jittered seeds (theta 1.0 each).
+
 ``palm_down_over_top``: an open hand palm-down over an object's top (e.g. bottle_000's cap),
 its finger pads pointing straight down: the table-pressing case of E_press and the lift test.
 """
@@ -21,6 +27,17 @@ BOTTLE_WRAP_R = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
 BOTTLE_WRAP_T = [0.0511, -0.124, 0.079]
 BOTTLE_WRAP_Q = [0.292, 0.536, 0.896, 0.215, 0.349, 0.745, 0.753, 0.451, -0.28, 0.556, 0.866, 0.435,
                  0.0, -0.215, 0.092, 1.134, 0.266, 0.663, 0.09, -0.12, -0.477, -1.365]
+
+
+PEN_HELD_R = [[0.947232, 0.248442, 0.202552], [0.189865, 0.07427, -0.978997], [-0.258267, 0.965795, 0.02318]]
+PEN_HELD_T = [0.0208, 0.131631, 0.064335]
+PEN_HELD_Q = [0.13303, 0.85578, 0.93828, 0.82816, 0.27803, 0.99295, 0.87816, 0.64154, -0.01194, 1.3838, 1.17909,
+              0.73096, 0.00223, -0.01293, 1.47593, 1.08055, 0.92782, 0.65258, 0.75757, 0.10322, -0.00029, 0.0]
+
+
+def pen_held_pinch() -> GraspPose:
+    """The held pen pinch of the module docstring (one grasp)."""
+    return GraspPose.from_matrix(torch.tensor([PEN_HELD_R]), torch.tensor([PEN_HELD_T]), torch.tensor([PEN_HELD_Q]))
 
 
 def bottle_side_wrap(n: int = 1, jitter_m: float = 0.0, jitter_rad: float = 0.0, seed: int = 0) -> GraspPose:

@@ -334,3 +334,21 @@ def test_a_held_objects_support_leaves_the_hand_alone(objects, shadow):
         seen[family] = _hand_ground_contacts(env)
         env.close()
     assert seen["pen"] == 0 and seen["bottle"] > 0
+
+
+def test_scripted_verifier_presses_the_held_pen_from_a_pinch_and_not_with_an_open_hand(objects, shadow):
+    """The held pen pinch (grasp.examples; its hand reaches 17 mm under the support's top, which
+    only a held start allows) clicks the pen's button in the scripted pen press; the same wrist
+    with the fingers open does nothing."""
+    from dextog_dist.grasp.examples import pen_held_pinch
+    from dextog_dist.sim.envs import make_env
+    from dextog_dist.sim.scripted import scripted_episode
+
+    pinch = pen_held_pinch()
+    assert float(shadow.lowest_z(shadow.link_poses(pinch)).min()) < -0.01
+    open_hand = GraspPose(trans=pinch.trans, rot6d=pinch.rot6d, qpos=torch.zeros(1, 22), batch_size=[1])
+    env = make_env("pen_press", objects("pen", 0).folder, torch.cat([pinch, open_hand]))
+    out = [scripted_episode(env, g) for g in (0, 1)]
+    env.close()
+    assert out[0]["success"] and out[0]["theta"] > 0.6 and out[0]["rise"] > 0.1
+    assert not out[1]["success"] and out[1]["theta"] < 0.1
