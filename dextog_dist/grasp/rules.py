@@ -217,10 +217,7 @@ def _holding(obj, tip: torch.Tensor, pad: torch.Tensor, q, tol: float) -> torch.
     distance beyond ``tol`` (m), plus 0.01 x how far its pad is from facing the surface (cosine
     to the outward normal at most -FACING; the normal is the distance's gradient, held fixed)."""
     d = obj.signed_distance(tip[:, None], q)[:, 0]
-    with torch.enable_grad():
-        x = tip.detach()[:, None].clone().requires_grad_(True)
-        normal = torch.autograd.grad(obj.signed_distance(x, q).sum(), x)[0][:, 0]
-    normal = torch.nn.functional.normalize(normal, dim=-1)
+    normal = obj.outward_normal(tip[:, None], q)[:, 0]
     return torch.relu(d - tol) + 0.01 * torch.relu((pad * normal).sum(-1) + FACING)
 
 

@@ -210,10 +210,7 @@ class Synthesiser:
         cand, _ = hand.contact_points(lp)
         cp = torch.gather(cand, 1, contact_idx[..., None].expand(-1, -1, 3))
         d_c = obj.signed_distance(cp)
-        with torch.enable_grad():  # object normals at the contacts (detached: a direction, not a variable)
-            probe = cp.detach().requires_grad_(True)
-            (g,) = torch.autograd.grad(obj.signed_distance(probe).sum(), probe)
-        inward = -torch.nn.functional.normalize(g, dim=-1)
+        inward = -obj.outward_normal(cp)  # object normals at the contacts
         hand_pts = hand.collision_points(lp)
         terms = {
             "fc": energies.force_closure(cp, inward, self.centre, cfg.fc_torque_length),

@@ -288,6 +288,14 @@ class ObjectModel:
         d_child = child(local.reshape(-1, 3)[idx])
         return d.flatten().index_put((idx,), torch.minimum(d.flatten()[idx], d_child)).view_as(d)
 
+    def outward_normal(self, points: torch.Tensor, q=0.0) -> torch.Tensor:
+        """points: B,P,3 (base frame) -> B,P,3 unit outward normals, the signed distance's
+        gradient, detached (a direction, not a variable), also when the caller is in no_grad."""
+        with torch.enable_grad():
+            x = points.detach().requires_grad_(True)
+            (g,) = torch.autograd.grad(self.signed_distance(x, q).sum(), x)
+        return torch.nn.functional.normalize(g, dim=-1)
+
     def depth_inside(self, points: torch.Tensor, q=0.0, distances: torch.Tensor | None = None) -> torch.Tensor:
         """points: B,P,3 (base frame) at joint states q (B or scalar) -> B: summed depth (m) of
         the points inside the object, sum relu(-d) (``grasp.energies.hand_in_object``).
