@@ -64,8 +64,9 @@ class RuleConfig:
 
     def __post_init__(self):
         for k, v in vars(self).items():
-            if not (v >= 0 if k == "pen_grip_weight" else v > 0):
-                raise ConfigError(f"rules.{k} must be {'>= 0' if k == 'pen_grip_weight' else 'positive'}, got {v}")
+            zero_ok = k == "pen_grip_weight"  # 0 turns the term off; every threshold must be positive
+            if not (v >= 0 if zero_ok else v > 0):
+                raise ConfigError(f"rules.{k} must be {'>= 0' if zero_ok else 'positive'}, got {v}")
 
 
 @dataclass

@@ -80,8 +80,7 @@ class UnknownTaskError(KeyError):
 def hand_clears_table(family: str | None) -> bool:
     """Whether grasps of ``family``'s objects keep the hand above the table they rest on (False
     for a family whose task starts held, ``Task.support``; True for the task-agnostic None)."""
-    task = TASKS.get(FAMILY_TASK.get(family, TASK_AGNOSTIC))
-    return task is None or task.support == "table"
+    return TASKS[FAMILY_TASK.get(family, TASK_AGNOSTIC)].support == "table"
 
 
 def get_task(task_id: str) -> Task:

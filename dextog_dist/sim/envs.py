@@ -161,7 +161,7 @@ def register_env() -> str:
     from dextog_dist.sim.agent import register_floating_hand
     from dextog_dist.sim.floating import ROOT_JOINTS, root_qpos
     from dextog_dist.sim.rewards import task_reward
-    from dextog_dist.tasks import get_task
+    from dextog_dist.tasks import get_task, hand_clears_table
 
     @ms_register(ENV_ID, max_episode_steps=HORIZON, override=True)
     class DexTogEnv(BaseEnv):
@@ -214,7 +214,7 @@ def register_env() -> str:
             b.add_box_collision(sapien.Pose(p=[0, 0, -0.05]), half_size=[2.0, 2.0, 0.05])
             b.initial_pose = sapien.Pose()
             self.ground = b.build_static(name="ground")
-            if not hand_hits_support(self.object_model.folder):  # a held object's support: the object's alone
+            if not hand_clears_table(self.object_model.family):  # a held object's support: the object's alone
                 self.ground.set_collision_group_bit(2, SUPPORT_IGNORE_BIT, 1)
                 for link in self.agent.robot.links:
                     link.set_collision_group_bit(2, SUPPORT_IGNORE_BIT, 1)

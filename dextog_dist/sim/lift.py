@@ -176,10 +176,11 @@ def _lift_scene(hand, obj_folder, pose: GraspPose, targets: torch.Tensor, cfg: L
 
     # A held object's support (tasks.Task.support) is the object's alone: the hand passes through.
     ignore = 0 if hand_hits_support(obj_folder) else 1 << SUPPORT_IGNORE_BIT
-    for shape in ground.find_component_by_type(sapien.physx.PhysxRigidStaticComponent).get_collision_shapes():
-        g = shape.get_collision_groups()
-        g[2] |= ignore
-        shape.set_collision_groups(g)
+    if ignore:
+        for shape in ground.find_component_by_type(sapien.physx.PhysxRigidStaticComponent).get_collision_shapes():
+            g = shape.get_collision_groups()
+            g[2] |= ignore
+            shape.set_collision_groups(g)
     hand_urdf = str(floating_urdf(hand))
     obj_urdf = str(Path(obj_folder) / "object_novisual.urdf")
     from dextog_dist.sim.envs import stated_stiffness

@@ -39,8 +39,8 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     out = verify(actor, env, seeds=1)
     assert out["success"].tolist() == [1.0] and torch.isfinite(out["return"]).all()
     env.close()
-    # A version-6 policy pressed with the uniform script; a version-5 policy ran PhysX's unbounded depenetration; a version-4 one acted in 50-iteration
-    # physics; a version-3 one did not record its script (it gets the defaults); a version-2 one
+    # A version-6 policy pressed with the uniform script; a version-5 policy ran PhysX's unbounded
+    # depenetration; a version-4 one acted in 50-iteration physics; a version-3 one did not record its script (it gets the defaults); a version-2 one
     # added its residual to the scripted step; a version-1 policy (before the action base) acted alone.
     import json
 
