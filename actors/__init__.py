@@ -1,6 +1,8 @@
 """Ray actors of the closed loop: thin adapters that put the library's roles
 (``dextog_dist.loop.roles``) and the store (``dextog_dist.loop.store``) behind Ray, with the
-resources of their role from the config. Nothing here computes: it only places and restarts."""
+resources of their role from the config. Nothing here computes: it only places and restarts.
+This module is the set of actor factories ``python -m dextog_dist.loop`` hands to the driver
+(``dextog_dist.loop.driver.run``); the library never imports it."""
 
 from __future__ import annotations
 
@@ -40,26 +42,26 @@ def store_actor(cfg, root, run: str):
 
 
 def synthesiser_actors(cfg, run: str, count: int):
-    from dextog_dist.loop.roles import Synthesiser
+    from dextog_dist.loop.roles import SynthesisRole
 
-    return [_remote(Synthesiser, cfg.loop.samplers, 2, f"{run}/synthesiser-{i}").remote(cfg) for i in range(count)]
+    return [_remote(SynthesisRole, cfg.loop.samplers, 2, f"{run}/synthesiser-{i}").remote(cfg) for i in range(count)]
 
 
 def sampler_actors(cfg, text_dim: int, run: str):
-    from dextog_dist.loop.roles import Sampler
+    from dextog_dist.loop.roles import SamplerRole
 
-    return [_remote(Sampler, cfg.loop.samplers, 2, f"{run}/sampler-{i}").remote(cfg, text_dim)
+    return [_remote(SamplerRole, cfg.loop.samplers, 2, f"{run}/sampler-{i}").remote(cfg, text_dim)
             for i in range(cfg.loop.samplers.count)]
 
 
 def verifier_actors(cfg, run: str):
-    from dextog_dist.loop.roles import Verifier
+    from dextog_dist.loop.roles import VerifierRole
 
-    return [_remote(Verifier, cfg.loop.verifiers, 2, f"{run}/verifier-{i}").remote(cfg, dict(cfg.loop.policies))
+    return [_remote(VerifierRole, cfg.loop.verifiers, 2, f"{run}/verifier-{i}").remote(cfg, dict(cfg.loop.policies))
             for i in range(cfg.loop.verifiers.count)]
 
 
 def learner_actor(cfg, text_dim: int, out, run: str):
-    from dextog_dist.loop.roles import Learner
+    from dextog_dist.loop.roles import LearnerRole
 
-    return _remote(Learner, cfg.loop.learner, 1, f"{run}/learner").remote(cfg, text_dim, str(out))
+    return _remote(LearnerRole, cfg.loop.learner, 1, f"{run}/learner").remote(cfg, text_dim, str(out))

@@ -25,12 +25,13 @@ def main() -> None:
     ap.add_argument("--run-dir", type=Path, default=Path("runs/bench_loop"))
     args = ap.parse_args()
     from dextog_dist.config import load_config
+    import actors
     from dextog_dist.loop.driver import run
 
     if args.run_dir.exists():
         shutil.rmtree(args.run_dir)
     cfg = load_config(args.config, [*args.set, f"run_dir={args.run_dir}"])
-    rep = run(cfg, progress=True)
+    rep = run(cfg, actors, progress=True)
     led = rep["ledger"]
     verified = sum(r["verified"] for r in rep["rounds"])
     print(f"\nloop: {rep['seconds']} s wall, {rep['cluster_cpus']:g} CPUs, {verified} grasps verified "

@@ -87,7 +87,8 @@ def main() -> None:
     res = Results("ppo")
     # The saved rows of the tasks not run now stay (one task can be rerun alone; two runs of
     # different tasks can share the file). Rows of the tasks run now are replaced, older
-    # figure names (a changed frame budget) included; so is the pre-session-27 averaged speed.
+    # figure names (a changed frame budget) included; so is the averaged speed figure that runs
+    # before 2026-12-21 wrote.
     mine = tuple(f"{t}:" for t in args.tasks)
 
     def keep(figure: str) -> bool:
@@ -131,7 +132,7 @@ def main() -> None:
                 if hand_clears_table(FAMILY[task]) else None)
         env = ppo_env(task, obj.folder, pose, hand.spec.name, dataclasses.replace(cfg, base="none"))
         t0 = time.perf_counter()
-        scripted = float(scripted_verify(env._env, seeds=args.seeds, progress=True, params=cfg.script)["success"].mean())
+        scripted = float(scripted_verify(env.gym_env, seeds=args.seeds, progress=True, params=cfg.script)["success"].mean())
         t_scr = time.perf_counter() - t0
         env.close()
         folder = Path(args.out) / task

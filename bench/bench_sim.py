@@ -24,7 +24,7 @@ def main() -> None:
     args = ap.parse_args()
     from dextog_dist.grasp.examples import bottle_side_wrap
     from dextog_dist.objects.model import ObjectModel
-    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.rl.env import RLTaskEnv
     from dextog_dist.sim.envs import SIM_FREQ, make_env
     from dextog_dist.sim.scripted import scripted_episode
 
@@ -52,7 +52,7 @@ def main() -> None:
     print(f"scripted verifier: {eps:.2f} episodes/s (ends at success)")
     res.add("scripted verifier", eps, "episodes/s")
     env.close()
-    tenv = DexTogEnv("lift_and_hold", folder, grasp, sim_freq=hz)
+    tenv = RLTaskEnv("lift_and_hold", folder, grasp, sim_freq=hz)
     tenv.set_seed(0)
     t = time.perf_counter()
     tenv.rollout(args.steps, break_when_any_done=False)

@@ -18,8 +18,8 @@ many cores as workers (what ``dextog synthesize --set synthesis.workers=2`` does
 "acc/s" is a family's accepted grasps per second of its own synthesis on its core, times the
 workers (the machine's rate when every core runs such a job; measured with the other worker
 busy beside it, except for a last odd job); "wall" lines divide the totals by the wall time of
-the whole run. ``--workers 1`` runs everything in this process with all threads (the figures
-of sessions before 12).
+the whole run. ``--workers 1`` runs everything in this process with all threads (as the figures
+recorded before 2026-12-17 were measured).
 """
 
 from __future__ import annotations
@@ -46,17 +46,19 @@ def _replace(cfg, items: list[str]):
 
 def run_family(fam: str, n: int, cfg: SynthesisConfig, lift_cfg: LiftConfig, seed: int, threads: int) -> dict:
     """Synthesis, then the lift test, of object 0 of ``fam``: counts, seconds and the metrics."""
-    from dextog_dist.grasp.synthesis import synthesize_object
+    from dextog_dist.config import load_config
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.sim.lift import FAILURE_MODES, failure_modes, lift_test
+    from dextog_dist.stages import synthesize
 
     torch.set_num_threads(threads)
     hand = HandModel.from_name("shadow")
     obj = ObjectModel.generated(fam, 0)
     obj.sdf_grids()  # built (or read from the cache) outside the timing
     t = time.perf_counter()
-    rec, _, _ = synthesize_object(hand, obj, n, cfg, seed=seed, progress=False)
+    # The stage without its lift test: the lift test runs below, for its failure modes too.
+    rec = synthesize(hand, obj, n, dataclasses.replace(load_config(None, []), synthesis=cfg), seed=seed, lift=False).record
     t_syn = time.perf_counter() - t
     m = 0 if rec is None else rec.batch_size[0]
     res = lift_test(hand, obj.folder, rec.pose, lift_cfg) if m else None
@@ -72,7 +74,7 @@ def run_family(fam: str, n: int, cfg: SynthesisConfig, lift_cfg: LiftConfig, see
     if out["lifted"]:
         from dextog_dist.grasp.metrics import collision_free_rate
 
-        pen, q1 = rec.metrics["penetration_cm"][lifted], rec.metrics["q1"][lifted]
+        pen, q1 = rec.metrics["pen_cm"][lifted], rec.metrics["q1"][lifted]
         out.update(q1=float(q1.mean()), q1_pos=float((q1 > 0).float().mean()), pen=float(pen.mean()),
                    eta_f=collision_free_rate(pen))
     return out

@@ -106,7 +106,7 @@ def check_synthesis(args, device) -> dict:
 def check_sim(args, device) -> dict:
     from dextog_dist.grasp.examples import bottle_side_wrap
     from dextog_dist.objects.model import ObjectModel
-    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.rl.env import RLTaskEnv
     from dextog_dist.sim.envs import make_env
 
     folder = ObjectModel.generated("bottle", 0).folder
@@ -121,7 +121,7 @@ def check_sim(args, device) -> dict:
     dt = time.perf_counter() - t
     out["env_steps_per_s"] = n * steps / dt
     env.close()
-    tenv = DexTogEnv("lift_and_hold", folder, grasp, sim_backend=args.sim_backend, num_envs=n,
+    tenv = RLTaskEnv("lift_and_hold", folder, grasp, sim_backend=args.sim_backend, num_envs=n,
                      device=device if args.sim_backend == "physx_cuda" else "cpu")
     tenv.set_seed(0)
     t = time.perf_counter()

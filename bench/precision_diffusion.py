@@ -8,8 +8,9 @@ Prints, for the dataset's grasps of the object and for n unrefined samples per s
 (cm; negative = inside), wrist distance from the object's vertical axis (cm). Then the one-step
 denoising error: the grasps noised to step t (q_sample, 4 draws) and their clean pose predicted
 in one step; mean wrist and fingertip distance (mm) to the clean grasp, for the noisy input and
-for the prediction. Session 7 chose the pose space (diffusion.trans_origin, trans_scale,
-rot_scale) and diffusion.ddim_eta with this on an overfit model of 28 grasps.
+for the prediction. The pose space (diffusion.trans_origin, trans_scale, rot_scale) and
+diffusion.ddim_eta were chosen with this on an overfit model of 28 grasps
+(docs/experiments/code-diffusion.md#e-pose-space).
 """
 
 from __future__ import annotations

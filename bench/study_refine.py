@@ -59,7 +59,7 @@ def main() -> None:
         with torch.no_grad():
             kw = model.cfg.sampling() | ({} if args.sample_steps is None else {"steps": args.sample_steps})
             pose = model.sample(cloud, args.n, None, generator=g, **kw)
-        q = obj._q(0.0, args.n)
+        q = obj.joint_states(0.0, args.n)
         for name, cfg in variants:
             t = time.perf_counter()
             out, rep = refine(hand, obj, pose, cfg)

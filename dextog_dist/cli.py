@@ -96,7 +96,7 @@ def _objects_import(args) -> int:
 
 def _filter(args) -> int:
     from dextog_dist.config import load_config
-    from dextog_dist.grasp.filtering import filter_dataset
+    from dextog_dist.stages import filter_dataset
 
     cfg = load_config(args.config, args.set)
     out = args.out or Path(f"{args.dataset}_{args.task}")
@@ -118,7 +118,7 @@ def _object_from_arg(text: str):
 
 def _synthesize(args) -> int:
     from dextog_dist.config import load_config
-    from dextog_dist.grasp.synthesis import synthesize_dataset
+    from dextog_dist.stages import synthesize_dataset
     from dextog_dist.hand.model import HandModel
     from dextog_dist.tasks import get_task
 
@@ -299,84 +299,61 @@ def _verify(args) -> int:
     from dextog_dist.dataset import read_dataset, write_dataset
     from dextog_dist.hand.model import HandModel
     from dextog_dist.objects.model import ObjectModel
-    from dextog_dist.rl.env import ppo_env
+    from dextog_dist.records import Columns, Provenance, relabel
+    from dextog_dist.stages import verdicts, verify
 
     cfg = load_config(args.config, args.set)
     ds = read_dataset(args.dataset)
-    pcfg = cfg.ppo
-    if args.policy is not None:
-        from dextog_dist.rl.ppo import load_policy, verify
-
-        actor, _, pcfg = load_policy(args.policy)  # the policy's own physics and action base
     hand = HandModel.from_name(ds.hand["name"])
     objects, grasps, total, passed = [], {}, 0, 0
     for entry, cols in _task_grasps(ds, args.task, None):
-        folder = ds.object_folder(entry["id"])
-        env = ppo_env(args.task, folder, cols, hand.spec.name, pcfg)
-        if args.policy is None:
-            from dextog_dist.sim.scripted import scripted_verify
-
-            res = scripted_verify(env._env, seeds=args.seeds, progress=True, params=pcfg.script)
-        else:
-            res = verify(actor, env, seeds=args.seeds)
-        env.close()
-        ok = res["success"] >= 0.5
-        cols = dict(cols)
-        cols["success"] = ok.numpy().astype(np.int8)
-        cols["source"] = np.where(ok.numpy(), "verified", cols["source"])
-        objects.append((ObjectModel.load(folder), entry["split"]))
+        obj = ObjectModel.load(ds.object_folder(entry["id"]))
+        ok = verdicts(verify(args.task, obj, cols, hand.spec.name, cfg.ppo, policy=args.policy, seeds=args.seeds,
+                             progress=args.policy is None))
+        cols = relabel(cols, success=ok)
+        cols[Columns.SOURCE] = np.where(ok == 1, Provenance.VERIFIED, cols[Columns.SOURCE])
+        objects.append((obj, entry["split"]))
         grasps[entry["id"]] = cols
         total, passed = total + len(ok), passed + int(ok.sum())
         print(f"{entry['id']}: {int(ok.sum())} of {len(ok)} grasps complete {args.task}")
-    tasks = sorted({str(t) for c in grasps.values() for t in c["task"]})
+    tasks = sorted({str(t) for c in grasps.values() for t in c[Columns.TASK]})
     write_dataset(args.out, hand, objects, grasps, tasks, overwrite=args.overwrite)
     print(f"{passed} of {total} verified ({'PPO policy' if args.policy else 'scripted'}); wrote {args.out}")
     return 0
 
 
 def _generate(args) -> int:
-    import torch
-
     from dextog_dist.config import load_config
-    from dextog_dist.dataset import records_to_arrays, write_dataset
-    from dextog_dist.diffusion.refine import refine
+    from dextog_dist.dataset import write_dataset
     from dextog_dist.diffusion.train import load_checkpoint
-    from dextog_dist.grasp.metrics import grasp_q1
+    from dextog_dist.grasp.metrics import collision_free_rate
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
-    from dextog_dist.language.templates import TASK_AGNOSTIC
     from dextog_dist.objects.library import UNSEEN_SEEDS
-    from dextog_dist.records import GraspRecord, Provenance
+    from dextog_dist.records import TASK_AGNOSTIC, Provenance, to_columns
+    from dextog_dist.stages import generate
     from dextog_dist.tasks import get_task
 
     cfg = load_config(args.config, args.set)
-    spec = get_task(args.task) if args.task else None
-    task = spec.id if spec else TASK_AGNOSTIC
+    task = get_task(args.task).id if args.task else TASK_AGNOSTIC
     hand = HandModel.from_config(cfg.hand)
     model, meta = load_checkpoint(args.checkpoint, hand)
     obj = _object_from_arg(args.object)
     enc = TextEncoder(meta["text_encoder"], use_cache=cfg.text.cache)
-    text = enc.encode([args.text])[0] if args.text else None
-    d = model.cfg
-    cloud, _ = obj.surface_points(0.0, d.object_points, seed=cfg.seed)
-    g = torch.Generator().manual_seed(cfg.seed)
-    pose = model.sample(cloud[0], args.n, text, generator=g, **cfg.diffusion.sampling())
-    steps = 0 if args.no_refine else cfg.diffusion.refine_steps
-    oriented = spec is not None and spec.task_oriented and spec.family == obj.family  # a task with a rule here
-    pose, rep = refine(hand, obj, pose, cfg.diffusion, steps=steps, task=task if oriented else None, rules=cfg.rules)
-    q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
-    print(f"{args.n} grasps; penetration {float(rep.pen_before_cm.mean()):.3f} -> {float(rep.pen_after_cm.mean()):.3f} cm, "
-          f"eta_f {rep.eta_f_before:.2f} -> {rep.eta_f_after:.2f}; mean Q1 {float(q1.mean()):.4f}"
-          + ("" if rep.table_before_cm is None else f"; under the table {float(rep.table_before_cm.mean()):.3f}"
-             f" -> {float(rep.table_after_cm.mean()):.3f} cm"))
-    rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=obj.id, task_id=task, text=args.text or "",
-                             source=Provenance.AMPLIFIED)
-    rec = rec.with_metric("q1", q1).with_metric("penetration_cm", rep.pen_after_cm)
+    out = generate(model, hand, obj, cfg, args.n, args.text, enc, task=task, seed=cfg.seed,
+                   refine_steps=0 if args.no_refine else None, measure_q1="all")
+    print(f"{args.n} grasps; penetration {float(out.pen_raw_cm.mean()):.3f} -> {float(out.pen_cm.mean()):.3f} cm, "
+          f"eta_f {collision_free_rate(out.pen_raw_cm):.2f} -> {collision_free_rate(out.pen_cm):.2f}; "
+          f"mean Q1 {float(out.q1.mean()):.4f}"
+          + ("" if out.table_raw_cm is None else f"; under the table {float(out.table_raw_cm.mean()):.3f}"
+             f" -> {float(out.table_cm.mean()):.3f} cm")
+          + ("" if out.rule_ok is None else f"; {task}'s rule passed by {float(out.rule_ok.float().mean()):.2f}"))
     split = "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen"
-    out = write_dataset(args.out, hand, [(obj, split)], {obj.id: records_to_arrays(rec)}, [task],
-                        overwrite=args.overwrite)
-    _grasp_sheet(hand, obj, pose[: min(4, args.n)], q1, out / "grasps.png", args.text or "task-agnostic")
-    print(f"wrote {out} and {out / 'grasps.png'}")
+    folder = write_dataset(args.out, hand, [(obj, split)], {obj.id: to_columns(out.records(hand, obj, Provenance.AMPLIFIED))},
+                           [task], overwrite=args.overwrite)
+    _grasp_sheet(hand, obj, out.pose[: min(4, args.n)], out.q1, folder / "grasps.png", args.text or "task-agnostic")
+    print(f"wrote {folder} and {folder / 'grasps.png'} (grasps stored under task {task}"
+          + (", as no --task was given)" if not args.task else ")"))
     return 0
 
 
@@ -491,7 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
     am.add_argument("--config", type=Path, default=None)
     am.add_argument("--set", action="append", default=[], metavar="A.B=VALUE")
     am.set_defaults(func=_amplify)
-    ev = sub.add_parser("evaluate", help="a trained generator's quality and language figures -> JSON")
+    ev = sub.add_parser("eval-model", aliases=["evaluate"],
+                        help="a trained generator's quality and language figures -> JSON (old name: evaluate)")
     ev.add_argument("--checkpoint", type=Path, required=True)
     ev.add_argument("--objects", nargs="+", required=True, help="object ids (bottle_008) or folders")
     ev.add_argument("--split", default="all", choices=["seen", "unseen", "all"])

@@ -54,11 +54,8 @@ class RuleConfig:
     # The pen's soft rule (grasp.rules.rule_energy, guided synthesis and task refinement only;
     # the rule filter is the paper's) also asks the pads that do not press to hold the barrel:
     # within pen_grip_mm of it and facing it, this weight relative to the button term; 0 = off.
-    # Session 30 (held start, runs/s30/held.py + ssweep.py: 128 guided attempts, seed 0, rule and
-    # lift test, scripted verifier with the 5 cm pen press), pen_000 / 001 / 002, scripted
-    # successes of candidates: weight 0: 19 / 55, 21 / 66, 20 / 51 (0.35 pooled); 2: 22 / 44,
-    # 19 / 47, 18 / 40 (0.45); 10: 4 / 17, 7 / 24 (pen_000 / 001; 0.5: 15 / 57 on pen_000). As
-    # many successes per attempt at 0 and 2; at 2 fewer candidates fail.
+    # 2 gives as many scripted successes per attempt as 0 with fewer failing candidates
+    # (docs/experiments/code-rules-tasks.md#e-pen-grip).
     pen_grip_mm: float = 1.0
     pen_grip_weight: float = 2.0
 
@@ -81,10 +78,9 @@ class TextConfig:
 class SynthesisConfig:
     """The analytic synthesiser (DexGraspNet's defaults where it has them)."""
 
-    # Grasps optimised together per object. Per grasp-step on 2 cores (bottle, one process,
-    # session 5): 0.67 ms at 64, 0.58 at 128, 0.48 at 256, 0.47 at 512 (the per-call overheads
-    # amortise). Session 12 (sparse penetration terms and broad phases, spray press, 1 thread
-    # as in a worker, first 60 steps): 1.03 ms at 16, 0.29 at 256, 0.24 at 512, 0.28 at 1024.
+    # Grasps optimised together per object: the per-call overheads amortise over the batch,
+    # and the time per grasp-step stops falling around 512
+    # (docs/experiments/code-config-synthesis.md#e-batch).
     batch: int = 512
     steps: int = 1500  # DexGraspNet runs 6000; fewer suffice for the small objects here
     n_contacts: int = 4
@@ -96,10 +92,8 @@ class SynthesisConfig:
     # primitives (their radii and half extents grown by it), not only those inside: the hand
     # then keeps off the samples, and with them off the surface between the samples that
     # a sparse cloud leaves open. Acceptance still counts the points inside the real hand.
-    # bench_synthesis --families spray_press stapler --n 128 (session 14), margin 0 / 1 / 2 mm:
-    # mean penetration 0.187 / 0.106 / 0.077 cm and 0.203 / 0.141 / 0.110 cm, but accepted
-    # 45 / 37 / 32 and 39 / 32 / 29, lift 0.56 / 0.51 / 0.56 and 0.46 / 0.25 / 0.24 (a hand
-    # held off the surface squeezes less): a trade, so off by default.
+    # Off by default: a margin lowers penetration but accepts and lifts fewer grasps (a hand
+    # held off the surface squeezes less; docs/experiments/code-config-synthesis.md#e-pen-margin).
     pen_margin_mm: float = 0.0
     table: bool = True  # the object stands on a table at z = 0: penalise the hand below it
     w_dis: float = 100.0
@@ -108,41 +102,25 @@ class SynthesisConfig:
     w_joints: float = 1.0
     w_ground: float = 100.0
     # E_press (grasp.energies.table_press): the downward pad normals of the fingertips within
-    # press_near_mm of the object. Most lift-test failures are "pressed" (sim.lift.failure_modes:
-    # the squeeze pushes the object into the table and the grip lets go on the way up). Session
-    # 15, n 128 per run, paired seeds (w_press 0 -> 1), lifted / accepted: stapler 18/39 -> 16/36,
-    # spray press 25/45 -> 30/42 and 16/35 -> 22/37 (seed 1), trigger 14/34 -> 24/38 and 19/38
-    # -> 18/38 (seed 1), bottle 32/45 -> 32/46, pen (n 256) 7/50 -> 10/52; in all 131/286 (0.46)
-    # -> 152/289 (0.53), pressed failures 86 -> 58, as many accepted. w_press 3 on stapler and
-    # trigger: 16/35, 22/36 (no better than 1). bench_synthesis --n 256 at w_press 1 against
-    # session 14's w_press 0: pooled lift share 0.49 -> 0.50 (within one run's noise).
-    # Session 18: the premise does not hold. Most lifting grasps press into the table as much
-    # (the ground over twice the weight under 41-78% of them); failures grip weakly sideways
-    # (sim.lift's docstring). Kept: it costs nothing measurable and lost no grasps.
+    # press_near_mm of the object, meant against lift-test failures that push the object into
+    # the table. Lifting grasps turned out to press as much (failures grip weakly sideways,
+    # sim.lift's docstring); kept on as it costs nothing measurable
+    # (docs/experiments/code-config-synthesis.md#e-wpress).
     w_press: float = 1.0
     press_near_mm: float = 10.0
     # E_part (grasp.energies.part_push): the near pads' net push along the moving part's joint
     # motion (pads on the part only; press_near_mm again). The lift test's squeeze that pushes a
     # part along its joint moves it (a stapler's arm shuts, a sprayer's head goes down) instead
-    # of gripping. Not applied to task-guided synthesis. Session 17, 128 grasps of object 0,
-    # w_part 0 -> 1 on the same seeds, lifted / accepted: stapler 15/53 -> 17/53 (seed 1: 10/37
-    # -> 16/39), spray press 33/58 -> 37/53, 30/52 -> 29/52, 33/63 -> 37/63 (seeds 0-2), trigger
-    # 32/52 -> 36/52, 28/45 -> 29/42, 32/47 -> 32/48, bottle 54/68 -> 59/72, 41/55 -> 41/59, pen
-    # 6/33 -> 7/33: in all 314/563 (0.56) -> 340/566 (0.60). w_part 3: no better (press 33/48,
-    # trigger 32/54, stapler 16/49 on seed 0). But bench_synthesis at n 512 (against session
-    # 16's w_part 0): lift share stapler 0.27 -> 0.34, spray press 0.56 -> 0.54, trigger 0.61 ->
-    # 0.55, bottle 0.73 -> 0.70, pen 0.17 -> 0.19, pooled 0.51 -> 0.50; and staplers at n 256,
-    # seeds 3 / 4: 20/90 -> 18/89, 27/78 -> 25/78. So noise-level overall (staplers over every
-    # run 117/423 -> 133/425). Kept on: it costs no accepted grasps and nothing measurable per
-    # step, and it removes a push the lift test shows to fail.
+    # of gripping. Not applied to task-guided synthesis. Its gain is at noise level overall;
+    # kept on as it costs no accepted grasps or time and removes a push the lift test shows to
+    # fail (docs/experiments/code-config-synthesis.md#e-wpart).
     w_part: float = 1.0
     step_size: float = 0.005
     temperature: float = 18.0
     temperature_decay: float = 0.95
     # DexGraspNet: 30 over 6000 steps. 16 over 1500 steps cools (and shrinks the step) half as
-    # fast as that schedule scaled down (8): measured on 64 grasps per family, the lift-test pass
-    # rate of all final poses went 22% -> 41% (bottle), 5% -> 17% (stapler), 11% -> 23% (spray
-    # press); 30 left them hot (contacts 5 mm off).
+    # fast as that schedule scaled down (8), and lifts about twice as many final poses; 30 left
+    # them hot (docs/experiments/code-config-synthesis.md#e-annealing).
     annealing_period: int = 16
     rms_decay: float = 0.98
     switch_prob: float = 0.5
@@ -166,17 +144,13 @@ class SynthesisConfig:
     # Links (or finger roles) the first selected contacts must lie on, one per slot (each must be
     # among contact_links when those are given). ("thumb",) keeps one of the n_contacts on the
     # thumb's distal pad, so E_fc balances the fingers against an opposing thumb; () lets every
-    # slot draw from contact_links. Session 16, 128 grasps of object 0, seed 0, () -> ("thumb",),
-    # accepted / lifting: stapler 40/18 -> 53/15, spray press 40/29 -> 58/33, spray trigger
-    # 38/25 -> 52/32, bottle 41/28 -> 68/54, pen 24/2 -> 33/6 (in all 183/102 -> 264/140).
+    # slot draw from contact_links. The thumb slot accepts more grasps and lifts more in all
+    # (docs/experiments/code-config-synthesis.md#e-contact-slots).
     contact_slots: tuple[str, ...] = ("thumb",)
     # Acceptance: net normal wrench, mean contact distance, summed penetration, self-penetration.
-    # Chosen on the lift test (192 grasps, 3 families): E_fc <= 0.5 and spen <= 1 mm accepted 7%
-    # (64% of them lift); <= 1.0 and <= 2 mm accept 17% (62% lift), so 2.3x the lifting grasps.
-    # Most lifting grasps have E_fc 0.8-1.4: four selected contacts summarise a grasp poorly.
-    # With the lift test after it (lift_filter, the default) E_fc only prunes: on 64 grasps each
-    # of bottle / stapler / spray_press, E_fc <= 1.0 then the lift keeps 10 / 4 / 6, E_fc <= 2.0
-    # keeps 19 / 7 / 9 (mean Q1 0.19 / 0.10 / 0.16). Without a lift test, use 1.0.
+    # Four selected contacts summarise a grasp poorly, so a tight E_fc bound drops grasps that
+    # lift; with the lift test after it (lift_filter) E_fc only prunes. Without a lift test, use
+    # 1.0 (docs/experiments/code-config-synthesis.md#e-accept).
     accept_fc: float = 2.0
     accept_contact_mm: float = 5.0
     accept_pen_sum_mm: float = 5.0
@@ -186,9 +160,9 @@ class SynthesisConfig:
     w_task: float = 100.0
     task_init_cm: float = 4.0
     # Energy weights that replace the ones above when synthesis is guided by a task, per task.
-    # Cap twisting bunches five fingertips on the cap: at the defaults every final pose on
-    # bottle_000 self-penetrates (median 2.5 cm summed, 0 of 128 accepted); w_spen 100 with
-    # w_task 300 accepts 13 (41 over six bottles, mean Q1 ~0.05). A mapping given in YAML
+    # Cap twisting bunches five fingertips on the cap: at the defaults every final pose
+    # self-penetrates, and a heavier w_spen with w_task 300 lets some through
+    # (docs/experiments/code-config-synthesis.md#e-cap-weights). A mapping given in YAML
     # replaces this one whole.
     task_weights: dict[str, dict[str, float]] = field(
         default_factory=lambda: {"cap_twist": {"w_spen": 100.0, "w_task": 300.0}})
@@ -197,35 +171,19 @@ class SynthesisConfig:
     # YAML replaces this one whole. The built-in ones (these defaults) step aside for any
     # setting this section changes from its default: synthesis.accept_fc=100 reaches pens too.
     # Pen: a three-finger pinch (distal pads only, one contact on each of the thumb's, index's and
-    # middle finger's by contact_slots, the hand's "pinch" pose to start from, E_fc <= 3).
-    # bench_synthesis --families pen --n 256, seeds 0 and 1 (session 14, before the thumb slot):
-    # accepted 50 and 41, of which 7 and 6 lift the pen (Q1 ~0.02, pen 0.13 / 0.06 cm); the plain
-    # settings accept 1-8 of 256-512 and none lifts. The thumb slot (session 16, same seed each):
-    # 128 grasps seed 0, 24 -> 33 accepted, 2 -> 6 lifting; 256 grasps seed 1, 29 -> 49 accepted, 5
-    # -> 7 lifting (without it half the pinches selected no thumb contact and the thumb stayed ~14
-    # mm off the pen). One slot per finger, three contacts (session 20): with one thumb slot the
-    # accepted pinches often held the pen with one or two fingers while the rest hovered (the
-    # acceptance asks a mean contact distance: the thumb's nearest candidate was a median 10 mm off,
-    # some index or middle pads 4-9 cm). 128 grasps of pen_000, seeds 0-3, lift test of session 19,
-    # lifted / accepted: one thumb slot of four contacts 4/33, 1/31, 0/26, 4/31 (9/121); three slots
-    # of four 5/22, 5/28, 1/21 (seeds 0-2); three slots of three 5/26, 7/34, 2/28, 4/29 (18/117).
-    # w_dis 300 on top accepts 5-6 of 128.
-    # Pens also start from above with the fingers across the barrel (init_normal_min_z 0.97,
-    # init_axis_angle_deg 50; session 25, runs/s25/pen.py: synthesis + lift test, 128 attempts,
-    # lifted / accepted). Of the accepted pinches of a top approach, none whose fingers lay within
-    # 30 deg of the barrel lifted (0 of 52), 79 of 139 of the others did. pen_000 and pen_001,
-    # seeds 0-1: before 3/22, 7/21, 4/32, 5/27 (19/102); from above (z 0.97) 13/42, 16/43,
-    # 27/54, 23/52; with the fingers >= 30 deg off the axis 19/44, 19/42, 34/59, 36/59; >= 50 deg
-    # 31/64, 26/52, 44/70, 45/73 (146/259: 7.7x the lifting grasps per attempt); >= 70 deg 101/259.
-    # pen_002 / pen_003 seed 0: 2/15 -> 15/37, 3/31 -> 40/69. Staplers lose from above (18/41,
-    # 18/32 -> 10/51, 15/54) and lift as often across the axis alone (22/50, 25/49).
+    # middle finger's by contact_slots, the hand's "pinch" pose to start from, E_fc <= 3): with
+    # one thumb slot, pinches were accepted that held the pen with one or two fingers. Pens also
+    # start from above with the fingers across the barrel (init_normal_min_z 0.97,
+    # init_axis_angle_deg 50): pinches along the barrel do not lift it. Each step multiplied the
+    # lifting pen grasps; staplers lose from above
+    # (docs/experiments/code-config-synthesis.md#e-pen-settings).
     family_settings: dict[str, dict[str, Any]] = field(default_factory=lambda: _builtin_family_settings())
     # Keep only accepted grasps that pass the lift test (section ``lift``), the paper's rule stage.
     lift_filter: bool = True
     # Processes that synthesise objects side by side (``dextog synthesize``), each with
     # cores / workers torch threads. The energy is many small ops, which two threads share
-    # poorly: on 2 cores two 1-thread processes make 1.35x the grasps per second of one
-    # 2-thread process. 1 = everything in this process.
+    # poorly: two 1-thread processes make more grasps per second than one 2-thread process
+    # (docs/experiments/code-config-synthesis.md#e-workers). 1 = everything in this process.
     workers: int = 1
 
     def __post_init__(self):
@@ -326,35 +284,18 @@ class LiftConfig:
     hold_s: float = 0.5
     # Finger targets move the pads this far along their inward normals beyond the grasp: the
     # grip force is the PD stiffness times this offset (DexGraspNet squeezes along normals).
-    # With slip_from, chosen (session 18) for agreeing with what the grasps do later: the
-    # scripted lift-and-hold verifier in DexTOG-v1 (3 cm squeeze, 12 cm lift until session 20),
-    # run on the same energy-accepted grasps (object 0 of the five families, seeds 0 and 1, 486
-    # grasps; study script). Share of grasps on which the two agree, seed 0 / seed 1:
-    #   1 cm, slip from the grasp (until session 17): spray press 0.74 / 0.79, trigger 0.73 /
-    #     0.64, bottle 0.88 / 0.85, stapler 0.81 / 0.82, pen 0.79 / 0.81 (pooled 0.79);
-    #   1 cm, from the closing's end: 0.77 / 0.83, 0.77 / 0.67, 0.86 / 0.86, 0.81 / 0.82, 0.82 / 0.77;
-    #   2 cm, from the closing's end: 0.89 / 0.85, 0.73 / 0.67, 0.89 / 0.92, 0.87 / 0.82, 0.88 /
-    #     0.97 (pooled 0.85; the default);
-    #   3 cm, from the closing's end: 0.89 / 0.87, 0.63 / 0.62, 0.93 / 0.93, 0.68 / 0.64, 0.94 / 0.97;
-    #   2 / 3 cm from the grasp: pooled 0.76 / 0.65 (a stronger squeeze moves the object in the
-    #     grip during the closing, by over 2 cm in 4-23 of 31-72 grasps, and then holds it).
-    # Seed 0 chose the setting, seed 1 confirmed it. (Seed 0's runs of the variants other than
-    # the default also asked a 4 cm rise; on the default that moved only trigger, 0.71 -> 0.73.)
-    # The old test rejected grasps the verifier lifts (spray press 11 / 10 of 45 / 38, bottle
-    # 6 / 8); the new one 3 / 3 and 6 / 5.
+    # With slip_from, chosen so that the test agrees best with what the grasps do later, under
+    # the scripted lift-and-hold verifier of DexTOG-v1
+    # (docs/experiments/code-sim-physics.md#e-lift-squeeze).
     squeeze_m: float = 0.02
     # Where the slip is measured from: "closed" (the end of the closing: does the object stay
     # with the hand as it rises) or "grasp" (the grasp pose, the closing's movement included).
     slip_from: str = "closed"
     # The object point whose movement in the hand is the slip: "centre" (the bounding-box centre
-    # at rest, grasp.metrics.object_frame_info) or "origin" (the base frame's origin, until
-    # session 18). A sprayer's origin sits ~13 cm below its centre, under the grip, so a few
-    # degrees of turn in a grip that holds read as 2 cm there. Agreement with the verifier as
-    # above (2 cm squeeze, from the closing's end), origin -> centre, seeds 0 / 1 / 2 (study
-    # script; seed 2 without pens): spray press 0.89 -> 0.92 / 0.85 -> 0.85 / 0.90 -> 0.89,
-    # trigger 0.73 -> 0.75 / 0.67 -> 0.83 / 0.69 -> 0.73, bottle 0.89 -> 0.85 / 0.92 -> 0.97 /
-    # 0.89 -> 0.98, stapler 0.87 -> 0.87 / 0.82 -> 0.82 / 0.86 -> 0.88, pen unchanged (its
-    # centre is 0.7 cm up); pooled 0.853 -> 0.852 / 0.846 -> 0.889 / 0.843 -> 0.876.
+    # at rest, grasp.metrics.object_frame_info) or "origin" (the base frame's origin, the older
+    # rule). A sprayer's origin sits ~13 cm below its centre, under the grip, so a few degrees
+    # of turn in a grip that holds read as 2 cm there
+    # (docs/experiments/code-sim-physics.md#e-slip-point).
     slip_point: str = "centre"
     friction: float = 1.0  # static = dynamic friction of hand and object (rubber on plastic)
     finger_stiffness: float = 30.0  # N m / rad
@@ -366,12 +307,9 @@ class LiftConfig:
     # PhysX settings of the lift test's scenes: a contact solve at least as converged as that of
     # the task envs that verify the grasps later (sim.envs, DexTOG-v1: 100 Hz x 100 position
     # iterations, 5 mm; here 240 Hz x 50 = 12,000 iterations per simulated second against their
-    # 10,000), so the filter does not drop grasps that hold there. At SAPIEN's defaults (10, 1
-    # cm; every lift figure before session 12) the test passed fewer of the energy-accepted
-    # grasps of object 0 (256 attempts): spray press 34 vs 50 of 76, bottle 59 vs 68 of 91,
-    # stapler 10 vs 19 of 63, trigger 37 vs 41 of 79, for about twice the test's time (a tenth
-    # of the synthesis). The test sets them itself (sim.lift.physx_defaults): PhysX's defaults
-    # are process-wide and ManiSkill rewrites them.
+    # 10,000), so the filter does not drop grasps that hold there, as SAPIEN's defaults (10, 1
+    # cm) did (docs/experiments/code-sim-physics.md#e-lift-solver). The test sets them itself
+    # (sim.lift.physx_defaults): PhysX's defaults are process-wide and ManiSkill rewrites them.
     solver_position_iterations: int = 50
     contact_offset_m: float = 0.005
 
@@ -419,9 +357,9 @@ class DiffusionConfig:
     # "base" = the object's base frame (checkpoints written before the field existed); rot6d
     # entries are multiplied by rot_scale. A noise level sigma is then sigma x trans_scale of
     # wrist and about sigma / rot_scale rad of rotation: with 0.25 m and 1 the finest cosine
-    # level (sigma 0.025) is 6 mm of wrist and 5 mm at the fingertips, and samples ended ~1 cm
-    # off. Overfitting bottle_000's 28 grasps (1500 steps, DDPM 100): fingertips 3.3 cm off the
-    # surface with (base, 0.25, 1), 2.2 with (centre, 0.1, 1), 1.2 with (centre, 0.1, 2).
+    # level (sigma 0.025) is 6 mm of wrist and 5 mm at the fingertips, too coarse for contact;
+    # (centre, 0.1, 2) brings samples closest to the surface
+    # (docs/experiments/code-diffusion.md#e-pose-space).
     trans_scale: float = 0.1
     trans_origin: str = "centre"
     trans_clip: float = 0.3  # m: sampling bounds each estimated translation coordinate by this
@@ -438,9 +376,9 @@ class DiffusionConfig:
     bf16: bool = False  # autocast the network to bfloat16 on CPU (fast with AMX)
     # Sampling and refinement.
     sampler: str = "ddim"  # "ddpm" (all steps) or "ddim" (sample_steps of them)
-    # DDIM's noise: 0 deterministic, 1 the posterior's (ancestral). 1: on 8 bottle and spray
-    # objects (64 samples each, 10 steps, refined) it raised mean Q1 from 0.039 to 0.049 unseen
-    # and 0.044 to 0.060 seen (the deterministic path ends on averaged, open hands).
+    # DDIM's noise: 0 deterministic, 1 the posterior's (ancestral). 1 gives the higher Q1: the
+    # deterministic path ends on averaged, open hands
+    # (docs/experiments/code-diffusion.md#e-ddim-eta).
     ddim_eta: float = 1.0
     # Precision of the networks while sampling: "bf16" autocasts the encoders and the denoiser
     # (3x faster on CPUs with AMX tiles), "fp32", or "auto" = bf16 on a CPU with AMX, else fp32
@@ -455,8 +393,8 @@ class DiffusionConfig:
     # Polyak's metric: a unit of a rotation-column entry / a radian of a joint counts as this
     # many metres of wrist translation (the step's preconditioner is 1 / lever^2). 1 m = the
     # plain gradient, under which E's gradient in a joint (a finger link's length, a few cm per
-    # radian) is ~30x smaller than in the translation: the fingers hardly move (mean largest
-    # joint step < 0.001 rad in session 24's trace) and the wrist does all the work.
+    # radian) is ~30x smaller than in the translation: the fingers hardly move and the wrist
+    # does all the work (docs/experiments/code-diffusion.md#e-refine-levers).
     refine_lever_rot_m: float = 0.1
     refine_lever_joint_m: float = 0.02
     refine_object_points: int = 256
@@ -467,8 +405,8 @@ class DiffusionConfig:
     # Contact keeping (diffusion.refine): refine_contact_steps steps before the E_pen descent
     # that also pull the links within capture of the object at the start to within tol of its
     # surface, weight x sum relu(d - tol). 0 steps = the paper's E_pen descent alone. 10 by
-    # default since session 24: on 5 unseen objects mean Q1 0.087 -> 0.128 for ~25% of the
-    # time of sample + refine (README, "DexDiffu").
+    # default: a clear Q1 gain for a small share of the sample + refine time
+    # (docs/experiments/code-diffusion.md#e-contact-steps).
     refine_contact_steps: int = 10
     refine_contact_weight: float = 0.3
     refine_contact_capture_m: float = 0.02
@@ -554,9 +492,9 @@ class DiffusionConfig:
             raise ConfigError("diffusion.lr and trans_scale must be positive, lambda_r and refine_steps >= 0")
 
 
-# Action bases of a PPO policy (rl.env.DexTogEnv): alone, or a residual on the scripted verifier.
+# Action bases of a PPO policy (rl.env.RLTaskEnv): alone, or a residual on the scripted verifier.
 PPO_BASES = ("none", "scripted")
-# How a residual action enters (rl.env.DexTogEnv): added to the scripted delta step, or as an
+# How a residual action enters (rl.env.RLTaskEnv): added to the scripted delta step, or as an
 # offset of the drive targets from the scripted path.
 PPO_RESIDUALS = ("delta", "offset")
 
@@ -568,53 +506,37 @@ class ScriptConfig:
 
     squeeze_m: float = 0.03
     close: int = 10
-    # The wrist rises 15 cm (the reward's h_max) over 50 steps (3 mm a step). Until session 20
-    # 12 cm over 40: a held stapler lagged the hand by 2-5 cm and ended 7-9.8 cm up, short of
-    # the 10 cm of success (11 of the 25 failures of stapler_000's 55 candidates, 8 dropped, 6
-    # never clicked or let go). Scripted success on bench_ppo's candidates (rule and lift test
-    # passed; study script), 12 cm / 40 -> 15 cm / 50: stapler_000 0.55 -> 0.75, stapler_001
-    # 0.64 -> 0.72, spray_trigger_000 0.54 -> 0.57, spray_trigger_001 0.50 -> 0.52,
-    # spray_press_000 0.47 -> 0.46, spray_press_001 0.42 -> 0.39, lift-and-hold (25 bottle
-    # grasps) 0.88 -> 0.88; pooled 229 -> 242 of 436 episodes. On object 0
-    # 15 cm / 40 gave stapler 0.67, trigger 0.43; 12 cm / 50 0.64, 0.50; 15 cm / 60 0.76, 0.46
-    # (a trigger's share moves by +-0.05 with the timing alone).
+    # The wrist rises 15 cm (the reward's h_max) over 50 steps (3 mm a step): with a shorter
+    # rise a held stapler lags the hand and ends short of the 10 cm of success
+    # (docs/experiments/code-script-params.md#e-script-lift).
     lift: int = 50
     lift_m: float = 0.15
     act: int = 20
     press_m: float = 0.02
-    # The wrist's turn. A cap needs 1.9 rad for theta 0.6 and slips in the pads: 12 of the 33 cap
-    # candidates of bench_ppo (bottle_000) failed at 2.2 rad, four of them at theta 0.52-0.60.
-    # Session 21 (study script), successes of 33: 2.2 rad 21, 2.8 rad 23, 3.0 rad 24, 3.3 rad 24
-    # (the horizon cuts it at 90 steps); bottle_002's 39 candidates (guided synthesis, 256
-    # attempts): 32 at 2.2 and at 3.0 rad.
+    # The wrist's turn. A cap needs 1.9 rad for theta 0.6 and slips in the pads, so the turn
+    # goes well past it; beyond 3 rad nothing was gained
+    # (docs/experiments/code-script-params.md#e-twist).
     twist_rad: float = 3.0
     # Which way the actuating fingertips press: "travel", the way the object's joint moves the
     # part under the tip (ObjectModel.joint_motion; staplers keep their pads), or "normal", along
-    # the pad normal (the verifier until session 10).
+    # the pad normal (the older rule, docs/experiments/code-script-params.md#e-press-along).
     press_along: str = "travel"
     # The squeeze of the pads that only hold while others actuate the part, per task-oriented task
     # (task id, metres; squeeze_m for the tasks not named and for the actuating pads; in cap
     # twisting every pad holds). A pump's head pressed fully on the ground (the closing's squeeze does
     # it) springs back as the sprayer is lifted: the finger's push, no longer carried by the
-    # ground, slides the body down a weak grip. Session 21, spray_press candidates of bench_ppo
-    # (study script), holding pads 3 -> 5 cm (the pad on the head stays at 3 cm): object 0 50
-    # -> 70 of 108, object 1 (held out) 39 -> 51 of 99; the lifted-but-released failures 26 ->
-    # 10 on object 0. 4 cm: 60 of 108; every pad at 5 cm: 61. Staplers (ring and little pads
-    # hold) gain a little: 41 -> 45 of 55, 38 -> 39 of 53 (object 1). Triggers lose (26 -> 23
-    # at 4 cm, 20 at 5 cm, of 46), and so do caps, whose pads all hold (21 -> 17 of 33 at 5 cm,
-    # 21 at 2 cm): both keep squeeze_m.
+    # ground, slides the body down a weak grip. Firmer holding pads fix it and help staplers a
+    # little; triggers and caps lose, so they keep squeeze_m
+    # (docs/experiments/code-script-params.md#e-grip-squeeze).
     # YAML: ppo.script.grip_squeeze: {spray_press: 0.05, stapler_click: 0.05} (a mapping replaces
     # this one whole; {} squeezes every pad squeeze_m).
     grip_squeeze: dict[str, float] = field(default_factory=lambda: {"spray_press": 0.05, "stapler_click": 0.05})
     # The actuating pads' squeeze in the closing, and how far they press in the task's action,
     # per task-oriented task (m; squeeze_m and press_m for the tasks not named). Same YAML form as
     # grip_squeeze; {} gives every task squeeze_m and press_m.
-    # Pen (held start, session 30, runs/s30/ssweep.py; candidates of 128 guided attempts on
-    # pen_000/001/002 passing rule and lift test, before the soft rule's holding term): press 2
-    # cm 11 / 15 / 12 of 55 / 66 / 51, 5 cm 19 / 21 / 20 (pen_000: 3.5 cm 17, 8 cm 18; a 0 or 1 cm
-    # closing squeeze of the pressing pad with the 5 cm press 11, 5 cm 8; holding pads at 5 cm 3 of
-    # 55 with the 2 cm press, 2 cm with the 5 cm press 13). Most failures lift the pen with the
-    # button untouched: the pen slides in the grip as it rises and leaves the pressing pad.
+    # The pen presses 5 cm: most failures lift the pen with the button untouched (it slides in
+    # the grip as it rises and leaves the pressing pad), and a longer press still reaches it
+    # (docs/experiments/code-script-params.md#e-pen-press).
     act_squeeze: dict[str, float] = field(default_factory=dict)
     press: dict[str, float] = field(default_factory=lambda: {"pen_press": 0.05})
 
@@ -634,7 +556,7 @@ class ScriptConfig:
         from dextog_dist.tasks import TASKS
 
         for name in ("grip_squeeze", "act_squeeze", "press"):
-            if not isinstance(getattr(self, name), dict):  # (task, m) pairs, as before session 22
+            if not isinstance(getattr(self, name), dict):  # (task, m) pairs, the older form
                 setattr(self, name, dict(getattr(self, name)))
             for task, m in getattr(self, name).items():
                 if task not in TASKS or not TASKS[task].task_oriented:
@@ -682,7 +604,7 @@ class PPOConfig:
     # policies before version 6 ran).
     max_depenetration_velocity: float | None = 0.2
     # "scripted": the policy's action is a residual on the scripted verifier's controller
-    # (rl.env.DexTogEnv); "none": the policy acts alone, as in the paper.
+    # (rl.env.RLTaskEnv); "none": the policy acts alone, as in the paper.
     base: str = "scripted"
     # Initial action scale of the Gaussian policy (normalised units: 0.1 = 1 mm of wrist, 0.01
     # rad of finger per step). 0.3 shook half the held grasps loose on the scripted base.
@@ -757,6 +679,9 @@ class LoopConfig:
     export_per_object: int = 500  # per object: up to this many task-oriented and task-agnostic
     ray_address: str = "local"  # "local": a private loopback cluster; "auto" or host:port to join one
     local_cpus: int = 2
+    # The module of actor factories the entry point hands the driver (store_actor, ...): the Ray
+    # adapters by default; another executor's adapters can stand in without touching the library.
+    adapters: str = "actors"
     samplers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
     verifiers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
     learner: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
@@ -778,6 +703,8 @@ class LoopConfig:
             raise ConfigError(f"loop.guided_per_task must be >= 0, got {self.guided_per_task}")
         if self.store.count != 1 or self.learner.count != 1:
             raise ConfigError("loop.store.count and loop.learner.count must be 1")
+        if not self.adapters or not all(p.isidentifier() for p in self.adapters.split(".")):
+            raise ConfigError(f"loop.adapters must be a module name, got {self.adapters!r}")
 
 
 @dataclass

@@ -27,68 +27,21 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from dextog_dist import __version__
 from dextog_dist.errors import AssetError
-from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d
 from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text, read_document
-from dextog_dist.records import TASK_AGNOSTIC, GraspRecord, Provenance
+from dextog_dist.records import Columns, GraspRecord, Provenance, from_columns
 
 FORMAT = "dextog-dataset"
 VERSION = 1
-KINDS = ("task_agnostic", "task_oriented")
-SOURCES = (Provenance.ANALYTIC, Provenance.RULE, Provenance.AMPLIFIED, Provenance.VERIFIED)
+KINDS = Columns.KINDS
+SOURCES = Provenance.ALL
 SPLITS = ("seen", "unseen")
-FLOAT_KEYS = {"trans": 2, "rot": 3, "qpos": 2, "object_qpos": 2, "q1": 1, "pen_cm": 1}
-STR_KEYS = ("task", "text", "kind", "source")
-ALL_KEYS = (*FLOAT_KEYS, *STR_KEYS, "success")
 
 
 class DatasetError(AssetError):
     """A dataset folder or file is missing, truncated, mislabelled or of an unknown version."""
-
-
-# ---------------------------------------------------------------------------------- conversion
-def records_to_arrays(rec: GraspRecord) -> dict[str, np.ndarray]:
-    """A GraspRecord batch (one object) -> the npz columns."""
-    n = rec.batch_size[0]
-    nan = np.full(n, np.nan, dtype=np.float32)
-
-    def metric(name):
-        return rec.metrics[name].detach().cpu().numpy().astype(np.float32) if name in rec.metrics.keys() else nan
-
-    if "success" in rec.verification.keys():
-        success = (rec.verification["success"].detach().cpu().numpy() >= 0.5).astype(np.int8)
-    else:
-        success = np.full(n, -1, dtype=np.int8)
-    tasks = list(rec.task_id)
-    return {
-        "trans": rec.pose.trans.detach().cpu().numpy().astype(np.float32),
-        "rot": rec.pose.rotation().detach().cpu().numpy().astype(np.float32),
-        "qpos": rec.pose.qpos.detach().cpu().numpy().astype(np.float32),
-        "object_qpos": rec.object_qpos.detach().cpu().numpy().astype(np.float32).reshape(n, -1),
-        "task": np.array(tasks, dtype=str), "text": np.array(list(rec.text), dtype=str),
-        "kind": np.array(["task_agnostic" if t == TASK_AGNOSTIC else "task_oriented" for t in tasks], dtype=str),
-        "source": np.array(list(rec.source), dtype=str),
-        "q1": metric("q1"), "pen_cm": metric("penetration_cm"), "success": success,
-    }
-
-
-def arrays_to_records(cols: dict[str, np.ndarray], hand: str, object_id: str) -> GraspRecord:
-    rot = torch.from_numpy(cols["rot"].astype(np.float32))
-    pose = GraspPose(trans=torch.from_numpy(cols["trans"].astype(np.float32)), rot6d=matrix_to_rot6d(rot),
-                     qpos=torch.from_numpy(cols["qpos"].astype(np.float32)), batch_size=[len(rot)])
-    rec = GraspRecord.create(pose, hand=hand, object_id=object_id, task_id=list(cols["task"]),
-                             text=list(cols["text"]), source=list(cols["source"]),
-                             object_qpos=torch.from_numpy(cols["object_qpos"].astype(np.float32)))
-    for key, name in (("q1", "q1"), ("pen_cm", "penetration_cm")):
-        if not np.isnan(cols[key]).all():
-            rec = rec.with_metric(name, torch.from_numpy(cols[key].astype(np.float32)))
-    if (cols["success"] >= 0).any():
-        rec.verification.set("success", torch.from_numpy(np.where(cols["success"] >= 0, cols["success"], np.nan)
-                                                         .astype(np.float32)))
-    return rec
 
 
 # ---------------------------------------------------------------------------------- writing
@@ -166,13 +119,13 @@ def write_dataset(root: str | Path, hand, objects: list[tuple[object, str]], gra
 
 # ---------------------------------------------------------------------------------- reading
 def _validate_columns(cols: dict, manifest: dict, where: str) -> int:
-    missing = [k for k in ALL_KEYS if k not in cols]
+    missing = [k for k in Columns.ALL if k not in cols]
     if missing:
         raise DatasetError(f"{where}: missing fields {missing}")
     n = len(cols["trans"])
     J = len(manifest["hand"]["joints"])
     want = {"trans": (n, 3), "rot": (n, 3, 3), "qpos": (n, J)}
-    for k, ndim in FLOAT_KEYS.items():
+    for k, ndim in Columns.FLOAT.items():
         a = np.asarray(cols[k])
         if a.ndim != ndim or len(a) != n or not np.issubdtype(a.dtype, np.floating):
             raise DatasetError(f"{where}: {k} must be a float array of {ndim} dims and {n} rows, "
@@ -184,7 +137,7 @@ def _validate_columns(cols: dict, manifest: dict, where: str) -> int:
     rot = np.asarray(cols["rot"], dtype=np.float64)
     if n and np.abs(rot @ rot.transpose(0, 2, 1) - np.eye(3)).max() > 1e-4:
         raise DatasetError(f"{where}: rot is not a rotation matrix in every row")
-    for k in STR_KEYS:
+    for k in Columns.STR:
         a = np.asarray(cols[k])
         if a.shape != (n,) or a.dtype.kind != "U":
             raise DatasetError(f"{where}: {k} must be {n} strings, got {a.dtype} {a.shape}")
@@ -230,7 +183,7 @@ class Dataset:
 
     def records(self, object_id: str) -> GraspRecord | None:
         cols = self.grasps(object_id)
-        return arrays_to_records(cols, self.hand["name"], object_id) if cols and len(cols["trans"]) else None
+        return from_columns(cols, self.hand["name"], object_id) if cols and len(cols["trans"]) else None
 
 
 def read_dataset(root: str | Path, check_grasps: bool = True) -> Dataset:

@@ -1,44 +1,28 @@
-"""The grasp record every stage passes, and its key names (defined once, here).
+"""The grasp record and its column schema, defined once here.
 
-A ``GraspRecord`` batch of N grasps carries, per grasp: the pose (the hand root link in the
-object's base frame), which object, task and text it belongs to, the object's joint state
-(``object_qpos``, raw joint values: radians or metres), metrics, the verification result and
-its provenance (the stage that produced it and the model version). Metrics and verification are open TensorDicts: stages add the fields
-they measure under the names below; a value not measured yet is NaN.
+Two views of the same grasps:
+
+* ``GraspRecord`` (a tensorclass, N grasps): what stages compute with. Per grasp: the pose (the
+  hand root link in the object's base frame), object, task and text, the object's joint state
+  (``object_qpos``, radians or metres), metrics (``q1``, ``pen_cm``; NaN = not measured), the
+  verification (``success``: int8 -1 unverified / 0 / 1, ``share``: the share of episodes that
+  succeeded) and the provenance (stage and model version).
+* Columns (a dict of numpy arrays, ``Columns`` names them): what crosses a process or the disk
+  (the dataset-v1 npz files, the loop's store, Ray messages). ``to_columns`` / ``from_columns``
+  are the only conversions.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from tensordict import TensorDict, tensorclass
 
-from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.pose import GraspPose, matrix_to_rot6d
 
-
-class Keys:
-    """Nested key names of a record viewed as a TensorDict (``record.to_tensordict()``)."""
-
-    POSE = "pose"
-    TRANS = ("pose", "trans")
-    ROT6D = ("pose", "rot6d")
-    QPOS = ("pose", "qpos")
-    HAND = "hand"
-    OBJECT_ID = "object_id"
-    TASK_ID = "task_id"
-    TEXT = "text"
-    OBJECT_QPOS = "object_qpos"
-    SOURCE = "source"
-    MODEL_VERSION = "model_version"
-    METRICS = "metrics"
-    Q1 = ("metrics", "q1")
-    PENETRATION_CM = ("metrics", "penetration_cm")
-    SELF_PENETRATION = ("metrics", "self_penetration")
-    LIFT_OK = ("metrics", "lift_ok")
-    VERIFICATION = "verification"
-    SUCCESS = ("verification", "success")  # share of verification trials that succeeded
-    TRIALS = ("verification", "trials")
+TASK_AGNOSTIC = "lift_and_hold"
 
 
 class Provenance:
@@ -51,7 +35,65 @@ class Provenance:
     ALL = (ANALYTIC, RULE, AMPLIFIED, VERIFIED)  # the dataset format's sources
 
 
-TASK_AGNOSTIC = "lift_and_hold"
+class Columns:
+    """Column names and dtypes (dataset format v1; the store adds ``UID``)."""
+
+    TRANS = "trans"  # float32 N,3 metres
+    ROT = "rot"  # float32 N,3,3 rotation matrix of the root link
+    QPOS = "qpos"  # float32 N,J radians, the hand's joint order
+    OBJECT_QPOS = "object_qpos"  # float32 N,K
+    TASK = "task"  # str N
+    TEXT = "text"  # str N
+    KIND = "kind"  # str N: task_agnostic | task_oriented
+    SOURCE = "source"  # str N: Provenance.ALL
+    Q1 = "q1"  # float32 N, NaN = not measured
+    PEN_CM = "pen_cm"  # float32 N, NaN = not measured
+    SUCCESS = "success"  # int8 N: -1 unverified, 0 failed, 1 succeeded
+    UID = "uid"  # str N, the store's key (not in datasets)
+
+    FLOAT = {TRANS: 2, ROT: 3, QPOS: 2, OBJECT_QPOS: 2, Q1: 1, PEN_CM: 1}  # name -> dims
+    STR = (TASK, TEXT, KIND, SOURCE)
+    ALL = (*FLOAT, *STR, SUCCESS)
+    KINDS = ("task_agnostic", "task_oriented")
+    UNVERIFIED = -1
+
+
+def kind_of(task: str) -> str:
+    return Columns.KINDS[0] if task == TASK_AGNOSTIC else Columns.KINDS[1]
+
+
+def n_rows(cols: dict) -> int:
+    return len(cols[Columns.TRANS]) if cols else 0
+
+
+def take(cols: dict, index) -> dict:
+    """The rows ``index`` (a mask or indices) of every column."""
+    return {k: v[index] for k, v in cols.items()}
+
+
+def concat(parts: Sequence[dict]) -> dict:
+    """Rows of several column dicts with the same fields, in order; {} when all are empty."""
+    parts = [p for p in parts if n_rows(p)]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]} if parts else {}
+
+
+def relabel(cols: dict, *, task: str | None = None, texts: Sequence[str] | None = None, source: str | None = None,
+            success: int | np.ndarray | None = None) -> dict:
+    """A copy with the named fields replaced (scalars broadcast over the rows; kind follows task)."""
+    out = dict(cols)
+    n = n_rows(cols)
+    if task is not None:
+        out[Columns.TASK] = np.array([task] * n, dtype=str)
+        out[Columns.KIND] = np.array([kind_of(task)] * n, dtype=str)
+    if texts is not None:
+        if len(texts) != n:
+            raise ValueError(f"relabel: {len(texts)} texts for {n} grasps")
+        out[Columns.TEXT] = np.array(list(texts), dtype=str)
+    if source is not None:
+        out[Columns.SOURCE] = np.array([source] * n, dtype="<U16")
+    if success is not None:
+        out[Columns.SUCCESS] = np.broadcast_to(np.asarray(success, dtype=np.int8), (n,)).copy()
+    return out
 
 
 @tensorclass
@@ -59,16 +101,16 @@ class GraspRecord:
     pose: GraspPose
     object_qpos: torch.Tensor  # N,K object joint values (K = 1 for every DexTOG object)
     model_version: torch.Tensor  # N int64, -1 when no model produced the grasp
-    metrics: TensorDict  # N: q1, penetration_cm, ... (NaN = not measured)
-    verification: TensorDict  # N: success, trials, reward terms
+    metrics: TensorDict  # N: q1, pen_cm (NaN = not measured)
+    verification: TensorDict  # N: success (int8 -1/0/1), share (float)
     hand: str
     object_id: str
-    task_id: str
+    task: str
     text: str
     source: str
 
     @classmethod
-    def create(cls, pose: GraspPose, *, hand: str, object_id: str | Sequence[str], task_id: str | Sequence[str],
+    def create(cls, pose: GraspPose, *, hand: str, object_id: str | Sequence[str], task: str | Sequence[str],
                text: str | Sequence[str], source: str | Sequence[str], object_qpos: float | torch.Tensor = 0.0,
                model_version: int | torch.Tensor = -1) -> GraspRecord:
         """Records for N poses; scalar fields are broadcast to every grasp."""
@@ -96,11 +138,56 @@ class GraspRecord:
                    metrics=TensorDict({}, batch_size=[n], device=dev),
                    verification=TensorDict({}, batch_size=[n], device=dev),
                    hand=[hand] * n, object_id=per_grasp(object_id, "object_id"),
-                   task_id=per_grasp(task_id, "task_id"), text=per_grasp(text, "text"),
+                   task=per_grasp(task, "task"), text=per_grasp(text, "text"),
                    source=sources, batch_size=[n])
 
     def with_metric(self, name: str, value: torch.Tensor) -> GraspRecord:
-        """A copy with ``metrics[name]`` set (N values)."""
+        """A copy with ``metrics[name]`` set (N values); names are ``Columns.Q1`` / ``Columns.PEN_CM``."""
+        if name not in (Columns.Q1, Columns.PEN_CM):
+            raise ValueError(f"unknown metric {name!r}; metrics: {Columns.Q1}, {Columns.PEN_CM}")
         out = self.clone(recurse=False)
         out.metrics = self.metrics.clone(recurse=False).set(name, value)
         return out
+
+
+def to_columns(rec: GraspRecord) -> dict[str, np.ndarray]:
+    """A GraspRecord batch (one object) -> columns."""
+    C = Columns
+    n = rec.batch_size[0]
+    nan = np.full(n, np.nan, dtype=np.float32)
+
+    def metric(name):
+        return rec.metrics[name].detach().cpu().numpy().astype(np.float32) if name in rec.metrics.keys() else nan
+
+    if C.SUCCESS in rec.verification.keys():
+        success = rec.verification[C.SUCCESS].detach().cpu().numpy().astype(np.int8)
+    else:
+        success = np.full(n, C.UNVERIFIED, dtype=np.int8)
+    tasks = list(rec.task)
+    return {
+        C.TRANS: rec.pose.trans.detach().cpu().numpy().astype(np.float32),
+        C.ROT: rec.pose.rotation().detach().cpu().numpy().astype(np.float32),
+        C.QPOS: rec.pose.qpos.detach().cpu().numpy().astype(np.float32),
+        C.OBJECT_QPOS: rec.object_qpos.detach().cpu().numpy().astype(np.float32).reshape(n, -1),
+        C.TASK: np.array(tasks, dtype=str), C.TEXT: np.array(list(rec.text), dtype=str),
+        C.KIND: np.array([kind_of(t) for t in tasks], dtype=str),
+        C.SOURCE: np.array(list(rec.source), dtype=str),
+        C.Q1: metric(C.Q1), C.PEN_CM: metric(C.PEN_CM), C.SUCCESS: success,
+    }
+
+
+def from_columns(cols: dict[str, np.ndarray], hand: str, object_id: str) -> GraspRecord:
+    """Columns (one object) -> a GraspRecord; NaN metrics and unverified rows stay unset."""
+    C = Columns
+    rot = torch.from_numpy(np.asarray(cols[C.ROT], dtype=np.float32))
+    pose = GraspPose(trans=torch.from_numpy(np.asarray(cols[C.TRANS], dtype=np.float32)), rot6d=matrix_to_rot6d(rot),
+                     qpos=torch.from_numpy(np.asarray(cols[C.QPOS], dtype=np.float32)), batch_size=[len(rot)])
+    rec = GraspRecord.create(pose, hand=hand, object_id=object_id, task=list(cols[C.TASK]), text=list(cols[C.TEXT]),
+                             source=list(cols[C.SOURCE]),
+                             object_qpos=torch.from_numpy(np.asarray(cols[C.OBJECT_QPOS], dtype=np.float32)))
+    for key in (C.Q1, C.PEN_CM):
+        if not np.isnan(cols[key]).all():
+            rec = rec.with_metric(key, torch.from_numpy(np.asarray(cols[key], dtype=np.float32)))
+    if (cols[C.SUCCESS] >= 0).any():
+        rec.verification.set(C.SUCCESS, torch.from_numpy(np.asarray(cols[C.SUCCESS], dtype=np.int8)))
+    return rec

@@ -40,9 +40,9 @@ class Task:
     # held, and one of the fingers is ready to press the button"): it rests at the same pose on a
     # support that only the object touches, which stands in for the hand's hold until the grip
     # closes (the hand lifts it off, so success still asks the 10 cm rise), and synthesis floats
-    # the object as the paper's synthesis does. Why the pen (session 29): lying on a table its
-    # button centre is 6 mm up, and no Shadow-hand pose has a pad on the button and the thumb on
-    # the barrel without its distal links 12-16 mm under the table top.
+    # the object as the paper's synthesis does. Why the pen: lying on a table its button is so
+    # low that no Shadow-hand pose has a pad on it and the thumb on the barrel without distal
+    # links under the table top (docs/experiments/code-rules-tasks.md#e-pen-held).
     support: str = "table"
     reward: Reward = Reward()
 

@@ -17,6 +17,10 @@ if "DEXTOG_CACHE" not in os.environ:
     os.environ["DEXTOG_CACHE"] = tempfile.mkdtemp(prefix="dextog-test-cache-")
     atexit.register(shutil.rmtree, os.environ["DEXTOG_CACHE"], ignore_errors=True)
 
+# Ray binds to loopback only when this is set before Ray is first imported; test modules import
+# Ray at collection (importorskip), before any library module could set it.
+os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+
 HANDS = ("shadow", "allegro")
 
 
@@ -64,7 +68,6 @@ def random_pose(hand, n: int, seed: int = 0, wrist: bool = True):
     """Random grasp poses: joints uniform in their limits, random wrist rotation and translation."""
     import torch
 
-
     g = torch.Generator().manual_seed(seed)
     lo, hi = hand.joint_lower.cpu(), hand.joint_upper.cpu()
     q = lo + (hi - lo) * torch.rand(n, hand.num_joints, generator=g, dtype=lo.dtype)
@@ -89,3 +92,66 @@ def objects():
         return cache[family, seed]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def thumb_at():
+    """``thumb_at(hand, target B,3)``: the open hand translated so its thumb tip sits at target."""
+
+    def make(hand, target):
+        B = target.shape[0]
+        pose = hand.named_pose("open", B)
+        tips, _ = hand.fingertips(hand.link_poses(pose))
+        pose.trans = target - tips[:, hand.finger_roles.index("thumb")]
+        return pose
+
+    return make
+
+
+@pytest.fixture(scope="session")
+def broken_object():
+    """``broken_object(tmp_path, how)``: a copy of stapler_000 broken one way (missing_mesh,
+    no_joint, bad_label, nan_vertex, concave, huge, tiny) for the importer's refusals."""
+    return _broken_copy
+
+
+def _broken_copy(tmp_path, how: str):
+    import json
+
+    from dextog_dist.objects.export import generated_object
+
+    src = tmp_path / how
+    shutil.copytree(generated_object("stapler", 0), src)
+    parts = json.loads((src / "parts.json").read_text())
+    if how == "missing_mesh":
+        (src / "meshes" / "arm_0.obj").unlink()
+    elif how == "no_joint":
+        text = (src / "object.urdf").read_text().replace('type="revolute"', 'type="fixed"')
+        (src / "object.urdf").write_text(text)
+    elif how == "bad_label":
+        parts["parts"]["top_surface"]["link"] = "lever"
+    elif how == "nan_vertex":
+        mesh = src / "meshes" / "base_0.obj"
+        lines = mesh.read_text().splitlines()
+        lines[0] = "v nan 0.0 0.0"
+        mesh.write_text("\n".join(lines) + "\n")
+    elif how == "concave":  # an L-shaped collision piece
+        import trimesh
+
+        from dextog_dist.objects.export import obj_text
+
+        L = trimesh.util.concatenate([trimesh.creation.box((0.1, 0.02, 0.02)),
+                                      trimesh.creation.box((0.02, 0.02, 0.08)).apply_translation((0.04, 0, 0.04))])
+        (src / "meshes" / "base_0.obj").write_text(obj_text(L.vertices, L.faces))
+    elif how == "huge":
+        for mesh in (src / "meshes").glob("*_*.obj"):
+            mesh.write_text("\n".join(
+                " ".join(["v"] + [f"{1000 * float(x):.3f}" for x in l.split()[1:]]) if l.startswith("v ") else l
+                for l in mesh.read_text().splitlines()) + "\n")
+    elif how == "tiny":
+        for mesh in (src / "meshes").glob("*_*.obj"):
+            mesh.write_text("\n".join(
+                " ".join(["v"] + [f"{0.01 * float(x):.9f}" for x in l.split()[1:]]) if l.startswith("v ") else l
+                for l in mesh.read_text().splitlines()) + "\n")
+    (src / "parts.json").write_text(json.dumps(parts))
+    return src

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from dextog_dist.dataset import DatasetError, read_dataset, records_to_arrays, write_dataset
+from dextog_dist.dataset import DatasetError, read_dataset, write_dataset
+from dextog_dist.records import to_columns
 from dextog_dist.records import GraspRecord, Provenance
 
 
@@ -21,7 +22,7 @@ def _pen_grasps(hand, pen, n_on: int = 3, n_off: int = 5) -> GraspRecord:
     tips, _ = hand.fingertips(hand.link_poses(pose))
     trans = torch.cat((target - tips[:n_on, 0], torch.full((n_off, 3), 0.5)))
     pose.trans = trans
-    return GraspRecord.create(pose, hand=hand.spec.name, object_id=pen.id, task_id="lift_and_hold",
+    return GraspRecord.create(pose, hand=hand.spec.name, object_id=pen.id, task="lift_and_hold",
                               text="grasp the pen", source=Provenance.ANALYTIC).with_metric("q1", torch.rand(n_on + n_off))
 
 
@@ -30,7 +31,7 @@ def small_dataset(tmp_path: Path, shadow, objects):
     pen, bottle = objects("pen", 0), objects("bottle", 0)
     rec = _pen_grasps(shadow, pen)
     root = write_dataset(tmp_path / "ds", shadow, [(pen, "seen"), (bottle, "unseen")],
-                         {pen.id: records_to_arrays(rec)}, ["lift_and_hold", "pen_press"])
+                         {pen.id: to_columns(rec)}, ["lift_and_hold", "pen_press"])
     return root, rec
 
 
@@ -103,7 +104,7 @@ def test_writer_refuses_to_clobber_and_replaces_atomically(small_dataset, shadow
     pen = objects("pen", 0)
     with pytest.raises(DatasetError, match="exists"):
         write_dataset(root, shadow, [(pen, "seen")], {}, ["lift_and_hold"])
-    write_dataset(root, shadow, [(pen, "seen")], {pen.id: records_to_arrays(rec[:2])}, ["lift_and_hold"], overwrite=True)
+    write_dataset(root, shadow, [(pen, "seen")], {pen.id: to_columns(rec[:2])}, ["lift_and_hold"], overwrite=True)
     assert len(read_dataset(root).grasps("pen_000")["trans"]) == 2
     assert sorted(p.name for p in root.parent.iterdir()) == ["ds"]  # no staging folder left behind
 

@@ -12,7 +12,7 @@ model from scratch little), and ``objects`` adds seen objects of the task's fami
 so that the task's grasps spread beyond the objects the rule stage found some on. ``min_steps``
 keeps each iteration's training from shrinking to a handful of one-step epochs. ``min_q1`` > 0
 also requires force closure (Q1 at least that): the rule and the penetration check alone let in
-grasps that touch the right part but hold nothing (session 8: mean Q1 0.035 of amplified
+grasps that touch the right part but hold nothing (on 2026-12-12: mean Q1 0.035 of amplified
 spray-press grasps against ~0.15 of the analytic ones), and a model trained on them makes worse
 task-agnostic grasps. The log's ``q1_new`` is the mean Q1 of each iteration's new valid grasps.
 """
@@ -31,7 +31,7 @@ from dextog_dist.io import atomic_write_csv
 
 def extend(data, pose, obj_index: int, texts: list[str], encoder) -> None:
     """Append metric poses (one object, one text each) to a TrainingSet in place."""
-    from dextog_dist.grasp.pose import rot6d_to_matrix
+    from dextog_dist.pose import rot6d_to_matrix
 
     new_texts = [t for t in dict.fromkeys(texts) if t not in data.texts]
     if new_texts:
@@ -57,18 +57,18 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
     replaced by the first iteration's)."""
     from tqdm import tqdm
 
-    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.dataset import read_dataset, write_dataset
+    from dextog_dist.records import to_columns
     from dextog_dist.diffusion.data import add_object, load_training_set
-    from dextog_dist.diffusion.refine import refine
     from dextog_dist.diffusion.train import build_model, epochs_for, init_model, train
-    from dextog_dist.grasp.metrics import COLLISION_FREE_CM, diversity, grasp_q1, penetration_depth_cm
-    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.grasp.metrics import diversity
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.language.templates import sample_descriptions
     from dextog_dist.objects.library import UNSEEN_SEEDS, resolve_object
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.records import GraspRecord, Provenance
+    from dextog_dist.stages import generate
     from dextog_dist.tasks import get_task
 
     task = get_task(task_id)
@@ -117,24 +117,15 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
         sampled, new, q1_sum = 0, 0, 0.0
         for oi, oid in enumerate(data.object_ids):
             obj = objs[oid]
-            cloud = obj.surface_points(0.0, d.object_points, seed=cfg.seed + it)[0][0]
             texts = sample_descriptions(task_id, texts_per_object, seed=cfg.seed + 97 * it + oi)
             for k, text in enumerate(texts):
                 n = per_object // len(texts) + (1 if k < per_object % len(texts) else 0)
                 if n == 0:
                     continue
-                pose = model.sample(cloud, n, enc.encode([text])[0], generator=g, **d.sampling())
-                pose, _ = refine(hand, obj, pose, d, measure=False, task=task_id, rules=cfg.rules)
-                with torch.no_grad():
-                    ok = rule_pass(task_id, hand, obj, pose, 0.0, cfg.rules)
-                    lp = hand.link_poses(pose)
-                    pen = penetration_depth_cm(hand, lp, obj, 0.0)
-                    ok &= pen < COLLISION_FREE_CM
-                    q1 = torch.zeros(n)
-                    if ok.any():  # Q1 (a convex hull per grasp) only for the grasps still in
-                        q1[ok] = grasp_q1(hand, lp[ok], obj, 0.0, penetration_cm=pen[ok])
-                    if min_q1 > 0:
-                        ok &= q1 >= min_q1
+                gen = generate(model, hand, obj, cfg, n, text, enc, task=task_id, seed=cfg.seed + it, generator=g,
+                               measure_q1="kept")
+                pose, q1, pen = gen.pose, gen.q1, gen.pen_cm
+                ok = gen.keep & (q1 >= min_q1) if min_q1 > 0 else gen.keep
                 sampled += n
                 if ok.any():
                     good = pose[ok]
@@ -153,12 +144,12 @@ def amplify(rule_dataset: str | Path, task_id: str, out: str | Path, cfg: Config
             continue
         pose = torch.cat([p for p, _, _, _ in parts])
         texts = [t for p, t, _, _ in parts for _ in range(p.batch_size[0])]
-        rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=oid, task_id=task_id, text=texts,
+        rec = GraspRecord.create(pose, hand=hand.spec.name, object_id=oid, task=task_id, text=texts,
                                  source=Provenance.AMPLIFIED)
         # Q1 and penetration as measured when the grasps were kept
-        rec = (rec.with_metric("penetration_cm", torch.cat([e for _, _, _, e in parts]))
+        rec = (rec.with_metric("pen_cm", torch.cat([e for _, _, _, e in parts]))
                .with_metric("q1", torch.cat([q for _, _, q, _ in parts])))
-        grasps[oid] = records_to_arrays(rec)
+        grasps[oid] = to_columns(rec)
     write_dataset(out / "dataset", hand, [(objs[o], split[o]) for o in data.object_ids], grasps, [task_id],
                   overwrite=True)
     return log

@@ -17,7 +17,7 @@ from torch import nn
 from dextog_dist.config import DiffusionConfig
 from dextog_dist.diffusion.model import GraspGenerator
 from dextog_dist.diffusion.networks import DiffuUnit
-from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.pose import GraspPose
 
 
 class _ResidualMLP(nn.Module):

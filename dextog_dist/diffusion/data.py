@@ -51,7 +51,7 @@ class TrainingSet:
             Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1
             cloud = cloud @ Rz.transpose(1, 2)
             rot, trans = Rz @ rot, (Rz @ trans[..., None])[..., 0]
-        from dextog_dist.grasp.pose import GraspPose
+        from dextog_dist.pose import GraspPose
 
         x0, cloud = model.training_inputs(GraspPose.from_matrix(rot, trans, g["qpos"]), cloud)
         return x0, cloud, self.text_emb[g["text"]]

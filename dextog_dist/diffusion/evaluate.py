@@ -12,8 +12,8 @@
   ends collision-free as well (penetration < 0.5 cm). With ``task_refine`` the text-conditioned
   samples are refined with their task's soft rule too (``diffusion.refine_task_weight``), as
   amplification and the loop's sampler do; off by default, because then the figure measures the
-  refinement more than the model (session 24: a model without task data, whose text has no
-  effect, passes the spray-press rule 0.92-0.98 of the time with it).
+  refinement more than the model (on 2026-12-20 a model without task data, whose text has no
+  effect, passed the spray-press rule 0.92-0.98 of the time with it).
 Every figure carries its sample count; seeds are fixed by ``seed``.
 """
 
@@ -34,12 +34,12 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
     ``task_refine``: refine the text-conditioned samples with their task's soft rule as well."""
     from tqdm import tqdm
 
-    from dextog_dist.diffusion.refine import refine
-    from dextog_dist.grasp.metrics import COLLISION_FREE_CM, grasp_q1
+    from dextog_dist.grasp.metrics import collision_free_rate
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.language.templates import sample_descriptions
     from dextog_dist.objects.library import resolve_object
+    from dextog_dist.stages import generate
     from dextog_dist.tasks import TASKS
 
     hand, d = model.hand, cfg.diffusion
@@ -70,30 +70,26 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
             family_pool[key] = (passed / total, total, "family") if total else None
         return family_pool[key]
 
-    def draw(obj, text, task_id=None):
-        cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
-        pose = model.sample(cloud, n, None if text is None else enc.encode([text])[0], generator=g, **d.sampling())
-        return refine(hand, obj, pose, d, task=task_id, rules=cfg.rules)
+    def draw(obj, text, task_id=None, q1="none"):
+        return generate(model, hand, obj, cfg, n, text, enc, task=task_id, seed=seed, generator=g,
+                        task_refine=task_refine, measure_q1=q1)
 
     for obj, split in tqdm(objects, desc="evaluate", unit="object", disable=not progress):
-        pose, rep = draw(obj, None)
-        q1 = grasp_q1(hand, hand.link_poses(pose), obj, 0.0, penetration_cm=rep.pen_after_cm)
-        rows.append({"object": obj.id, "family": obj.family, "split": split, "n": n, "q1": float(q1.mean()),
-                     "pen_cm_before": float(rep.pen_before_cm.mean()), "pen_cm": float(rep.pen_after_cm.mean()),
-                     "eta_f_before": rep.eta_f_before, "eta_f": rep.eta_f_after})
-        if rep.table_before_cm is not None:  # diffusion.refine_table: the hand's depth under the table
-            rows[-1].update(table_cm_before=float(rep.table_before_cm.mean()), table_cm=float(rep.table_after_cm.mean()))
+        out = draw(obj, None, q1="all")
+        rows.append({"object": obj.id, "family": obj.family, "split": split, "n": n, "q1": float(out.q1.mean()),
+                     "pen_cm_before": float(out.pen_raw_cm.mean()), "pen_cm": float(out.pen_cm.mean()),
+                     "eta_f_before": collision_free_rate(out.pen_raw_cm), "eta_f": collision_free_rate(out.pen_cm)})
+        if out.table_raw_cm is not None:  # diffusion.refine_table: the hand's depth under the table
+            rows[-1].update(table_cm_before=float(out.table_raw_cm.mean()), table_cm=float(out.table_cm.mean()))
         for task in (t for t in TASKS.values() if t.task_oriented and t.family == obj.family):
             entry = {"object": obj.id, "split": split, "task": task.id, "n": n}
             for phr in ("train", "heldout"):
                 text = sample_descriptions(task.id, 1, seed=seed + len(lang), split=phr)[0]
-                p, r = draw(obj, text, task.id if task_refine else None)
-                with torch.no_grad():
-                    ok = rule_pass(task.id, hand, obj, p, 0.0, cfg.rules)
-                entry[f"rule_pass_{phr}"] = float(ok.float().mean())
+                r = draw(obj, text, task.id)
+                entry[f"rule_pass_{phr}"] = float(r.rule_ok.float().mean())
                 # A rule can ask for more than a collision-free hand gives (the cap twist, above
                 # all with task_refine): the share that also ends collision-free.
-                entry[f"rule_cf_pass_{phr}"] = float((ok & (r.pen_after_cm < COLLISION_FREE_CM)).float().mean())
+                entry[f"rule_cf_pass_{phr}"] = float(r.keep.float().mean())
                 entry[f"text_{phr}"] = text
             ref = analytic_rate(task.id, obj)
             if ref is not None:
@@ -104,7 +100,8 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
         sel = [r for r in rows if r["split"] == split]
         if sel:
             keys = ("q1", "pen_cm_before", "pen_cm", "eta_f_before", "eta_f", "table_cm_before", "table_cm")
-            summary[split] = {k: _mean([r[k] for r in sel]) for k in keys if k in sel[0]}
+            # Over the objects that have the figure: a held object (a pen) has no table depth.
+            summary[split] = {k: _mean([r[k] for r in sel if k in r]) for k in keys if any(k in r for r in sel)}
             summary[split]["objects"] = len(sel)
             summary[split]["grasps"] = n * len(sel)
     for entry in lang:

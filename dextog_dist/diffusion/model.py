@@ -2,7 +2,7 @@
 cloud at the current noisy pose (forward kinematics) and a sentence embedding.
 
 Pose vector (the network's x): [trans / trans_scale | rot6d x rot_scale | joints mapped to
-[-1, 1]] (``grasp.pose.PoseNormalizer`` + ``pack``). Clouds are divided by ``trans_scale`` too,
+[-1, 1]] (``pose.PoseNormalizer`` + ``pack``). Clouds are divided by ``trans_scale`` too,
 so both encoders see coordinates of about unit size.
 
 The network's frame (``DiffusionConfig.trans_origin``): "centre" (default) shifts the object's
@@ -34,7 +34,7 @@ from torch import nn
 from dextog_dist.config import DiffusionConfig
 from dextog_dist.diffusion import schedule as S
 from dextog_dist.diffusion.networks import Denoiser, PointNet, TextMLP, with_flag
-from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, pack, pose_dim, rot6d_to_matrix, unpack
+from dextog_dist.pose import GraspPose, matrix_to_rot6d, pack, pose_dim, rot6d_to_matrix, unpack
 
 
 class ConditionError(ValueError):

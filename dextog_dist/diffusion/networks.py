@@ -15,10 +15,9 @@ from torch import nn
 
 from dextog_dist.config import POINT_ACTIVATIONS
 
-# Points per PointNet chunk (32 hand clouds of 256, 8 object clouds of 1024). Session 25,
-# runs/s25/pn2.py (2 threads, best of 3): hand encoder on 1024 x 256 points 148 ms at 32768,
-# 130 at 8192, 127 at 4096; object encoder on 256 x 1024 points 220 -> 115 ms: the widest
-# layer's 8192 x 256 floats (8 MB) stay in the last-level cache, 32768's did not.
+# Points per PointNet chunk (32 hand clouds of 256, 8 object clouds of 1024): the widest
+# layer's 8192 x 256 floats (8 MB) stay in the last-level cache; make it smaller on a CPU with
+# less cache (docs/experiments/code-diffusion.md#e-point-chunk).
 _POINT_CHUNK = 8192
 
 

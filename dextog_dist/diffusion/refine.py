@@ -15,22 +15,16 @@ Two step rules (``DiffusionConfig.refine_method``):
   unit counts as ``refine_lever_rot_m`` metres of wrist translation and a joint radian as
   ``refine_lever_joint_m`` (M = 1 / lever^2). Under the plain gradient (M = I, levers of 1 m)
   E's gradient in a joint is a finger link's length, ~30x smaller than in the translation, so
-  the descent moved the wrist alone (session 24's trace: mean largest joint step < 0.001 rad
-  while the wrist moved the full 5 mm cap each step), backing the hand off instead of opening a
-  finger. Levers 0.1 / 0.02 m (the defaults) spread the motion over wrist and fingers.
+  the descent moved the wrist alone, backing the hand off instead of opening a finger. Levers
+  0.1 / 0.02 m (the defaults) spread the motion over wrist and fingers and raise the refined
+  samples' Q1 (docs/experiments/code-diffusion.md#e-refine-levers).
 - "adam": Adam at ``refine_lr`` on every coordinate (the first implementation: every coordinate
   moves ~lr per step whatever its depth, so deep grasps need many steps and shallow ones move
-  far; kept for comparison).
-Measured on 1024 jittered bottle wraps (bench/bench_diffusion.py and a study script), with M = I:
-polyak with overshoot 2 clears every grasp in 6.9k grasp-steps (3.4 s with the before/after
-measurement; overshoot 1.5: 7.8k, 1.0: 18k), adam at 2e-3 takes 25k (11 s); after either eta_f is
-1.0, and the mean Q1 of the first 128 is 0.054 (polyak) against 0.039 (adam: its hands drift
-further, 22 mm on average against 17 mm). On DexDiffu's samples (bench/study_refine.py, 64 per
-unseen object of 4, session 23's model) the levers raised the mean Q1 after the E_pen descent
-from 0.057 to 0.083 and after 200 contact steps + E_pen from ~0.10 to 0.178.
+  far; kept for comparison). Polyak clears the same grasps in a fraction of the grasp-steps
+  (docs/experiments/code-diffusion.md#e-refine-polyak).
 
-Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent, 10 by default
-since session 24; 0 = the paper's E_pen alone): those steps add E_c, which pulls every hand link that starts within
+Contact keeping (``refine_contact_steps`` > 0 steps before the E_pen descent, 10 by default;
+0 = the paper's E_pen alone): those steps add E_c, which pulls every hand link that starts within
 ``refine_contact_capture_m`` of the object to within ``refine_contact_tol_m`` of its surface,
 E_c = sum over those links of relu(d_link - tol), with d_link the object signed distance of the
 link's nearest collision sample (the per-link nearest point the Q1 protocol makes its contacts
@@ -39,11 +33,9 @@ reached, and a link more than 1 cm away is no contact for Q1. The set of links i
 start, so the energy keeps a zero minimum (collision-free, every captured link touching) and the
 Polyak rule applies unchanged; links that start farther away stay where the sample put them
 (pulling every link in would change the grasp's type, not repair it). With M = I a grasp
-rarely reached that zero, so each one paid all the contact steps: on 64 samples per object of 8
-objects, 30 steps raised mean Q1 0.049 -> 0.071 and 200 steps to 0.089 (unseen, session 7's
-model); 800 steps reached 0.123 (session 23). With the levers the fingers close onto the
-surface and many grasps reach zero: 10 / 25 / 200 steps give 0.117 / 0.141 / 0.178 on 4 unseen
-objects (bench/study_refine.py, session 24).
+rarely reached that zero, so each one paid all the contact steps; with the levers the fingers
+close onto the surface and many grasps reach it and stop early
+(docs/experiments/code-diffusion.md#e-contact-steps).
 
 Table (``refine_table``, on by default): the benchmark objects stand on a table at z = 0 of
 their base frame, and a sample can put the palm or a finger under it (DexDiffu learns the
@@ -67,7 +59,7 @@ import torch
 from dextog_dist.config import DiffusionConfig
 from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import collision_free_rate, penetration_depth_cm
-from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
+from dextog_dist.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
 from dextog_dist.tasks import hand_clears_table
 
 REFINE_MAX_STEP_M = 0.005  # a Polyak step moves the wrist at most 5 mm ...
@@ -121,7 +113,7 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
     ``extra(link_poses, object_q)`` when given (the task's soft rule)."""
     lp = hand.link_poses(pose)
     hand_pts = hand.collision_points(lp)
-    q = obj._q(object_q, pose.batch_size[0])
+    q = obj.joint_states(object_q, pose.batch_size[0])
     e = hand.depth_inside(object_points, lp) + w_spen * hand.self_penetration(lp, hand_pts)
     if contact is None:  # = energies.hand_in_object(obj.signed_distance(hand_pts, q, cutoff=0.0))
         e = e + obj.depth_inside(hand_pts, q)
@@ -131,8 +123,9 @@ def penetration_energy(hand, obj, pose: GraspPose, object_points: torch.Tensor, 
         # ObjectModel.signed_distance); the gradient only flows through the samples inside the
         # object and each primitive's nearest sample (a link's distance is the least of its
         # primitives'), which are looked up again through autograd: the dense lookup's value and
-        # gradient without the grid's backward pass over every sample near the object (16% of
-        # the refinement's time in session 25's profile; refinement 2.4 -> 1.85 s for 1024).
+        # gradient without the grid's backward pass over every sample near the object, a
+        # sizeable share of the refinement's time
+        # (docs/experiments/code-diffusion.md#e-refine-profile).
         with torch.no_grad():
             d = obj.signed_distance(hand_pts, q, cutoff=cutoff)
             B, K = d.shape[0], len(hand.primitives)
@@ -183,10 +176,9 @@ def _descend(hand, obj, x: list[torch.Tensor], steps: int, cfg: DiffusionConfig,
     # energy must drop below (1 - REFINE_STALL_DROP) x its value at the window's start within
     # the window, or it is frozen. A few grasps per batch never clear (a finger wedged between
     # features); at a handful of rows a step costs ~5 ms of fixed overhead, and they kept the
-    # descent going to its last step: 35% of the refinement's time in session 24's trace. Not
-    # in the contact steps: a grasp frozen there would skip the E_pen descent while still
-    # penetrating, and their slow progress is their gain (session 8: freezing them after 5-10
-    # steps without progress kept only the first 30 steps' gain).
+    # descent going to its last step. Not in the contact steps: a grasp frozen there would skip
+    # the E_pen descent while still penetrating, and their slow progress is their gain
+    # (docs/experiments/code-diffusion.md#e-refine-patience).
     patience = cfg.refine_patience if contact is None else 0
     ref = torch.full((B,), float("inf"))
     for t in range(steps):
@@ -249,7 +241,7 @@ def refine(hand, obj, pose: GraspPose, cfg: DiffusionConfig | None = None, *, st
     contact_steps = cfg.refine_contact_steps if cfg.refine_contact_weight > 0 and steps > 0 else 0
     if steps > 0:
         obj_pts = obj.surface_points(object_q, cfg.refine_object_points, seed=7)[0][0]
-        q = obj._q(object_q, B)
+        q = obj.joint_states(object_q, B)
         active = torch.ones(B, dtype=torch.bool)
         extra = None
         if task is not None and cfg.refine_task_weight > 0:

@@ -183,7 +183,7 @@ def _sheet(sheet: list[dict], hand_name: str, out: Path) -> Path | None:
     """Sample grasps per task, seen and unseen, drawn with their objects."""
     import torch
 
-    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.pose import GraspPose
     from dextog_dist.hand.model import HandModel
     from dextog_dist.hand.visual import render_png, scene_meshes
     from dextog_dist.objects.library import resolve_object

@@ -128,22 +128,16 @@ class _Draws:
         key = (name, obj.id, text, seed)
         if key in self._cache:
             return self._cache[key]
-        from dextog_dist.diffusion.refine import refine
-        from dextog_dist.grasp.metrics import grasp_q1
+        from dextog_dist.stages import generate
 
-        d, n = self.cfg.diffusion, self.cfg.eval.n
-        g = torch.Generator().manual_seed(seed)
-        cloud = obj.surface_points(0.0, model.cfg.object_points, seed=seed)[0][0]
-        emb = None if text is None else self.encoder.encode([text])[0]
-        with torch.no_grad():
-            raw = model.sample(cloud, n, emb, generator=g, **d.sampling())
-        ref, rep = refine(self.hand, obj, raw, d)
-        out = {"raw": raw, "refined": ref, "pen_raw": rep.pen_before_cm, "pen": rep.pen_after_cm}
-        with torch.no_grad():
-            out["q1_raw"] = grasp_q1(self.hand, self.hand.link_poses(raw), obj, 0.0, penetration_cm=rep.pen_before_cm)
-            out["q1"] = grasp_q1(self.hand, self.hand.link_poses(ref), obj, 0.0, penetration_cm=rep.pen_after_cm)
+        # Tables I-III measure the generator and the collision refinement, not the task's soft
+        # rule: no task is given to the refinement here.
+        g = generate(model, self.hand, obj, self.cfg, self.cfg.eval.n, text, self.encoder, seed=seed,
+                     measure_q1="all+raw")
+        out = {"raw": g.raw, "refined": g.pose, "pen_raw": g.pen_raw_cm, "pen": g.pen_cm, "q1_raw": g.q1_raw,
+               "q1": g.q1}
         self._cache[key] = out
-        self.grasps += n
+        self.grasps += self.cfg.eval.n
         return out
 
 
@@ -164,34 +158,28 @@ def _split_cells(per_seed: dict[int, list[torch.Tensor]], reduce) -> dict:
 
 # -------------------------------------------------------------------------------- verification
 class _Verify:
-    """Success of grasps (dataset-v1 columns) of one task on one object, counting episodes."""
+    """Success of grasps (columns) of one task on one object, counting episodes."""
 
     def __init__(self, cfg: Config, hand, out: Path, progress: bool):
-        from dextog_dist.loop.roles import Verifier
-
         self.cfg, self.hand, self.out, self.progress = cfg, hand, out, progress
-        self.scripted = Verifier(cfg)
         self.episodes = 0
 
     def columns(self, obj, task_id: str, pose, text: str) -> dict:
-        from dextog_dist.dataset import records_to_arrays
-        from dextog_dist.records import GraspRecord
+        from dextog_dist.records import GraspRecord, to_columns
 
-        rec = GraspRecord.create(pose, hand=self.hand.spec.name, object_id=obj.id, task_id=task_id, text=text,
+        rec = GraspRecord.create(pose, hand=self.hand.spec.name, object_id=obj.id, task=task_id, text=text,
                                  source="amplified")
-        return records_to_arrays(rec)
+        return to_columns(rec)
 
     def __call__(self, obj, task_id: str, cols: dict, policy: str | None = None) -> np.ndarray:
+        from dextog_dist.records import take
+        from dextog_dist.stages import verdicts, verify
+
         m = min(len(cols["trans"]), self.cfg.eval.verify_max)
         if m == 0:
             return np.zeros(0, dtype=np.int8)
-        cols = {k: v[:m] for k, v in cols.items()}
         self.episodes += m
-        if policy is None:
-            return self.scripted.verify(obj.id, task_id, cols)
-        from dextog_dist.loop.roles import Verifier
-
-        return Verifier(self.cfg, {task_id: policy}).verify(obj.id, task_id, cols)
+        return verdicts(verify(task_id, obj, take(cols, slice(0, m)), self.hand.spec.name, self.cfg.ppo, policy=policy))
 
     def train_policy(self, obj, task_id: str, cols: dict, name: str) -> str | None:
         """A PPO policy trained from these grasps (Table IV), or None for the scripted verifier."""
@@ -215,8 +203,8 @@ class _Verify:
 def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples, progress) -> dict:
     from tqdm import tqdm
 
-    from dextog_dist.dataset import arrays_to_records
-    from dextog_dist.grasp.synthesis import synthesize_object
+    from dextog_dist.records import from_columns
+    from dextog_dist.stages import synthesize
 
     rows = {"analytic": {}, "CVAE": {}, "DexDiffu": {}}
     for split in ("seen", "unseen"):
@@ -227,10 +215,9 @@ def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples
         for obj in tqdm(objs, desc=f"table I analytic {split}", disable=not progress, leave=False):
             cols = ds_cols.get(obj.id)
             if cols is not None and (m := (cols["source"] == "analytic")).any():
-                pose = arrays_to_records({k: v[m] for k, v in cols.items()}, hand.spec.name, obj.id).pose
+                pose = from_columns({k: v[m] for k, v in cols.items()}, hand.spec.name, obj.id).pose
             else:
-                rec, _, _ = synthesize_object(hand, obj, cfg.eval.analytic_per_object, cfg.synthesis,
-                                              seed=cfg.eval.seeds[0], progress=False, lift=None)
+                rec = synthesize(hand, obj, cfg.eval.analytic_per_object, cfg, seed=cfg.eval.seeds[0], lift=False).record
                 if rec is None:
                     continue
                 pose = rec.pose
@@ -275,10 +262,11 @@ def _table_ablation(cfg, objects, models, draws) -> dict:
 def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, progress, sheet) -> tuple[dict, list]:
     from tqdm import tqdm
 
-    from dextog_dist.dataset import arrays_to_records
     from dextog_dist.grasp.metrics import COLLISION_FREE_CM
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.language.templates import sample_descriptions
+    from dextog_dist.records import take
+    from dextog_dist.stages import rule_filter
     from dextog_dist.tasks import TASKS
 
     rows: dict = {"dataset (seen)": {}, "CVAE (seen)": {}, "DexDiffu (seen)": {}, "CVAE (unseen)": {},
@@ -337,12 +325,10 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
             for obj in objs:
                 cols = ds_cols.get(obj.id)
                 if cols is not None and (m := cols["source"] == "analytic").any():
-                    rec = arrays_to_records({k: v[m] for k, v in cols.items()}, hand.spec.name, obj.id)
-                    with torch.no_grad():
-                        passes.append(rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules))
+                    passes.append(rule_filter(hand, obj, take(cols, m), task_id, cfg.rules)[0])
             if passes:
-                p = torch.cat(passes)
-                lang["rule_pass_analytic"] = cell(float(p.float().mean()), len(p))
+                p = np.concatenate(passes)
+                lang["rule_pass_analytic"] = cell(float(p.mean()), len(p))
             if objs:
                 language.append(lang)
     return {"title": "Task-oriented success (share of grasps)", "rows": rows}, language
@@ -351,8 +337,8 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
 def _table_loop_effect(cfg, hand, objects, ds_cols, verify, tasks, progress) -> dict:
     from tqdm import tqdm
 
-    from dextog_dist.dataset import arrays_to_records
-    from dextog_dist.grasp.rules import rule_pass
+    from dextog_dist.records import take
+    from dextog_dist.stages import rule_filter
     from dextog_dist.tasks import TASKS
 
     rows: dict = {"raw": {}, "rule": {}, "loop": {}}
@@ -366,9 +352,7 @@ def _table_loop_effect(cfg, hand, objects, ds_cols, verify, tasks, progress) -> 
             ana = cols["source"] == "analytic"
             stage = {"raw": ana}
             if ana.any():
-                rec = arrays_to_records({k: v[ana] for k, v in cols.items()}, hand.spec.name, obj.id)
-                with torch.no_grad():
-                    ok = rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules).numpy()
+                ok, _ = rule_filter(hand, obj, take(cols, ana), task_id, cfg.rules)
                 stage["rule"] = np.zeros(len(ana), bool)
                 stage["rule"][np.flatnonzero(ana)[ok]] = True
             stage["loop"] = (cols["task"] == task_id) & (cols["kind"] == "task_oriented") & (cols["success"] != 0)

@@ -9,9 +9,9 @@ near side; it passes the lift test and the scripted verifier's lift.
 
 ``pen_held_pinch``: a Shadow pinch of pen_000 (generator version 4) from the held start
 (``tasks.Task.support``): the index pad on the button, thumb and middle on the barrel, the hand's
-lowest link 17 mm under the support's top. One of session 30's guided pen grasps (128 attempts,
-seed 0, rule and lift test passed); the scripted pen press succeeds from it at seed 0 and at two
-jittered seeds (theta 1.0 each).
+lowest link 17 mm under the support's top. One of the guided pen grasps (128 attempts, seed 0,
+rule and lift test passed) of docs/experiments/code-rules-tasks.md#e-pen-grip; the scripted pen
+press succeeds from it at seed 0 and at two jittered seeds (theta 1.0 each).
 
 ``palm_down_over_top``: an open hand palm-down over an object's top (e.g. bottle_000's cap),
 its finger pads pointing straight down: the table-pressing case of E_press and the lift test.
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import torch
 
-from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.pose import GraspPose
 
 BOTTLE_WRAP_R = [[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]]
 BOTTLE_WRAP_T = [0.0511, -0.124, 0.079]
@@ -33,6 +33,13 @@ PEN_HELD_R = [[0.947232, 0.248442, 0.202552], [0.189865, 0.07427, -0.978997], [-
 PEN_HELD_T = [0.0208, 0.131631, 0.064335]
 PEN_HELD_Q = [0.13303, 0.85578, 0.93828, 0.82816, 0.27803, 0.99295, 0.87816, 0.64154, -0.01194, 1.3838, 1.17909,
               0.73096, 0.00223, -0.01293, 1.47593, 1.08055, 0.92782, 0.65258, 0.75757, 0.10322, -0.00029, 0.0]
+
+# A cap-twist grasp of bottle_000 from task-guided synthesis (Q1 0.088): every fingertip within
+# 2 cm of the cap centre, no self-penetration.
+CAP_TWIST_T = [-0.058, -0.0402, 0.0562]
+CAP_TWIST_R = [[-0.897, -0.1013, 0.4303], [0.0472, -0.9898, -0.1345], [0.4395, -0.1003, 0.8926]]
+CAP_TWIST_Q = [-0.2039, 0.923, 0.5249, 0.8874, 0.1666, 0.5054, 0.7991, 0.724, 0.349, 0.7216, 0.4553, 0.5648, 0.4528,
+               0.1524, 0.2678, 0.9281, 0.7403, 0.4739, 1.0338, 0.1773, -0.3859, -0.0047]
 
 
 def pen_held_pinch() -> GraspPose:
@@ -54,7 +61,7 @@ def palm_down_over_top(hand, obj, height_m: float, fingers: tuple[int, ...]) -> 
     """One open-hand pose, palm facing down, with the mean of the fingertips ``fingers``
     (indices into the hand's finger roles) at ``height_m`` above the object's highest surface
     sample (negative: into it), over the centre of the samples within 5 mm of that top."""
-    from dextog_dist.grasp.pose import matrix_to_rot6d
+    from dextog_dist.pose import matrix_to_rot6d
     from dextog_dist.grasp.synthesis import _rotation_facing
 
     pts, _ = obj.surface_points(0.0, 2048, seed=0)

@@ -14,8 +14,9 @@ penetration gate; the DexTOG paper's Q1 figures come from the same protocol):
   (scipy ConvexHull), capped at 1 as UniDexGrasp does, 0 when the hull does not contain the
   origin strictly, is degenerate, or when the grasp penetrates the object by more than
   ``max_penetration_cm`` (0.5 cm).
-Before session 3 the friction was 0.1 with L = the bounding radius; under that protocol
-nearly every grasp scored 0 (its cones are too narrow for a few pad contacts to close).
+Friction 0.1 with L = the bounding radius, an earlier choice, scored nearly every grasp 0: its
+cones are too narrow for a few pad contacts to close
+(docs/experiments/code-config-synthesis.md#e-q1-protocol).
 """
 
 from __future__ import annotations
@@ -85,7 +86,7 @@ def penetration_depth_cm(hand, lp, obj, object_q, object_points: torch.Tensor | 
     """B: the larger of the deepest object point inside the hand and the deepest hand
     collision-surface point inside the object, in centimetres."""
     B = lp.batch_size[0]
-    q = obj._q(object_q, B)
+    q = obj.joint_states(object_q, B)
     with torch.no_grad():
         if object_points is None:
             # One cloud for the whole batch when every grasp sees the same articulation (the
@@ -103,7 +104,7 @@ def penetration_depth_cm(hand, lp, obj, object_q, object_points: torch.Tensor | 
 def contacts(hand, lp, obj, object_q, contact_cm: float = 1.0):
     """Per grasp: the contact points on the object and inward normals (lists of C_i,3 arrays)."""
     B = lp.batch_size[0]
-    q = obj._q(object_q, B)
+    q = obj.joint_states(object_q, B)
     with torch.enable_grad():  # the normals are SDF gradients, also when the caller is in no_grad
         pts = hand.collision_points(lp).detach().requires_grad_(True)
         d = obj.signed_distance(pts, q)

@@ -92,7 +92,7 @@ def rule_pass(task_id: str, hand, obj, pose, object_q=0.0, cfg: RuleConfig | Non
     if obj.family != task.family:
         raise ValueError(f"task {task_id!r} applies to {task.family} objects, not {obj.family} ({obj.id})")
     B = pose.batch_size[0]
-    q = obj._q(object_q, B)
+    q = obj.joint_states(object_q, B)
     tips, pads = hand.fingertips(hand.link_poses(pose))
     roles = hand.finger_roles
 
@@ -123,7 +123,7 @@ def actuating_fingers(task_id: str, hand, obj, pose, object_q=0.0) -> torch.Tens
     roles = hand.finger_roles
     out = torch.zeros(B, len(roles), dtype=torch.bool)
     if task_id in ("spray_press", "pen_press"):
-        surf = label_surface(obj, "button_top_surface", obj._q(object_q, B))
+        surf = label_surface(obj, "button_top_surface", obj.joint_states(object_q, B))
         tips, _ = hand.fingertips(hand.link_poses(pose))
         idx = torch.tensor([roles.index(r) for r in ("thumb", "index")])
         d = surface_distance(tips[:, idx], surf)
@@ -143,9 +143,8 @@ CAP_SOFT = 0.8  # the cap rule's soft energy is zero with every fingertip within
 # The soft rules' facing terms are zero once the pad's cosine to the surface's outward normal is
 # at most -FACING (the pad points into it). For the trigger's index pad the guided synthesiser
 # left most pads at the bound, and at 0.3 (72 deg off) the closing squeeze mostly slides the
-# pad along the trigger instead of pulling it. Session 26 (runs/s26/trigface.py; 256 guided
-# attempts, rule + lift test, scripted verifier at 100 solver iterations): spray_trigger_000
-# 23 of 44 -> 25 of 41 at 0.6, 27 of 47 at 0.8; spray_trigger_001 26 of 50 -> 29 of 47 at 0.6.
+# pad along the trigger instead of pulling it; 0.6 gives more scripted successes
+# (docs/experiments/code-rules-tasks.md#e-trigger-facing).
 FACING = 0.3
 TRIGGER_FACING = 0.6
 
@@ -160,7 +159,7 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
     if not task.task_oriented or obj.family != task.family:
         raise ValueError(f"task {task_id!r} has no rule for {obj.family} objects")
     B = lp.batch_size[0]
-    q = obj._q(object_q, B)
+    q = obj.joint_states(object_q, B)
     tips, pads = hand.fingertips(lp)
     roles = hand.finger_roles
     relu = torch.relu
@@ -185,7 +184,7 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
         # A pen is held by the pads that do not press: the other of thumb and index, and the
         # middle finger, each on the barrel (within pen_grip_mm) and facing it. Without this
         # term the pinch holds the pen with the pressing pad and one other, and the press pushes
-        # it out of the grip (session 28: the thumb a median 16.9 mm off the barrel).
+        # it out of the grip (docs/experiments/code-rules-tasks.md#e-pen-hold).
         w = cfg.pen_grip_weight
         hold = {f: _holding(obj, tips[:, roles.index(f)], pads[:, roles.index(f)], q, cfg.pen_grip_mm * mm)
                 for f in ("thumb", "index", "middle")}
@@ -205,8 +204,8 @@ def rule_energy(task_id: str, hand, obj, lp, object_q=0.0, cfg: RuleConfig | Non
         return torch.minimum(pair(top, bottom), pair(bottom, top))
     if task_id == "cap_twist":
         # Five fingertips (pads ~1 cm across) cannot all sit within half the 2.5 cm radius
-        # without overlapping: at 0.5 the guided synthesiser kept 0 of 128 on bottle_000, every
-        # final pose far over the self-penetration limit (median 3.6 cm summed). CAP_SOFT of it.
+        # without overlapping: at 0.5 every guided pose self-penetrates far over the limit
+        # (docs/experiments/code-rules-tasks.md#e-cap-soft). CAP_SOFT of it.
         centre = obj.label_point("cap_centre", q)
         return relu((tips - centre[:, None]).norm(dim=-1) - CAP_SOFT * cfg.cap_cm * 1e-2).sum(-1)
     raise ValueError(f"no rule written for task {task_id!r}")

@@ -27,7 +27,7 @@ import torch
 from dextog_dist.config import SynthesisConfig
 from dextog_dist.grasp import energies
 from dextog_dist.grasp.metrics import object_frame_info
-from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
+from dextog_dist.pose import GraspPose, matrix_to_rot6d, rot6d_to_matrix
 from dextog_dist.hand.primitives import depth_inside, inflated
 from dextog_dist.tasks import hand_clears_table
 
@@ -144,9 +144,8 @@ class Synthesiser:
         self.cfg = (cfg or SynthesisConfig()).for_family(obj.family).for_task(task)
         # The energy's table terms: not for a held object (tasks.Task.support: a pen), which
         # floats as in the paper's synthesis. Its palms still start on the side away from its
-        # support (initial_poses; pens from above): pen_000, 128 task-guided attempts, seed 0,
-        # without a table (session 30, runs/s30/held.py): from above 55 pass rule and lift
-        # test, 11 the scripted pen press; from any side 33 and 2.
+        # support (initial_poses; pens from above, which gives far more rule- and lift-passing
+        # grasps than any side: docs/experiments/code-rules-tasks.md#e-pen-from-above).
         self.table = self.cfg.table and hand_clears_table(obj.family)
         pts, _ = obj.surface_points(0.0, self.cfg.object_points, seed=1)
         self.object_points = pts[0]
@@ -229,7 +228,7 @@ class Synthesiser:
         if self.table:
             # The primitives' exact lowest points, not the collision samples: those missed the
             # palm box's corners and the capsules' undersides, and accepted grasps sank up to 1 cm
-            # into the table (session 22), where the lift test's ground shoved the hand off.
+            # into the table, where the lift test's ground shoved the hand off.
             terms["ground"] = energies.ground_penetration(hand.lowest_z(lp))
             if press:
                 terms["press"] = energies.table_press(pads, near)
@@ -324,17 +323,10 @@ def write_history(history: list[dict], path: Path) -> None:
     atomic_write_csv(path, history)
 
 
-def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, progress: bool = True,
-                      lift=None, task: str | None = None):
-    """Run the synthesiser in batches of ``cfg.batch`` until n grasps were attempted and keep
-    the accepted ones; with ``lift`` (a LiftConfig) also run the lift test on them and keep
-    those that lift the object (the paper's rule stage). Returns a GraspRecord (source
-    analytic, task lift-and-hold, metrics q1 and penetration) or None, the per-step history of
-    every batch, and the counts {attempted, accepted, lifted}."""
-    from dextog_dist.grasp.metrics import grasp_q1, penetration_depth_cm
-    from dextog_dist.language.templates import TASK_AGNOSTIC, sample_descriptions
-    from dextog_dist.records import GraspRecord, Provenance
-
+def optimise_grasps(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, progress: bool = True,
+                    task: str | None = None):
+    """Run the synthesiser in batches of ``cfg.batch`` until n grasps were attempted. Returns
+    the accepted poses (None when none was) and the per-step history of every batch."""
     synth = Synthesiser(hand, obj, cfg, task=task)
     kept, history = [], []
     for k, start in enumerate(range(0, n, cfg.batch)):
@@ -343,159 +335,4 @@ def synthesize_object(hand, obj, n: int, cfg: SynthesisConfig, seed: int = 0, pr
         history += [{"batch": k, **row} for row in res.history]
         if res.accepted.any():
             kept.append(res.pose[res.accepted])
-    counts = {"attempted": n, "accepted": sum(p.batch_size[0] for p in kept), "lifted": -1}
-    if kept and lift is not None:
-        from dextog_dist.sim.lift import lift_test
-
-        pose = torch.cat(kept)
-        ok = lift_test(hand, obj.folder, pose, lift, progress=progress).success
-        kept = [pose[ok]] if ok.any() else []
-        counts["lifted"] = int(ok.sum())
-    if not kept:
-        return None, history, counts
-    pose = torch.cat(kept)
-    lp = hand.link_poses(pose)
-    pen = penetration_depth_cm(hand, lp, obj, 0.0)
-    q1 = grasp_q1(hand, lp, obj, 0.0, penetration_cm=pen)
-    m = pose.batch_size[0]
-    # Task-guided grasps passed the task's rule (and the lift test): they enter as rule records.
-    task_id = TASK_AGNOSTIC if task is None else task
-    rec = GraspRecord.create(pose.detach(), hand=hand.spec.name, object_id=obj.id, task_id=task_id,
-                             text=sample_descriptions(task_id, m, seed=seed),
-                             source=Provenance.ANALYTIC if task is None else Provenance.RULE)
-    return rec.with_metric("q1", q1).with_metric("penetration_cm", pen), history, counts
-
-
-def _synthesize_columns(hand, obj, n: int, cfg, task: str | None, progress: bool):
-    """One object as ``synthesize_dataset`` needs it: (grasp columns or None, history, counts)."""
-    from dextog_dist.dataset import records_to_arrays
-
-    rec, history, counts = synthesize_object(hand, obj, n, cfg.synthesis, seed=cfg.seed, progress=progress,
-                                             lift=cfg.lift if cfg.synthesis.lift_filter else None, task=task)
-    return None if rec is None else records_to_arrays(rec), history, counts
-
-
-def _synthesize_in_worker(hand_cfg, folder: Path, seed: int, n: int, cfg, task: str | None):
-    """``_synthesize_columns`` in a worker process, which loads the hand and the object itself."""
-    from dextog_dist.hand.model import HandModel
-    from dextog_dist.objects.model import ObjectModel
-
-    return _synthesize_columns(HandModel.from_config(hand_cfg), ObjectModel.load(folder, seed=seed), n, cfg, task,
-                               progress=False)
-
-
-def _set_threads(n: int) -> None:
-    torch.set_num_threads(n)
-
-
-def _object_results(hand, todo: list, n: int, cfg, task: str | None, progress: bool):
-    """Yield (object, grasp columns or None, history, counts) for the objects of ``todo`` as they
-    finish: in this process, or in ``cfg.synthesis.workers`` spawned processes (objects in
-    completion order then; each object's grasps depend only on it and the seed)."""
-    import os
-
-    workers = min(cfg.synthesis.workers, len(todo))
-    if workers <= 1:
-        for obj in todo:
-            yield obj, *_synthesize_columns(hand, obj, n, cfg, task, progress)
-        return
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    from tqdm import tqdm
-
-    from dextog_dist.hand.spec import load_spec
-
-    # The workers build the hand from the config: it must be the hand given here.
-    if load_spec(cfg.hand.name).name != hand.spec.name:
-        raise ValueError(f"synthesis.workers > 1 builds the hand from hand.name={cfg.hand.name!r}, "
-                         f"which is not the hand given ({hand.spec.name!r})")
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), initializer=_set_threads,
-                             initargs=(threads,)) as pool:
-        futures = {pool.submit(_synthesize_in_worker, cfg.hand, obj.folder, obj.seed, n, cfg, task): obj for obj in todo}
-        try:
-            for fut in tqdm(as_completed(futures), total=len(futures), desc=f"synthesis ({workers} workers)",
-                            unit="object", disable=not progress):
-                yield futures[fut], *fut.result()
-        except BaseException:
-            pool.shutdown(cancel_futures=True)
-            raise
-
-
-def synthesize_dataset(hand, targets: list, n: int, cfg, out: str | Path, task: str | None = None,
-                       resume: bool = False, overwrite: bool = False, progress: bool = True,
-                       report=print) -> dict:
-    """Synthesise ``n`` grasps per object of ``targets`` (ObjectModels) into the dataset ``out``.
-
-    ``cfg``: the full Config (synthesis, lift, seed). The dataset is rewritten (atomically)
-    after every object, so a run cut off after k objects leaves a valid dataset of those k;
-    ``resume`` continues such a run: objects already in ``out`` keep their grasps and logs and
-    are not synthesised again. ``out`` existing without ``resume`` or ``overwrite`` fails before
-    any work. ``cfg.synthesis.workers`` > 1 synthesises that many objects at a time in worker
-    processes. Returns {"objects", "grasps", "seconds" (wall time of this run's synthesis),
-    "resumed"}.
-    """
-    import json
-    import time
-
-    from dextog_dist.dataset import DatasetError, read_dataset, write_dataset
-    from dextog_dist.io import atomic_write_bytes
-    from dextog_dist.language.templates import TASK_AGNOSTIC
-    from dextog_dist.objects.library import UNSEEN_SEEDS
-
-    out = Path(out)
-    task_id = task or TASK_AGNOSTIC
-    grasps: dict[str, dict[str, np.ndarray]] = {}
-    histories: dict[str, list[dict]] = {}  # this run's objects
-    old_logs: dict[str, bytes] = {}  # resumed objects: their history CSVs as written before
-    done: set[str] = set()  # object ids whose grasps are final (resumed or synthesised now)
-    if out.exists():
-        if not resume and not overwrite:
-            raise DatasetError(f"{out} exists; pass --overwrite to replace it or --resume to continue it")
-        if resume:
-            ds = read_dataset(out)
-            if ds.hand["name"] != hand.spec.name or ds.manifest["tasks"] != [task_id]:
-                raise DatasetError(f"{out}: written for hand {ds.hand['name']!r} and tasks {ds.manifest['tasks']}, "
-                                   f"cannot resume it for hand {hand.spec.name!r} and task {task_id!r}")
-            extra = sorted({o["id"] for o in ds.objects} - {o.id for o in targets})
-            if extra:
-                raise DatasetError(f"{out}: holds objects {extra} that are not among the objects asked for; "
-                                   "resume with the same object list")
-            by_id = {o.id: o for o in targets}
-            for o in ds.objects:
-                # Grasps live in their object's frame: an object that changed since (a new
-                # generator version) would be written beside grasps made for the old one.
-                if json.loads((ds.object_folder(o["id"]) / "parts.json").read_text()) != by_id[o["id"]].parts_doc:
-                    raise DatasetError(f"{out}: object {o['id']} differs from the one its grasps were made for "
-                                       "(regenerated since?); synthesise it again with --overwrite")
-                done.add(o["id"])
-                if cols := ds.grasps(o["id"]):
-                    grasps[o["id"]] = cols
-                if (log := out / "logs" / f"{o['id']}_synthesis.csv").is_file():
-                    old_logs[o["id"]] = log.read_bytes()
-    objects = [(obj, "unseen" if obj.seed_in(UNSEEN_SEEDS) else "seen") for obj in targets]
-    resumed = len(done)
-    for obj in targets:
-        if obj.id in done:
-            report(f"{obj.id}: already in {out} ({len(grasps.get(obj.id, {}).get('trans', ()))} grasps), skipped")
-    t = time.perf_counter()
-    todo = [obj for obj in targets if obj.id not in done]
-    for obj, cols, history, counts in _object_results(hand, todo, n, cfg, task, progress):
-        histories[obj.id] = history
-        if cols is not None:
-            grasps[obj.id] = cols
-        done.add(obj.id)
-        # The whole folder again, in the asked order: a crash from here on keeps this object.
-        have = [(o, s) for o, s in objects if o.id in done]
-        write_dataset(out, hand, have, {o.id: grasps[o.id] for o, _ in have if o.id in grasps}, [task_id],
-                      overwrite=True)
-        for oid, rows in histories.items():
-            write_history(rows, out / "logs" / f"{oid}_synthesis.csv")
-        for oid, data in old_logs.items():
-            atomic_write_bytes(out / "logs" / f"{oid}_synthesis.csv", data)
-        lifted = f", {counts['lifted']} of them lift the object" if counts["lifted"] >= 0 else ""
-        report(f"{obj.id}: {counts['accepted']} of {n} accepted{lifted}; "
-               f"{0 if cols is None else len(cols['trans'])} kept ({len(have)}/{len(targets)} objects in {out})")
-    return {"objects": len(targets), "grasps": sum(len(g["trans"]) for g in grasps.values()),
-            "seconds": time.perf_counter() - t if todo else 0.0, "resumed": resumed}
+    return (torch.cat(kept).detach() if kept else None), history

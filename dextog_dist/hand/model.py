@@ -23,7 +23,7 @@ import torch
 
 from tensordict import tensorclass
 
-from dextog_dist.grasp.pose import GraspPose, PoseNormalizer
+from dextog_dist.pose import GraspPose, PoseNormalizer
 from dextog_dist.hand import geometry
 from dextog_dist.hand.assets import HandAsset, hand_asset
 from dextog_dist.hand.kinematics import LevelFK

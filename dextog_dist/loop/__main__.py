@@ -11,6 +11,26 @@ import sys
 from pathlib import Path
 
 
+def load_adapters(name: str):
+    """The actor factories (``loop.adapters``, the Ray adapters in ``actors/`` by default), loaded
+    by name at the edge: the library itself never imports them."""
+    import importlib
+
+    from dextog_dist.config import ConfigError
+
+    try:
+        mod = importlib.import_module(name)
+    except ImportError as e:
+        raise ConfigError(f"loop.adapters: cannot import {name!r} ({e})") from e
+    missing = [f for f in ADAPTER_FACTORIES if not callable(getattr(mod, f, None))]
+    if missing:
+        raise ConfigError(f"loop.adapters: {name!r} lacks the factories {missing}")
+    return mod
+
+
+ADAPTER_FACTORIES = ("store_actor", "synthesiser_actors", "sampler_actors", "verifier_actors", "learner_actor")
+
+
 def main(argv: list[str] | None = None) -> int:
     from dextog_dist.loop import raylocal  # noqa: F401  (sets Ray's loopback variable before ray is imported)
 
@@ -25,7 +45,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg = load_config(args.config, args.set)
-        run(cfg, resume=args.resume)
+        run(cfg, load_adapters(cfg.loop.adapters), resume=args.resume)
     except (ConfigError, AssetError, KeyError, ValueError) as e:
         import os
 

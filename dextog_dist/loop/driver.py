@@ -4,7 +4,7 @@ sampler generation, verifier verification) -> the dataset export and a report.
 Everything a round needs is in the store (``loop.store``), so ``--resume`` continues a run after
 a crash: objects already synthesised are skipped, rule records are deduplicated by uid, pending
 candidates are verified, and the learner continues from its checkpoint. Roles run as Ray actors
-(``actors``); weights move from the learner to the samplers through the object store
+made by the factories the entry point hands in (``actors``: the library never imports them); weights move from the learner to the samplers through the object store
 (``ray.put`` once per version). Bad input (unknown task, family, object that fails validation,
 an out-of-range config value) fails here before any actor starts.
 """
@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +21,7 @@ import numpy as np
 from dextog_dist.config import Config
 from dextog_dist.io import atomic_write_csv, atomic_write_text, tensorboard_writer
 from dextog_dist.loop.ledger import Ledger
+from dextog_dist.records import Columns as C
 
 
 class LoopError(ValueError):
@@ -56,57 +58,86 @@ def plan(cfg: Config) -> list[tuple[object, str]]:
     return out
 
 
-def _merge(parts: list[dict]) -> dict:
-    parts = [p for p in parts if p and len(p["trans"])]
-    if not parts:
-        return {}
-    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-
-
 def _export(store_cols: dict, limit: int) -> dict:
     """Per object: up to ``limit`` task-oriented (verified first, then unverified rule and
     amplified, never failed ones) and up to ``limit`` task-agnostic grasps."""
     out = {}
     for oid, c in store_cols.items():
-        to = np.flatnonzero((c["kind"] == "task_oriented") & (c["success"] != 0))
-        to = to[np.argsort(-c["success"][to], kind="stable")][:limit]
-        ta = np.flatnonzero(c["kind"] == "task_agnostic")[:limit]
+        to = np.flatnonzero((c[C.KIND] == C.KINDS[1]) & (c[C.SUCCESS] != 0))
+        to = to[np.argsort(-c[C.SUCCESS][to], kind="stable")][:limit]
+        ta = np.flatnonzero(c[C.KIND] == C.KINDS[0])[:limit]
         keep = np.concatenate([to, ta])
         if len(keep):
-            out[oid] = {k: v[keep] for k, v in c.items() if k != "uid"}
+            out[oid] = {k: v[keep] for k, v in c.items() if k != C.UID}
     return out
 
 
-def run(cfg: Config, resume: bool = False, progress: bool = True) -> dict:
-    """Validate, start the roles as actors, run every stage, export; the actors are removed
-    at the end (also on error), the store's segments stay for ``--resume``."""
+@dataclass
+class RunState:
+    """What the stages of one run share: its inputs, the actors it started, its figures so far."""
+
+    cfg: Config
+    roles: object  # the actor factories (the entry point passes ``actors``)
+    objects: list  # (ObjectModel, split)
+    hand: object
+    text_dim: int
+    run_dir: Path
+    run_name: str
+    resume: bool = False
+    progress: bool = True
+    store: object = None
+    started: list = field(default_factory=list)
+    ledger: Ledger = field(default_factory=Ledger)
+    log: list = field(default_factory=list)
+    timing: dict = field(default_factory=dict)
+    synth_counts: dict = field(default_factory=dict)
+    rule_counts: dict = field(default_factory=dict)
+    n_synth: int = 0
+    t0: float = field(default_factory=time.perf_counter)
+
+    @property
+    def by_id(self) -> dict:
+        return {o.id: o for o, _ in self.objects}
+
+    def timed(self, name: str, since: float) -> None:
+        self.timing[name] = self.timing.get(name, 0.0) + time.perf_counter() - since
+
+    def jobs(self) -> list[tuple[str, str]]:
+        """(object id, task) of every task of the run on every object of its family."""
+        from dextog_dist.tasks import TASKS
+
+        return [(o.id, t) for o, _ in self.objects for t in self.cfg.loop.tasks if TASKS[t].family == o.family]
+
+
+def run(cfg: Config, roles, resume: bool = False, progress: bool = True) -> dict:
+    """Validate, start the roles as actors (``roles``: the actor factories, ``actors`` for Ray),
+    run every stage, export; the actors are removed at the end (also on error), the store's
+    segments stay for ``--resume``."""
     import ray
 
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.loop.raylocal import local_ray
 
-    L = cfg.loop
     run_dir = Path(cfg.run_dir)
-    store_root = run_dir / "store"
-    if not resume and any((store_root / "segments").glob("*.npz")):
+    if not resume and any((run_dir / "store" / "segments").glob("*.npz")):
         raise LoopError(f"{run_dir} already holds a run's store: pass --resume to continue it, or another run_dir")
-    objects = plan(cfg)
-    by_id = {o.id: (o, split) for o, split in objects}
-    hand = HandModel.from_config(cfg.hand)
-    text_dim = TextEncoder.from_config(cfg.text).dim
-    t0 = time.perf_counter()
-    log: list[dict] = []
-    timing: dict[str, float] = {}
-    ctx = local_ray(L.local_cpus) if L.ray_address == "local" else _join(L.ray_address)
-    run_name = run_id(cfg)
-    started: list = []
-    with ctx:
+    st = RunState(cfg=cfg, roles=roles, objects=plan(cfg), hand=HandModel.from_config(cfg.hand),
+                  text_dim=TextEncoder.from_config(cfg.text).dim, run_dir=run_dir, run_name=run_id(cfg),
+                  resume=resume, progress=progress)
+    L = cfg.loop
+    with local_ray(L.local_cpus) if L.ray_address == "local" else _join(L.ray_address):
         try:
-            return _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, store_root, run_name, started,
-                           log, timing, t0)
+            if resume:
+                _remove_stale_actors(ray, st.run_name)
+            st.store = roles.store_actor(cfg, run_dir / "store", st.run_name)
+            st.started.append(st.store)
+            synthesis_stage(st)
+            rule_stage(st)
+            rounds_stage(st)
+            return export_stage(st)
         finally:
-            for a in started:  # the run's actors go with it (a shared cluster outlives the run)
+            for a in st.started:  # the run's actors go with it (a shared cluster outlives the run)
                 ray.kill(a, no_restart=True)
 
 
@@ -117,116 +148,96 @@ def run_id(cfg: Config) -> str:
     return "dextog-" + hashlib.sha1(str(Path(cfg.run_dir).resolve()).encode()).hexdigest()[:8]
 
 
-def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, store_root, run_name, started, log,
-            timing, t0):
+def synthesis_stage(st: RunState) -> None:
+    """Analytic grasps of every object not synthesised yet, and task-guided seeds
+    (``loop.guided_per_task``) of every (object, task) without rule records yet."""
     import ray
     from tqdm import tqdm
 
-    import actors
-    from dextog_dist.dataset import arrays_to_records, write_dataset
-    from dextog_dist.grasp.rules import rule_pass
-    from dextog_dist.language.templates import sample_descriptions
     from dextog_dist.tasks import TASKS
 
-    L = cfg.loop
-
-    def timed(name, t):
-        timing[name] = timing.get(name, 0.0) + time.perf_counter() - t
-
-    ledger = Ledger()
-    if resume:
-        _remove_stale_actors(ray, run_name)
-    store = actors.store_actor(cfg, store_root, run_name)
-    started.append(store)
-    # ---------------------------------------------------------------- 1. analytic synthesis
-    t = time.perf_counter()
+    t, L, store = time.perf_counter(), st.cfg.loop, st.store
     done = set(ray.get(store.query.remote(source="analytic")))
-    todo = [(o.id, None, L.analytic_per_object) for o, _ in objects if o.id not in done]
-    if L.guided_per_task:  # task-guided seeds (loop.guided_per_task); done when the store has rule records
-        todo += [(o.id, t_id, L.guided_per_task) for o, _ in objects for t_id in L.tasks
+    todo = [(o.id, None, L.analytic_per_object) for o, _ in st.objects if o.id not in done]
+    if L.guided_per_task:
+        todo += [(o.id, t_id, L.guided_per_task) for o, _ in st.objects for t_id in L.tasks
                  if TASKS[t_id].family == o.family and not ray.get(store.query.remote(object_id=o.id, task=t_id,
                                                                                     source="rule"))]
     # Synthesis runs before any sampler or verifier exists, so it gets both roles' slots.
-    n_synth = min(len(todo), L.samplers.count + L.verifiers.count)
-    synths = actors.synthesiser_actors(cfg, run_name, n_synth) if todo else []
-    started.extend(synths)
-    _wait_started(ray, ledger, {"synthesiser": synths})
+    st.n_synth = min(len(todo), L.samplers.count + L.verifiers.count)
+    synths = st.roles.synthesiser_actors(st.cfg, st.run_name, st.n_synth) if todo else []
+    st.started.extend(synths)
+    _wait_started(ray, st.ledger, {"synthesiser": synths})
     futures = {}
     for i, (oid, t_id, n) in enumerate(todo):
-        ref = synths[i % len(synths)].timed.remote("synthesize", oid, n, cfg.seed, t_id)
-        ledger.submit(ref, "synthesiser", f"synthesiser-{i % len(synths)}", "synthesize")
+        ref = synths[i % len(synths)].timed.remote("synthesize", oid, n, st.cfg.seed, t_id)
+        st.ledger.submit(ref, "synthesiser", f"synthesiser-{i % len(synths)}", "synthesize")
         futures[ref] = (oid, t_id)
-    synth_counts = {}
-    for _ in tqdm(range(len(futures)), desc="analytic synthesis", unit="job", disable=not progress):
+    for _ in tqdm(range(len(futures)), desc="analytic synthesis", unit="job", disable=not st.progress):
         ready, _ = ray.wait(list(futures), num_returns=1)
         oid, t_id = futures.pop(ready[0])
-        cols, counts = ledger.done(ready[0], ray.get(ready[0]))
-        synth_counts[oid if t_id is None else f"{oid}/{t_id} (guided)"] = counts
+        cols, counts = st.ledger.done(ready[0], ray.get(ready[0]))
+        st.synth_counts[oid if t_id is None else f"{oid}/{t_id} (guided)"] = counts
         if cols:
             ray.get(store.add.remote(oid, cols))
     for a in synths:  # free their memory for the next roles
         ray.kill(a, no_restart=True)
-    started[:] = [x for x in started if all(x is not y for y in synths)]
-    timed("synthesis", t)
-    # ---------------------------------------------------------------- 2. rule filtering
+    st.started[:] = [x for x in st.started if all(x is not y for y in synths)]
+    st.timed("synthesis", t)
+
+
+def rule_stage(st: RunState) -> None:
+    """Each task's rule over the analytic grasps of its family's objects -> rule records."""
+    import ray
+
+    from dextog_dist.stages import rule_filter
+    from dextog_dist.tasks import TASKS
+
     t = time.perf_counter()
-    analytic = ray.get(store.query.remote(source="analytic"))
-    rule_counts = {}
-    for task_id in L.tasks:
-        task = TASKS[task_id]
+    by_id = st.by_id
+    analytic = ray.get(st.store.query.remote(source="analytic"))
+    for task_id in st.cfg.loop.tasks:
         for oid, cols in analytic.items():
-            obj = by_id[oid][0]
-            if obj.family != task.family:
+            obj = by_id[oid]
+            if obj.family != TASKS[task_id].family:
                 continue
-            rec = arrays_to_records({k: v for k, v in cols.items() if k != "uid"}, hand.spec.name, oid)
-            ok = rule_pass(task_id, hand, obj, rec.pose, 0.0, cfg.rules).numpy()
-            rule_counts[f"{oid}/{task_id}"] = [int(ok.sum()), len(ok)]
-            if ok.any():
-                sel = {k: v[ok].copy() for k, v in cols.items() if k != "uid"}
-                n = int(ok.sum())
-                sel.update(task=np.array([task_id] * n), kind=np.array(["task_oriented"] * n),
-                           source=np.array(["rule"] * n), success=np.full(n, -1, dtype=np.int8),
-                           text=np.array(sample_descriptions(task_id, n, seed=cfg.seed)))
-                ray.get(store.add.remote(oid, sel))
-    timed("rules", t)
-    # ---------------------------------------------------------------- 3. rounds
-    learner = actors.learner_actor(cfg, text_dim, run_dir / "checkpoint", run_name)
-    samplers = actors.sampler_actors(cfg, text_dim, run_name)
-    verifiers = actors.verifier_actors(cfg, run_name)
-    started.extend([learner, *samplers, *verifiers])
-    _wait_started(ray, ledger, {"learner": [learner], "sampler": samplers, "verifier": verifiers})
-    jobs = [(o.id, t_id) for o, _ in objects for t_id in L.tasks if TASKS[t_id].family == o.family]
-    state_path = run_dir / "loop_state.json"
+            cols = {k: v for k, v in cols.items() if k != C.UID}
+            passed, sel = rule_filter(st.hand, obj, cols, task_id, st.cfg.rules, seed=st.cfg.seed)
+            st.rule_counts[f"{oid}/{task_id}"] = [int(passed.sum()), len(passed)]
+            if sel:
+                ray.get(st.store.add.remote(oid, sel))
+    st.timed("rules", t)
+
+
+def rounds_stage(st: RunState) -> None:
+    """``loop.rounds`` rounds of (learner fit, streamed generation and verification); rounds
+    finished before a crash are not redone."""
+    import ray
+    from tqdm import tqdm
+
+    cfg, L = st.cfg, st.cfg.loop
+    learner = st.roles.learner_actor(cfg, st.text_dim, st.run_dir / "checkpoint", st.run_name)
+    samplers = st.roles.sampler_actors(cfg, st.text_dim, st.run_name)
+    verifiers = st.roles.verifier_actors(cfg, st.run_name)
+    st.started.extend([learner, *samplers, *verifiers])
+    _wait_started(ray, st.ledger, {"learner": [learner], "sampler": samplers, "verifier": verifiers})
+    state_path = st.run_dir / "loop_state.json"
     first = 0
-    if resume and state_path.is_file():  # rounds finished before the crash are not redone
+    if st.resume and state_path.is_file():
         state = json.loads(state_path.read_text())
-        first, log[:] = int(state["rounds_done"]), state["log"]
-    tb = tensorboard_writer(run_dir / "tensorboard")
-    for r in tqdm(range(first, L.rounds), desc="rounds", unit="round", disable=not progress,
+        first, st.log[:] = int(state["rounds_done"]), state["log"]
+    tb = tensorboard_writer(st.run_dir / "tensorboard")
+    for r in tqdm(range(first, L.rounds), desc="rounds", unit="round", disable=not st.progress,
                   initial=first, total=L.rounds):
-        row = {"round": r}
+        row = {"round": r, **_fit(st, learner, samplers, r)}
         t = time.perf_counter()
-        train_cols = {oid: {k: v[c["success"] != 0] for k, v in c.items()}
-                      for oid, c in ray.get(store.query.remote()).items()}
-        train_cols = {oid: c for oid, c in train_cols.items() if len(c["trans"])}
-        if train_cols:
-            ref = learner.timed.remote("fit", train_cols, L.train_epochs, cfg.seed + r)
-            ledger.submit(ref, "learner", "learner", "fit")
-            version, weights, stats = ledger.done(ref, ray.get(ref))
-            tp = time.perf_counter()
-            wref = ray.put(weights)  # once per version: every sampler reads the same object
-            ledger.put("weights", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in weights.values()))
-            ray.get([s.set_weights.remote(version, wref) for s in samplers])
-            row.update(version=version, train_grasps=stats["grasps"], loss=stats.get("loss", float("nan")))
-        timed("learner", t)
-        t = time.perf_counter()
-        row.update(_stream_round(ray, store, samplers, verifiers, jobs, r, cfg, ledger, progress))
-        row.update(_diversity(ray.get(store.query.remote(kind="task_oriented")), hand))
-        row["seconds"] = round(time.perf_counter() - t0, 1)
-        timed("generate+verify", t)
-        log.append(row)
-        atomic_write_csv(run_dir / "loop_log.csv", log)
-        atomic_write_text(state_path, json.dumps({"rounds_done": r + 1, "log": log}, indent=1) + "\n")
+        row.update(_stream_round(st, samplers, verifiers, r))
+        row.update(_diversity(ray.get(st.store.query.remote(kind="task_oriented")), st.hand))
+        row["seconds"] = round(time.perf_counter() - st.t0, 1)
+        st.timed("generate+verify", t)
+        st.log.append(row)
+        atomic_write_csv(st.run_dir / "loop_log.csv", st.log)
+        atomic_write_text(state_path, json.dumps({"rounds_done": r + 1, "log": st.log}, indent=1) + "\n")
         if tb is not None:
             for k, v in row.items():
                 if k != "round" and isinstance(v, (int, float)):
@@ -234,24 +245,55 @@ def _stages(cfg, resume, progress, objects, by_id, hand, text_dim, run_dir, stor
             tb.flush()
     if tb is not None:
         tb.close()
-    counts = ray.get(store.counts.remote())
-    final = ray.get(store.query.remote())
-    # -------------------------------------------------------------------- 4. export and report
-    export = _export(final, L.export_per_object)
-    tasks = sorted({str(t) for c in export.values() for t in c["task"]} | set(L.tasks))
-    write_dataset(run_dir / "dataset", hand, [by_id[oid] for oid in by_id], export, tasks, overwrite=True)
-    wall = time.perf_counter() - t0
-    n_actors = {"synthesiser": n_synth, "sampler": L.samplers.count, "verifier": L.verifiers.count, "learner": 1}
-    verified = int(sum(r["verified"] for r in log))
+
+
+def _fit(st: RunState, learner, samplers, r: int) -> dict:
+    """The learner's fit on every grasp not failed so far; its weights go to every sampler
+    through the object store (one put per version)."""
+    import ray
+
+    from dextog_dist.records import take
+
+    t = time.perf_counter()
+    train = {oid: take(c, c[C.SUCCESS] != 0) for oid, c in ray.get(st.store.query.remote()).items()}
+    train = {oid: c for oid, c in train.items() if len(c[C.TRANS])}
+    out = {}
+    if train:
+        ref = learner.timed.remote("fit", train, st.cfg.loop.train_epochs, st.cfg.seed + r)
+        st.ledger.submit(ref, "learner", "learner", "fit")
+        version, weights, stats = st.ledger.done(ref, ray.get(ref))
+        tp = time.perf_counter()
+        wref = ray.put(weights)  # once per version: every sampler reads the same object
+        st.ledger.put("weights", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in weights.values()))
+        ray.get([s.set_weights.remote(version, wref) for s in samplers])
+        out = {"version": version, "train_grasps": stats["grasps"], "loss": stats.get("loss", float("nan"))}
+    st.timed("learner", t)
+    return out
+
+
+def export_stage(st: RunState) -> dict:
+    """The dataset (``loop.export_per_object`` per object and kind), report.json and report.md."""
+    import ray
+
+    from dextog_dist.dataset import write_dataset
+
+    L = st.cfg.loop
+    counts = ray.get(st.store.counts.remote())
+    export = _export(ray.get(st.store.query.remote()), L.export_per_object)
+    tasks = sorted({str(t) for c in export.values() for t in c[C.TASK]} | set(L.tasks))
+    write_dataset(st.run_dir / "dataset", st.hand, st.objects, export, tasks, overwrite=True)
+    wall = time.perf_counter() - st.t0
+    n_actors = {"synthesiser": st.n_synth, "sampler": L.samplers.count, "verifier": L.verifiers.count, "learner": 1}
+    verified = int(sum(r["verified"] for r in st.log))
     cpus = float(ray.cluster_resources().get("CPU", 0.0))
-    report = {"objects": list(by_id), "synthesis": synth_counts, "rules": rule_counts, "rounds": log,
+    report = {"objects": list(st.by_id), "synthesis": st.synth_counts, "rules": st.rule_counts, "rounds": st.log,
               "store": counts, "seconds": round(wall, 1),
-              "role_seconds": {k: round(v, 1) for k, v in timing.items()},
-              "ledger": ledger.summary(wall, n_actors), "cluster_cpus": cpus,
+              "role_seconds": {k: round(v, 1) for k, v in st.timing.items()},
+              "ledger": st.ledger.summary(wall, n_actors), "cluster_cpus": cpus,
               # this invocation's verifications (a resumed run counts only its own rounds' work)
               "verified_per_hour_per_core": round(verified / (wall / 3600) / cpus, 2) if cpus else float("nan")}
-    atomic_write_text(run_dir / "report.json", json.dumps(report, indent=1) + "\n")
-    atomic_write_text(run_dir / "report.md", _markdown(report))
+    atomic_write_text(st.run_dir / "report.json", json.dumps(report, indent=1) + "\n")
+    atomic_write_text(st.run_dir / "report.md", _markdown(report))
     return report
 
 
@@ -277,7 +319,7 @@ def _diversity(cols_by_object: dict, hand) -> dict:
 
     from dextog_dist.grasp.metrics import diversity
 
-    q = [c["qpos"][c["success"] != 0] for c in cols_by_object.values()]
+    q = [c[C.QPOS][c[C.SUCCESS] != 0] for c in cols_by_object.values()]
     q = np.concatenate(q) if q else np.zeros((0, hand.num_joints))
     d = diversity(torch.as_tensor(q, dtype=torch.float32), hand.joint_lower, hand.joint_upper)
     return {"valid": d["count"], "mean_variance": round(d["mean_variance"], 6), "mean_range": round(d["mean_range"], 4)}
@@ -299,17 +341,19 @@ def _remove_stale_actors(ray, run_name: str) -> None:
         time.sleep(0.2)
 
 
-def _stream_round(ray, store, samplers, verifiers, jobs, r, cfg, ledger, progress) -> dict:
+def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
     """One round's generation and verification as a stream: each sampler result is stored (and
     acknowledged) as it arrives and its new candidates go straight to the least busy verifier,
     so samplers and verifiers work at the same time. Candidates left unverified by a crashed
     run are verified first. Samplers wait while more than ``loop.max_pending`` candidates are
     out for verification (backpressure)."""
+    import ray
     from tqdm import tqdm
 
     from dextog_dist.loop.store import record_uids
+    from dextog_dist.records import take
 
-    L = cfg.loop
+    cfg, L, store, ledger = st.cfg, st.cfg.loop, st.store, st.ledger
     inflight: dict = {}  # ref -> ("sample", oid) | ("verify", uids)
     out_for_verification = 0
     stats = {"sampled": 0, "rule_kept": 0, "verified": 0, "succeeded": 0}
@@ -320,18 +364,18 @@ def _stream_round(ray, store, samplers, verifiers, jobs, r, cfg, ledger, progres
 
     def send_verify(oid, cols, uids):
         nonlocal out_for_verification
-        for task_id in np.unique(cols["task"]):
-            m = cols["task"] == task_id
+        for task_id in np.unique(cols[C.TASK]):
+            m = cols[C.TASK] == task_id
             i, v = least_busy(verifiers, "verifier")
-            ref = v.timed.remote("verify", oid, str(task_id), {k: x[m] for k, x in cols.items() if k != "uid"})
+            ref = v.timed.remote("verify", oid, str(task_id), {k: x[m] for k, x in cols.items() if k != C.UID})
             ledger.submit(ref, "verifier", f"verifier-{i}", "verify")
             inflight[ref] = ("verify", uids[m])
             out_for_verification += int(m.sum())
 
     for oid, cols in ray.get(store.query.remote(kind="task_oriented", status=-1)).items():
-        send_verify(oid, cols, cols["uid"])
-    queue = [(oid, task_id, cfg.seed + 1000 * r + i) for i, (oid, task_id) in enumerate(jobs)]
-    bar = tqdm(total=len(queue), desc=f"round {r}", unit="job", disable=not progress, leave=False)
+        send_verify(oid, cols, cols[C.UID])
+    queue = [(oid, task_id, cfg.seed + 1000 * r + i) for i, (oid, task_id) in enumerate(st.jobs())]
+    bar = tqdm(total=len(queue), desc=f"round {r}", unit="job", disable=not st.progress, leave=False)
     while queue or inflight:
         while queue and out_for_verification <= L.max_pending:
             oid, task_id, seed = queue.pop(0)
@@ -350,7 +394,7 @@ def _stream_round(ray, store, samplers, verifiers, jobs, r, cfg, ledger, progres
                 if len(new):
                     uids = record_uids(info, cols)  # the store's own key, computed the same way here
                     sel = np.isin(uids, new)
-                    send_verify(info, {k: v[sel] for k, v in cols.items()}, uids[sel])
+                    send_verify(info, take(cols, sel), uids[sel])
             bar.update(1)
         else:
             ok = ledger.done(ref, ray.get(ref))

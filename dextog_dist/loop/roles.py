@@ -1,11 +1,13 @@
-"""The closed loop's roles as plain classes (no Ray): each one holds its models and answers in
-dataset-v1 columns (dicts of numpy arrays, cheap to serialise). ``actors/`` wraps them in Ray
-actors; tests use them in-process.
+"""The closed loop's roles as plain classes (no Ray): each holds its models, calls the one
+implementation of its stage (``dextog_dist.stages``) and answers in columns
+(``records.Columns``, cheap to serialise). The loop's entry point wraps them in Ray actors
+(``actors/``); tests use them in-process.
 
-* ``Synthesiser``: analytic task-agnostic grasps (lift-filtered) for an object;
-* ``Sampler``: DexDiffu generation for (object, task), refinement, the task's rule;
-* ``Verifier``: the scripted verifier in DexTOG-v1 (PPO policies when given);
-* ``Learner``: fine-tunes DexDiffu on the store's grasps, publishes (version, weights).
+* ``SynthesisRole``: analytic task-agnostic grasps (lift-tested) for an object;
+* ``SamplerRole``: DexDiffu generation for (object, task): refinement, the task's rule, the
+  collision filter;
+* ``VerifierRole``: task success in DexTOG-v1 (PPO policies where configured, else scripted);
+* ``LearnerRole``: fine-tunes DexDiffu on the store's grasps, publishes (version, weights).
 """
 
 from __future__ import annotations
@@ -13,18 +15,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from dextog_dist.config import Config
+from dextog_dist.records import Provenance, to_columns
 
 
-def _columns(rec) -> dict[str, np.ndarray]:
-    from dextog_dist.dataset import records_to_arrays
-
-    return records_to_arrays(rec)
-
-
-class _Objects:
+class ObjectCache:
     """Object models by id: generated ids (bottle_003) resolve through the generator cache;
     imported ones (``loop.objects`` folders, already validated by the driver) by their id."""
 
@@ -45,25 +41,23 @@ class _Objects:
         return self._cache[object_id]
 
 
-class Synthesiser:
+class SynthesisRole:
     def __init__(self, cfg: Config):
         from dextog_dist.hand.model import HandModel
 
         self.cfg = cfg
         self.hand = HandModel.from_config(cfg.hand)
-        self.objects = _Objects(cfg.loop.objects)
+        self.objects = ObjectCache(cfg.loop.objects)
 
     def synthesize(self, object_id: str, n: int, seed: int = 0, task: str | None = None) -> tuple[dict, dict]:
         """Analytic task-agnostic grasps, or task-guided seeds of ``task`` (source rule)."""
-        from dextog_dist.grasp.synthesis import synthesize_object
+        from dextog_dist.stages import synthesize
 
-        obj = self.objects(object_id)
-        rec, _, counts = synthesize_object(self.hand, obj, n, self.cfg.synthesis, seed=seed, progress=False,
-                                           lift=self.cfg.lift if self.cfg.synthesis.lift_filter else None, task=task)
-        return ({} if rec is None else _columns(rec)), counts
+        out = synthesize(self.hand, self.objects(object_id), n, self.cfg, seed=seed, task=task)
+        return ({} if out.record is None else to_columns(out.record)), out.counts
 
 
-class Sampler:
+class SamplerRole:
     def __init__(self, cfg: Config, text_dim: int):
         from dextog_dist.diffusion.model import DexDiffu
         from dextog_dist.hand.model import HandModel
@@ -73,7 +67,7 @@ class Sampler:
         self.hand = HandModel.from_config(cfg.hand)
         self.model = DexDiffu(self.hand, cfg.diffusion, text_dim).eval()
         self.encoder = TextEncoder.from_config(cfg.text)
-        self.objects = _Objects(cfg.loop.objects)
+        self.objects = ObjectCache(cfg.loop.objects)
         self.version = -1
 
     def set_weights(self, version: int, state: dict) -> int:
@@ -82,67 +76,39 @@ class Sampler:
             self.version = version
         return self.version
 
-    def generate(self, object_id: str, task_id: str, n: int, seed: int = 0) -> tuple[dict, dict]:
+    def generate(self, object_id: str, task: str, n: int, seed: int = 0) -> tuple[dict, dict]:
         """n samples conditioned on a training phrasing of the task, refined; returns the ones
         that pass the task's rule and are collision-free (source amplified, unverified)."""
-        from dextog_dist.diffusion.refine import refine
-        from dextog_dist.grasp.metrics import COLLISION_FREE_CM, penetration_depth_cm
-        from dextog_dist.grasp.rules import rule_pass
         from dextog_dist.language.templates import sample_descriptions
-        from dextog_dist.records import GraspRecord, Provenance
+        from dextog_dist.stages import generate
 
-        d = self.cfg.diffusion
         obj = self.objects(object_id)
-        text = sample_descriptions(task_id, 1, seed=seed)[0]
-        g = torch.Generator().manual_seed(seed)
-        cloud = obj.surface_points(0.0, d.object_points, seed=seed)[0][0]
-        pose = self.model.sample(cloud, n, self.encoder.encode([text])[0], generator=g)
-        pose, _ = refine(self.hand, obj, pose, d, measure=False, task=task_id, rules=self.cfg.rules)
-        with torch.no_grad():
-            ok = rule_pass(task_id, self.hand, obj, pose, 0.0, self.cfg.rules)
-            pen = penetration_depth_cm(self.hand, self.hand.link_poses(pose), obj, 0.0)
-            ok &= pen < COLLISION_FREE_CM
-        stats = {"sampled": n, "kept": int(ok.sum()), "version": self.version}
-        if not ok.any():
+        text = sample_descriptions(task, 1, seed=seed)[0]
+        out = generate(self.model, self.hand, obj, self.cfg, n, text, self.encoder, task=task, seed=seed)
+        keep = out.keep
+        stats = {"sampled": n, "kept": int(keep.sum()), "version": self.version}
+        if not keep.any():
             return {}, stats
-        rec = GraspRecord.create(pose[ok], hand=self.hand.spec.name, object_id=object_id, task_id=task_id, text=text,
-                                 source=Provenance.AMPLIFIED, model_version=self.version)
-        return _columns(rec.with_metric("penetration_cm", pen[ok])), stats
+        return to_columns(out.records(self.hand, obj, Provenance.AMPLIFIED, keep, self.version)), stats
 
 
-class Verifier:
+class VerifierRole:
     def __init__(self, cfg: Config, policies: dict[str, str] | None = None):
         self.cfg = cfg
-        self.policies = policies or {}
-        self.objects = _Objects(cfg.loop.objects)
+        self.policies = dict(policies or {})
+        self.objects = ObjectCache(cfg.loop.objects)
 
-    def verify(self, object_id: str, task_id: str, cols: dict) -> np.ndarray:
-        """Success (int8 per grasp) of the task from each grasp: PPO policy of the task when
-        one is configured, otherwise the scripted verifier."""
-        from dextog_dist.rl.env import ppo_env
+    def verify(self, object_id: str, task: str, cols: dict) -> np.ndarray:
+        """Success (int8 per grasp) of the task from each grasp: the task's PPO policy when one
+        is configured, otherwise the scripted controller."""
+        from dextog_dist.stages import verdicts, verify
 
-        obj = self.objects(object_id)
-        actor, pcfg = None, self.cfg.ppo
-        if task_id in self.policies:
-            from dextog_dist.rl.ppo import load_policy
-
-            actor, _, pcfg = load_policy(self.policies[task_id])  # the policy's own physics and action base
-        env = ppo_env(task_id, obj.folder, cols, self.cfg.hand.name, pcfg)
-        try:
-            if actor is not None:
-                from dextog_dist.rl.ppo import verify
-
-                res = verify(actor, env)
-            else:
-                from dextog_dist.sim.scripted import scripted_verify
-
-                res = scripted_verify(env._env, params=pcfg.script)
-        finally:
-            env.close()
-        return (res["success"] >= 0.5).numpy().astype(np.int8)
+        share = verify(task, self.objects(object_id), cols, self.cfg.hand.name, self.cfg.ppo,
+                       policy=self.policies.get(task))
+        return verdicts(share)
 
 
-class Learner:
+class LearnerRole:
     def __init__(self, cfg: Config, text_dim: int, out: str | Path):
         from dextog_dist.diffusion.model import DexDiffu
         from dextog_dist.hand.model import HandModel
@@ -152,7 +118,7 @@ class Learner:
         self.hand = HandModel.from_config(cfg.hand)
         self.model = DexDiffu(self.hand, cfg.diffusion, text_dim)
         self.encoder = TextEncoder.from_config(cfg.text)
-        self.objects = _Objects(cfg.loop.objects)
+        self.objects = ObjectCache(cfg.loop.objects)
         self.out = Path(out)
         self.version = 0
         self.epochs_done = 0

@@ -59,8 +59,9 @@ def stapler(seed: int) -> Blueprint:
     # Placed on its side (its -y face on the ground, the hinge axis vertical): upright, the
     # bottom surface lies on the table and no grasp from above can put a finger on it, so the
     # paper's clicking rule (thumb on the top, index or middle on the bottom) could never pass
-    # (guided synthesis kept 0 of 128 in session 5). The paper places its staplers "randomly on
-    # the ground"; on its side is one of a stapler's stable rests, the one this task needs.
+    # (docs/experiments/code-rules-tasks.md#e-stapler-side). The paper places its staplers
+    # "randomly on the ground"; on its side is one of a stapler's stable rests, the one this
+    # task needs.
     return upright.placed(ON_SIDE)
 
 

@@ -99,7 +99,8 @@ class ObjectModel:
     def q_of_theta(self, theta: torch.Tensor | float) -> torch.Tensor:
         return torch.as_tensor(theta, device=self.device, dtype=self.dtype) * self.joint.q_one
 
-    def _q(self, q, batch: int | None = None) -> torch.Tensor:
+    def joint_states(self, q, batch: int | None = None) -> torch.Tensor:
+        """A scalar or B joint values -> a B tensor (a scalar broadcast to ``batch`` rows), checked finite."""
         q = torch.as_tensor(q, device=self.device, dtype=self.dtype)
         q = q.reshape(-1) if q.dim() else q.reshape(1)
         if batch is not None and q.numel() == 1:
@@ -114,7 +115,7 @@ class ObjectModel:
         Positive q turns (revolute) or slides (prismatic) the child along the joint axis, about
         the joint origin; the child link frame is the joint frame (no fixed rotation).
         """
-        q = self._q(q)
+        q = self.joint_states(q)
         B = q.shape[0]
         eye = torch.eye(3, device=self.device, dtype=self.dtype).expand(B, 3, 3)
         if self.joint.type == "revolute":
@@ -146,7 +147,7 @@ class ObjectModel:
         states q (B or scalar)."""
         if points.dim() != 3 or points.shape[-1] != 3:
             raise ValueError(f"points must be B,P,3, got {tuple(points.shape)}")
-        R, t = self.link_poses(self._q(q, points.shape[0]))
+        R, t = self.link_poses(self.joint_states(q, points.shape[0]))
         return (points - t[:, 1, None]) @ R[:, 1]  # R^T (p - t) for row vectors
 
     def _place(self, local: torch.Tensor, link: torch.Tensor, q, normals: torch.Tensor | None = None):
@@ -205,7 +206,7 @@ class ObjectModel:
         if n <= 0:
             raise ValueError(f"n must be positive, got {n}")
         seed = self.seed if seed is None else seed
-        q = self._q(q)
+        q = self.joint_states(q)
         if bool((q == 0).all()):
             local, nrm, link = self._cloud(n, seed)
             return self._place(local, link, q, nrm)
@@ -306,7 +307,7 @@ class ObjectModel:
         it, so the backward pass never visits the rest. ``distances`` (B,P): the points' signed
         distances already looked up (exact where negative, as any ``cutoff`` >= 0 gives them)."""
         B = points.shape[0]
-        q = self._q(q, B)
+        q = self.joint_states(q, B)
         with torch.no_grad():
             d0 = self.signed_distance(points, q, cutoff=0.0) if distances is None else distances
             b, p = torch.nonzero(d0 < 0, as_tuple=True)

@@ -36,7 +36,7 @@ def object_sheet(obj, path: str | Path) -> Path:
         pts = [(obj.label_points(lab, q)[0][0].numpy(), LABEL_COLOURS[k % len(LABEL_COLOURS)])
                for k, lab in enumerate(sorted(obj.labels))]
         pts += [(obj.label_point(p, q).numpy(), (0.0, 0.0, 0.0)) for p in sorted(obj.label_positions)]
-        theta = float(obj.theta(obj._q(q))[0])
+        theta = float(obj.theta(obj.joint_states(q))[0])
         rows.append((object_meshes(obj, q), pts, f"{obj.id} {name} (q={q:.3g}, theta={theta:.2f})"))
     labels = ", ".join(sorted(obj.labels) + sorted(obj.label_positions))
     return render_png([], path, title=f"{obj.id}: {labels}", panels=rows)

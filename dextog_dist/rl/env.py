@@ -18,8 +18,8 @@ PPO learns the corrections that make a grasp complete its task (residual policy 
 How the residual enters (``residual``): "delta" adds the action to the scripted delta step, so
 the drive targets move by the sum of every action so far: a bias of 0.05 on a finger drifts its
 target 0.5 rad over an episode, and exploration noise is a random walk of the targets. That is
-how PPO on this base ended below the scripted verifier it corrects (cap twisting, session 9:
-0.86 scripted, 0.53 after 20k frames). "offset" (the default) makes the action an offset of the
+how PPO on this base ended below the scripted verifier it corrects
+(docs/experiments/code-sim-physics.md#e-residual-delta). "offset" (the default) makes the action an offset of the
 drive targets from the scripted path: targets = scripted targets + ``residual_scale`` x action
 (in delta-action units: 1 = 1 cm of wrist, 0.1 rad of finger), so noise jitters the targets
 about the path and a bias shifts them by a bounded amount. Each step executes the scripted
@@ -37,7 +37,7 @@ from torchrl.envs import EnvBase
 from dextog_dist.config import PPO_BASES, PPO_RESIDUALS
 
 
-class DexTogEnv(EnvBase):
+class RLTaskEnv(EnvBase):
     def __init__(self, task_id: str, object_folder, grasps, hand: str = "shadow", sim_backend: str = "physx_cpu",
                  num_envs: int = 1, device: str | torch.device = "cpu", base: str = "none", residual: str = "offset",
                  residual_scale: float = 1.0, script=None, **kwargs):
@@ -85,6 +85,11 @@ class DexTogEnv(EnvBase):
     @property
     def unwrapped(self):
         return self._env.unwrapped
+
+    @property
+    def gym_env(self):
+        """The wrapped ManiSkill gym env (the scripted controller steps it directly)."""
+        return self._env
 
     def _out(self, obs, success, terminated, truncated, reward=None) -> TensorDict:
         n = self.batch_size[0]
@@ -149,10 +154,10 @@ class DexTogEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> DexTogEnv:
+def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> RLTaskEnv:
     """The env a PPO policy trained with config ``ppo`` (a PPOConfig) acts in: its physics rate,
     action base and the scripted phases of that base (``ppo.script``). Verification must use the
     policy's own config, not the current one."""
-    return DexTogEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq,
+    return RLTaskEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq,
                      solver_iterations=ppo.solver_iterations, max_depenetration_velocity=ppo.max_depenetration_velocity,
                      base=ppo.base, residual=ppo.residual, residual_scale=ppo.residual_scale, script=ppo.script)

@@ -193,7 +193,7 @@ def load_policy(folder: str | Path):
 def verify(actor, env, seeds: int = 1, max_steps: int = 100,
            jitter: tuple[float, float] = (SEED_JITTER_M, SEED_JITTER_RAD)) -> dict:
     """Deterministic rollouts from every grasp of the env's table -> per-grasp success share
-    and mean return (env: a ``rl.env.DexTogEnv`` with batch size 1). Seed 0 starts at the grasp,
+    and mean return (env: a ``rl.env.RLTaskEnv`` with batch size 1). Seed 0 starts at the grasp,
     seeds 1.. from it perturbed by up to ``jitter`` (m, rad), as ``sim.scripted.scripted_verify``."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 

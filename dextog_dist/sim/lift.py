@@ -24,9 +24,8 @@ that carries the weight once the table is gone). ``failure_modes`` sorts the fai
 ``left`` (gripped, but the object rose less than half the lift: the hand went up without it) and
 ``slipped`` (rose with the hand, but ended more than ``max_slip_m`` off). The ground's force
 sorts nothing: most lifting grasps also press their object into the table at the end of the
-closing (ground over twice the weight in 41-78% of them, five 128-grasp runs at the former 1 cm
-squeeze, session 18), and what separates them from the failures is ``grip_xy_n`` (ROC AUC
-0.80-0.89, lifting grasps' median 21-50 weights against 1-17 for the failures).
+closing, and what separates them from the failures is ``grip_xy_n``
+(docs/experiments/code-sim-physics.md#e-lift-forces).
 
 Many grasps run in one scene at once, ``spacing_m`` apart (they never touch), one scene per
 ``batch`` grasps: SAPIEN's CPU cost is per body, so this amortises the loads and Python calls.
@@ -42,7 +41,7 @@ import numpy as np
 import torch
 
 from dextog_dist.config import LiftConfig
-from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.pose import GraspPose
 from dextog_dist.sim.envs import MAX_DEPENETRATION_M_S
 from dextog_dist.sim.floating import ROOT_JOINTS, floating_urdf, root_qpos
 

@@ -17,18 +17,12 @@ agent's controllers):
 4. hold until the horizon (or success: ManiSkill ends the episode on it).
 
 The squeeze sets the grip force (the finger drives' stiffness times the joint offset it asks
-for). On 57 analytic grasps of five objects (35 pass the raw lift test), the lift-and-hold
-passed 61% with a 1 cm squeeze, 65% with 1.5 cm and 74% with 2 cm (100 Hz physics, 50 solver
-iterations; session 4). Session 10, scripted success on task candidates (guided-synthesis final
-poses passing the rule; spray ones also the lift test), squeeze 2 -> 3 cm, both pressing along
-the travel: spray_press 12 -> 19 of 36, spray_trigger 9 -> 9 of 18, cap_twist 20 -> 20 of 30,
-stapler_click 4 -> 6 of 17, lift_and_hold (analytic bottle grasps) 14 -> 15 of 18 (4 cm: spray
-press 20 of 36, but trigger holds fewer and cap twists 18): 3 cm is the default. A pump's head
-pushed by its finger while the sprayer rests on the ground is pushed back by the ground; once
-lifted, the same push must be carried by the other pads' friction, and with a 2 cm squeeze the
-body slid down the grip until the push was gone (theta 0.7-1.0 at the close, ~0 after the lift).
-Pressing along the travel rather than the pad normal: spray_press 9 -> 12 of 36, spray_trigger
-4 -> 9 of 18 (2 cm squeeze).
+for). 3 cm is the default: it succeeds more often than 2 cm, while 4 cm loses triggers and caps.
+A pump's head pushed by its finger while the sprayer rests on the ground is pushed back by the
+ground; once lifted, the same push must be carried by the other pads' friction, and with a 2 cm
+squeeze the body slid down the grip until the push was gone. Pressing along the travel rather
+than the pad normal helps sprays and triggers. Measurements:
+docs/experiments/code-script-params.md#e-script-squeeze and #e-press-along.
 """
 
 from __future__ import annotations
@@ -37,7 +31,7 @@ import numpy as np
 import torch
 
 from dextog_dist.config import ScriptConfig
-from dextog_dist.grasp.pose import GraspPose, matrix_to_rot6d
+from dextog_dist.pose import GraspPose, matrix_to_rot6d
 from dextog_dist.sim.agent import FINGER_DELTA_RAD, ROOT_DELTA_M, ROOT_DELTA_RAD
 from dextog_dist.sim.envs import HORIZON, SEED_JITTER_M, SEED_JITTER_RAD
 from dextog_dist.sim.floating import root_pose, root_qpos
@@ -81,9 +75,10 @@ def twist_actions(start6: np.ndarray, centre: np.ndarray, angle: float, min_step
     in as many steps as the root's delta limits need (at least ``min_steps``, at most
     ``max_steps``: the plan gives what the horizon leaves after the closing): every entry is
     within [-1, 1], so the controller's clamp leaves the path as planned (except right
-    at gimbal lock, where the clipped steps are what the controller would do). (Until session 6 the
-    turn took the press phase's 20 steps: 2.2 rad asked 0.11 rad a step of a 0.05 rad limit, and
-    the clamped wrist turned ~1 rad, short of the 1.9 rad a cap needs for theta 0.6.)"""
+    at gimbal lock, where the clipped steps are what the controller would do). (Squeezed into the
+    press phase's 20 steps, a 2.2 rad turn asks 0.11 rad a step of a 0.05 rad limit, and the
+    clamped wrist turns ~1 rad, short of the 1.9 rad a cap needs for theta 0.6;
+    docs/experiments/code-script-params.md#e-twist.)"""
     steps = min(max_steps, max(min_steps, int(np.ceil(abs(angle) / (TWIST_RATE * ROOT_DELTA_RAD)))))
     scale = np.array([ROOT_DELTA_M] * 3 + [ROOT_DELTA_RAD] * 3)
     for _ in range(3):  # Euler steps near gimbal lock can exceed the turn's own: lengthen, at most 3 times
@@ -102,7 +97,7 @@ ScriptParams = ScriptConfig
 class ScriptedPlan:
     """The scripted actions of every env of a DexTOG-v1 env, planned from each env's starting
     grasp at reset (``plan``) and read per control step (``action``): the scripted verifier's
-    controller, and the base a residual PPO policy corrects (``rl.env.DexTogEnv(base=...)``).
+    controller, and the base a residual PPO policy corrects (``rl.env.RLTaskEnv(base=...)``).
     Each phase moves the drive targets along a straight line at a constant rate, so the action
     depends only on the env's step count, not on the state."""
 

@@ -9,22 +9,22 @@ import pytest
 import torch
 
 
-def test_amplify_logs_every_iteration_and_writes_a_dataset(shadow, tmp_path, capsys):
+def test_amplify_logs_every_iteration_and_writes_a_dataset(thumb_at, shadow, tmp_path, capsys):
     from dextog_dist.cli import main
-    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.dataset import read_dataset, write_dataset
+    from dextog_dist.records import to_columns
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.records import GraspRecord, Provenance
-    from tests.grasp.test_rules import _thumb_at
 
     spray = ObjectModel.generated("spray_press", 0)
     top, _ = spray.label_points("button_top_surface", 0.0)
     targets = top[0].mean(0)[None] + torch.tensor([[0.0, 0.0, 0.0], [0.002, 0.0, 0.0], [0.0, 0.002, 0.0]])
-    pose = _thumb_at(shadow, targets)
+    pose = thumb_at(shadow, targets)
     assert rule_pass("spray_press", shadow, spray, pose).all()
-    rec = GraspRecord.create(pose, hand="shadow", object_id=spray.id, task_id="spray_press",
+    rec = GraspRecord.create(pose, hand="shadow", object_id=spray.id, task="spray_press",
                              text="press the spray button", source=Provenance.RULE)
-    ds = write_dataset(tmp_path / "rule", shadow, [(spray, "seen")], {spray.id: records_to_arrays(rec)}, ["spray_press"])
+    ds = write_dataset(tmp_path / "rule", shadow, [(spray, "seen")], {spray.id: to_columns(rec)}, ["spray_press"])
     small = [f"diffusion.{k}" for k in ("object_points=64", "hand_points=16", "hidden=64", "units=1", "batch=3",
                                         "refine_steps=2", "sample_steps=3", "object_clouds=2")]
     args = ["amplify", str(ds), "--task", "spray_press", "--out", str(tmp_path / "amp"), "--iterations", "2",
@@ -53,23 +53,23 @@ def test_amplify_logs_every_iteration_and_writes_a_dataset(shadow, tmp_path, cap
     assert e.value.code == 2
 
 
-def test_amplify_from_a_checkpoint_onto_more_objects(shadow, tmp_path, capsys):
+def test_amplify_from_a_checkpoint_onto_more_objects(thumb_at, shadow, tmp_path, capsys):
     """--init starts from a trained model (its networks, the run's training settings), --objects
     adds a seen object of the family to sample on; an unseen object or another family's is refused
     before any training."""
     from dextog_dist.cli import main
-    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.dataset import read_dataset, write_dataset
+    from dextog_dist.records import to_columns
     from dextog_dist.diffusion.train import read_meta
     from dextog_dist.objects.model import ObjectModel
     from dextog_dist.records import GraspRecord, Provenance
-    from tests.grasp.test_rules import _thumb_at
 
     spray = ObjectModel.generated("spray_press", 0)
     top, _ = spray.label_points("button_top_surface", 0.0)
-    pose = _thumb_at(shadow, top[0].mean(0)[None] + torch.tensor([[0.0, 0.0, 0.0], [0.002, 0.0, 0.0]]))
-    rec = GraspRecord.create(pose, hand="shadow", object_id=spray.id, task_id="spray_press",
+    pose = thumb_at(shadow, top[0].mean(0)[None] + torch.tensor([[0.0, 0.0, 0.0], [0.002, 0.0, 0.0]]))
+    rec = GraspRecord.create(pose, hand="shadow", object_id=spray.id, task="spray_press",
                              text="press the spray button", source=Provenance.RULE)
-    ds = write_dataset(tmp_path / "rule", shadow, [(spray, "seen")], {spray.id: records_to_arrays(rec)}, ["spray_press"])
+    ds = write_dataset(tmp_path / "rule", shadow, [(spray, "seen")], {spray.id: to_columns(rec)}, ["spray_press"])
     net = [f"diffusion.{k}" for k in ("object_points=64", "hand_points=16", "hidden=64", "units=1", "object_clouds=2")]
     assert main(["train", str(ds), "--out", str(tmp_path / "base"), "--epochs", "2", "--set", "diffusion.batch=2",
                  *[a for k in net for a in ("--set", k)]]) == 0

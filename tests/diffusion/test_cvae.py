@@ -6,12 +6,11 @@ import torch
 
 from dextog_dist.config import DiffusionConfig
 from dextog_dist.diffusion.train import build_model, load_checkpoint, train
-from tests.diffusion.test_model import TINY, _two_grasps
 
 
-def test_cvae_overfits_two_texts_and_round_trips(shadow, objects, tmp_path):
-    pose, data = _two_grasps(shadow, objects("bottle", 0))
-    cfg = DiffusionConfig(**TINY, lr=1e-3, epochs=600)
+def test_cvae_overfits_two_texts_and_round_trips(tiny, two_grasps, shadow, objects, tmp_path):
+    pose, data = two_grasps(shadow, objects("bottle", 0))
+    cfg = DiffusionConfig(**tiny, lr=1e-3, epochs=600)
     torch.manual_seed(0)
     model = build_model("cvae", shadow, cfg, 16)
     stats = train(model, data, cfg, tmp_path, kind="cvae", text_encoder="test", progress=False, checkpoint_seconds=1e9)

@@ -8,7 +8,8 @@ import torch
 
 def test_max_per_object_is_a_seeded_subset_per_dataset(shadow, objects, tmp_path):
     from dextog_dist.config import Config
-    from dextog_dist.dataset import records_to_arrays, write_dataset
+    from dextog_dist.dataset import write_dataset
+    from dextog_dist.records import to_columns
     from dextog_dist.diffusion.data import load_training_set
     from dextog_dist.grasp.examples import bottle_side_wrap
     from dextog_dist.language.encoder import TextEncoder
@@ -16,11 +17,11 @@ def test_max_per_object_is_a_seeded_subset_per_dataset(shadow, objects, tmp_path
 
     bottle = objects("bottle", 0)
     rec = GraspRecord.create(bottle_side_wrap(6, 0.003, 0.03, seed=1), hand="shadow", object_id=bottle.id,
-                             task_id="lift_and_hold", text="pick up the bottle", source=Provenance.ANALYTIC)
-    a = write_dataset(tmp_path / "a", shadow, [(bottle, "seen")], {bottle.id: records_to_arrays(rec)}, ["lift_and_hold"])
+                             task="lift_and_hold", text="pick up the bottle", source=Provenance.ANALYTIC)
+    a = write_dataset(tmp_path / "a", shadow, [(bottle, "seen")], {bottle.id: to_columns(rec)}, ["lift_and_hold"])
     rec2 = GraspRecord.create(bottle_side_wrap(2, 0.003, 0.03, seed=2), hand="shadow", object_id=bottle.id,
-                              task_id="lift_and_hold", text="hold the bottle", source=Provenance.ANALYTIC)
-    b = write_dataset(tmp_path / "b", shadow, [(bottle, "seen")], {bottle.id: records_to_arrays(rec2)}, ["lift_and_hold"])
+                              task="lift_and_hold", text="hold the bottle", source=Provenance.ANALYTIC)
+    b = write_dataset(tmp_path / "b", shadow, [(bottle, "seen")], {bottle.id: to_columns(rec2)}, ["lift_and_hold"])
     enc = TextEncoder.from_config(Config().text)
 
     def load(**kw):

@@ -5,40 +5,17 @@ from __future__ import annotations
 
 import pytest
 import torch
-from tensordict import TensorDict
 
 from dextog_dist.config import DiffusionConfig
-from dextog_dist.diffusion.data import TrainingSet
 from dextog_dist.diffusion.model import ConditionError
 from dextog_dist.diffusion.train import CheckpointError, build_model, load_checkpoint, train
-from dextog_dist.grasp.pose import GraspPose, rot6d_to_matrix
-
-TINY = dict(object_points=128, hand_points=32, hidden=256, units=2, point_feature=64, text_feature=64,
-            time_feature=32, batch=8, rotate_z=False, uncond_prob=0.0, ema_decay=0.0)
-
-
-def _two_grasps(shadow, bottle):
-    """Two distinct grasps of one bottle (palm-side wrap and the same hand turned and flexed),
-    each with its own random unit text embedding."""
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
-
-    a = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
-    Rz = torch.tensor([[[-1.0, 0, 0], [0, -1, 0], [0, 0, 1]]])  # the same grasp from the other side
-    b = GraspPose.from_matrix(Rz @ a.rotation(), (Rz @ a.trans[..., None])[..., 0], (a.qpos * 0.5))
-    pose = torch.cat([a, b])
-    g = TensorDict({"trans": pose.trans, "rot": rot6d_to_matrix(pose.rot6d), "qpos": pose.qpos,
-                    "obj": torch.zeros(2, dtype=torch.long), "text": torch.arange(2)}, batch_size=[2])
-    g = torch.cat([g] * 4)  # a batch of 8
-    clouds = torch.stack([bottle.surface_points(0.0, 128, seed=k)[0][0] for k in range(2)])[None]
-    emb = torch.nn.functional.normalize(torch.randn(2, 16, generator=torch.Generator().manual_seed(0)), dim=-1)
-    return pose, TrainingSet(g, clouds, emb, ["bottle_000"], ["a", "b"], ["x", "x"])
-
+from dextog_dist.pose import GraspPose
 
 @pytest.fixture(scope="module")
-def trained(shadow, objects, tmp_path_factory):
+def trained(tiny, two_grasps, shadow, objects, tmp_path_factory):
     bottle = objects("bottle", 0)
-    pose, data = _two_grasps(shadow, bottle)
-    cfg = DiffusionConfig(**TINY, lr=1e-3, epochs=1500)
+    pose, data = two_grasps(shadow, bottle)
+    cfg = DiffusionConfig(**tiny, lr=1e-3, epochs=1500)
     torch.manual_seed(0)
     model = build_model("dexdiffu", shadow, cfg, 16)
     out = tmp_path_factory.mktemp("ckpt")
@@ -46,17 +23,17 @@ def trained(shadow, objects, tmp_path_factory):
     return model, pose, data, out, stats, bottle
 
 
-def test_loss_terms_and_shapes(shadow, objects):
+def test_loss_terms_and_shapes(tiny, two_grasps, shadow, objects):
     bottle = objects("bottle", 0)
-    pose, data = _two_grasps(shadow, bottle)
-    model = build_model("dexdiffu", shadow, DiffusionConfig(**TINY), 16)
+    pose, data = two_grasps(shadow, bottle)
+    model = build_model("dexdiffu", shadow, DiffusionConfig(**tiny), 16)
     x0, cloud, text = data.batch(model, torch.arange(8), torch.Generator().manual_seed(0))
     assert x0.shape == (8, 9 + 22) and cloud.shape == (8, 128, 3) and text.shape == (8, 16)
     losses = model.loss(x0, cloud, text)
     assert set(losses) == {"loss", "loss_d", "loss_r"} and all(torch.isfinite(v) for v in losses.values())
     # Zero-initialised output layer: the untrained model predicts zero noise, so L_D ~ E[eps^2] = 1.
     assert 0.6 < float(losses["loss_d"].detach()) < 1.4
-    no_hand = build_model("dexdiffu", shadow, DiffusionConfig(**{**TINY, "hand_encoder": False}), 16)
+    no_hand = build_model("dexdiffu", shadow, DiffusionConfig(**{**tiny, "hand_encoder": False}), 16)
     assert no_hand.hand_encoder is None and torch.isfinite(no_hand.loss(x0, cloud, text)["loss"])
 
 
@@ -134,7 +111,7 @@ def test_bad_conditions_fail_clearly(trained):
 
 def test_refinement_lowers_penetration(shadow, objects):
     from dextog_dist.diffusion.refine import refine
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     # The wrapping grasp pushed 1.2 cm towards the bottle's axis: palm and fingers inside it.
@@ -146,18 +123,19 @@ def test_refinement_lowers_penetration(shadow, objects):
     assert rep.eta_f_after >= rep.eta_f_before
 
 
-def test_train_and_generate_commands(shadow, objects, tmp_path):
+def test_train_and_generate_commands(two_grasps, shadow, objects, tmp_path):
     """dextog train on a dataset folder, then dextog generate writes a dataset and a picture;
     an unknown task and a missing checkpoint fail with one clear line."""
     from dextog_dist.cli import main
-    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
+    from dextog_dist.dataset import read_dataset, write_dataset
+    from dextog_dist.records import to_columns
     from dextog_dist.records import GraspRecord, Provenance
 
     bottle = objects("bottle", 0)
-    pose, _ = _two_grasps(shadow, bottle)
-    rec = GraspRecord.create(pose, hand="shadow", object_id=bottle.id, task_id="lift_and_hold",
+    pose, _ = two_grasps(shadow, bottle)
+    rec = GraspRecord.create(pose, hand="shadow", object_id=bottle.id, task="lift_and_hold",
                              text=["grasp the bottle", "hold the bottle"], source=Provenance.ANALYTIC)
-    ds = write_dataset(tmp_path / "data", shadow, [(bottle, "seen")], {bottle.id: records_to_arrays(rec)}, ["lift_and_hold"])
+    ds = write_dataset(tmp_path / "data", shadow, [(bottle, "seen")], {bottle.id: to_columns(rec)}, ["lift_and_hold"])
     small = ["--set", "diffusion.object_points=64", "--set", "diffusion.hand_points=16", "--set", "diffusion.hidden=64",
              "--set", "diffusion.units=1", "--set", "diffusion.batch=2"]
     assert main(["train", str(ds), "--out", str(tmp_path / "ck"), "--epochs", "3", *small]) == 0
@@ -223,16 +201,16 @@ def test_ema_warm_up_follows_a_short_run():
 
 
 @pytest.mark.parametrize("kind", ["dexdiffu", "cvae"])
-def test_centred_frame_follows_the_object(shadow, objects, kind):
+def test_centred_frame_follows_the_object(tiny, two_grasps, shadow, objects, kind):
     """trans_origin "centre": the network sees the cloud about its bounding-box centre, so an
     object (and its grasp) moved by d gives the same network inputs, and samples for the moved
     cloud are the samples for the original moved by d."""
     bottle = objects("bottle", 0)
-    pose, _ = _two_grasps(shadow, bottle)
+    pose, _ = two_grasps(shadow, bottle)
     cloud = bottle.surface_points(0.0, 128, seed=0)[0][0]
     d = torch.tensor([0.3, -0.2, 0.05])
     torch.manual_seed(0)
-    model = build_model(kind, shadow, DiffusionConfig(**TINY), 16).eval()
+    model = build_model(kind, shadow, DiffusionConfig(**tiny), 16).eval()
     lo, hi = cloud.amin(0), cloud.amax(0)
     assert torch.allclose(model.frame_origin(cloud[None])[0], (lo + hi) / 2)
     moved = GraspPose(trans=pose.trans + d, rot6d=pose.rot6d, qpos=pose.qpos, batch_size=pose.batch_size)
@@ -258,14 +236,14 @@ def test_link_distances_are_the_q1_contact_distances(shadow, objects):
     """Per link, the nearest collision sample's object distance: the same per-link minimum the
     Q1 protocol builds its contacts from (grouped here by primitive, there by point)."""
     from dextog_dist.diffusion.refine import link_distances
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     pose = GraspPose.from_matrix(torch.tensor([_WRAP_R] * 2), torch.tensor([_WRAP_T, [0.3, 0.0, 0.1]]),
                                  torch.tensor([_WRAP_Q] * 2))
     lp = shadow.link_poses(pose)
     pts = shadow.collision_points(lp)
-    d = link_distances(shadow, bottle, pts, bottle._q(0.0, 2), cutoff=1.0)
+    d = link_distances(shadow, bottle, pts, bottle.joint_states(0.0, 2), cutoff=1.0)
     full = bottle.signed_distance(pts, 0.0)
     for link in torch.unique(shadow.selfcol_link).tolist():
         sel = shadow.selfcol_link == link
@@ -280,7 +258,7 @@ def test_contact_energy_shares_one_object_lookup(shadow, objects):
     energy and its gradient equal those of separate lookups (E_pen's at cutoff 0)."""
     from dextog_dist.diffusion.refine import contact_energy, link_distances, penetration_energy
     from dextog_dist.grasp import energies
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     g = torch.Generator().manual_seed(2)
@@ -288,7 +266,7 @@ def test_contact_energy_shares_one_object_lookup(shadow, objects):
     pose = GraspPose.from_matrix(torch.tensor([_WRAP_R] * 8), t, torch.tensor([_WRAP_Q] * 8))
     pose = GraspPose(trans=pose.trans.requires_grad_(True), rot6d=pose.rot6d, qpos=pose.qpos.requires_grad_(True),
                      batch_size=[8])
-    q = bottle._q(0.0, 8)
+    q = bottle.joint_states(0.0, 8)
     pts = bottle.surface_points(0.0, 512, seed=7)[0][0]
     lp = shadow.link_poses(pose)
     hp = shadow.collision_points(lp)
@@ -316,12 +294,12 @@ def test_contact_keeping_pulls_near_links_onto_the_surface(shadow, objects):
 
     from dextog_dist.diffusion.refine import link_distances, refine
     from dextog_dist.grasp.metrics import grasp_q1
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     t = [_WRAP_T[0] + 0.012, _WRAP_T[1], _WRAP_T[2]]
     pose = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([t]), torch.tensor([_WRAP_Q]))
-    q = bottle._q(0.0, 1)
+    q = bottle.joint_states(0.0, 1)
 
     def near(p):  # links within the Q1 contact distance (1 cm) of the bottle
         return int((link_distances(shadow, bottle, shadow.collision_points(shadow.link_poses(p)), q, 0.05) < 0.01).sum())

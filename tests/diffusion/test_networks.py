@@ -129,8 +129,8 @@ def test_refinement_with_lever_metric_moves_fingers_not_the_wrist(shadow, object
     import dataclasses
 
     from dextog_dist.diffusion.refine import refine
-    from dextog_dist.grasp.pose import GraspPose
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     q = torch.tensor([_WRAP_Q]) + 0.15 * (torch.tensor([_WRAP_Q]).abs() > 0.1)
@@ -155,8 +155,8 @@ def test_refinement_energy_equals_the_dense_lookup_in_value_and_gradient(shadow,
     of the dense lookup, per-link minimum of all samples) on wraps pushed in and pulled out."""
     from dextog_dist.diffusion.refine import contact_energy, penetration_energy, per_link_min
     from dextog_dist.grasp import energies
-    from dextog_dist.grasp.pose import GraspPose
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     g = torch.Generator().manual_seed(3)
@@ -177,7 +177,7 @@ def test_refinement_energy_equals_the_dense_lookup_in_value_and_gradient(shadow,
     def dense(p, contact):
         lp = shadow.link_poses(p)
         hp = shadow.collision_points(lp)
-        d = bottle.signed_distance(hp, bottle._q(0.0, n), cutoff=cut if contact else 0.0)
+        d = bottle.signed_distance(hp, bottle.joint_states(0.0, n), cutoff=cut if contact else 0.0)
         e = shadow.depth_inside(pts, lp) + energies.hand_in_object(d) + 10.0 * shadow.self_penetration(lp, hp)
         e = e + energies.ground_penetration(shadow.lowest_z(lp))
         return e + 0.3 * contact_energy(per_link_min(shadow, d), captured, tol) if contact else e
@@ -195,8 +195,8 @@ def test_refinement_energy_equals_the_dense_lookup_in_value_and_gradient(shadow,
 @pytest.mark.parametrize("method", ["polyak", "adam"])
 def test_both_refinement_rules_clear_a_pushed_in_wrap(shadow, objects, method):
     from dextog_dist.diffusion.refine import refine
-    from dextog_dist.grasp.pose import GraspPose
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     t = [_WRAP_T[0] - 0.012, _WRAP_T[1], _WRAP_T[2]]  # 1.2 cm into the bottle
@@ -220,8 +220,8 @@ def test_a_grasp_whose_energy_stalls_is_frozen_after_the_patience_window(shadow,
     frozen at step 20 of the E_pen descent instead of running all 200 steps, and the wrap ends
     exactly as without."""
     import dextog_dist.diffusion.refine as R
-    from dextog_dist.grasp.pose import GraspPose
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     plain_energy = R.penetration_energy
 
@@ -257,8 +257,8 @@ def test_task_refinement_keeps_a_cap_grasp_on_the_cap(shadow, objects):
     energy the repair clears the penetration and the fingertips stay on the cap."""
     from dextog_dist.diffusion.refine import refine
     from dextog_dist.grasp import rules
-    from dextog_dist.grasp.pose import GraspPose
-    from tests.grasp.test_rules import _CAP_Q, _CAP_R, _CAP_T
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.grasp.examples import CAP_TWIST_Q as _CAP_Q, CAP_TWIST_R as _CAP_R, CAP_TWIST_T as _CAP_T
 
     bottle = objects("bottle", 0)
     q = torch.tensor([_CAP_Q]) + 0.1 * (torch.tensor([_CAP_Q]).abs() > 0.1)
@@ -283,7 +283,7 @@ def test_refinement_lifts_a_hand_out_of_the_table_only_when_asked(shadow, object
     raises it until its lowest primitive is on the table (and no further than the steps' cap
     allows past it); without, the paper's E_pen is already zero and nothing moves."""
     from dextog_dist.diffusion.refine import refine, table_depth_cm
-    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.pose import GraspPose
 
     bottle = objects("bottle", 0)
     pose = GraspPose.from_matrix(torch.eye(3)[None], torch.tensor([[0.3, 0.0, 0.0]]), shadow.joint_lower[None].clamp(min=0))

@@ -24,7 +24,8 @@ def _cfg(*extra):
 
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
-    from dextog_dist.dataset import records_to_arrays, write_dataset
+    from dextog_dist.dataset import write_dataset
+    from dextog_dist.records import to_columns
     from dextog_dist.diffusion.data import load_training_set
     from dextog_dist.diffusion.train import build_model, train
     from dextog_dist.grasp.examples import bottle_side_wrap
@@ -39,11 +40,11 @@ def tiny_run(tmp_path_factory):
     hand = HandModel.from_config(cfg.hand)
     bottle = ObjectModel.generated("bottle", 0)
     ana = GraspRecord.create(bottle_side_wrap(4, 0.003, 0.03, seed=1), hand="shadow", object_id=bottle.id,
-                             task_id=TASK_AGNOSTIC, text="pick up the bottle", source=Provenance.ANALYTIC)
+                             task=TASK_AGNOSTIC, text="pick up the bottle", source=Provenance.ANALYTIC)
     rule = GraspRecord.create(bottle_side_wrap(3, 0.003, 0.03, seed=2), hand="shadow", object_id=bottle.id,
-                              task_id="cap_twist", text="twist the cap off the bottle", source=Provenance.RULE)
-    cols = {k: np.concatenate([a, b]) for (k, a), b in zip(records_to_arrays(ana).items(),
-                                                           records_to_arrays(rule).values())}
+                              task="cap_twist", text="twist the cap off the bottle", source=Provenance.RULE)
+    cols = {k: np.concatenate([a, b]) for (k, a), b in zip(to_columns(ana).items(),
+                                                           to_columns(rule).values())}
     cols["kind"] = np.array(["task_agnostic"] * 4 + ["task_oriented"] * 3)
     write_dataset(run / "dataset", hand, [(bottle, "seen")], {bottle.id: cols}, [TASK_AGNOSTIC, "cap_twist"])
     enc = TextEncoder.from_config(cfg.text)

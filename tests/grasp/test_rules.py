@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from dextog_dist.config import RuleConfig
-from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.pose import GraspPose
 from dextog_dist.grasp.rules import Surface, cap_rule, rule_pass, stapler_rule, surface_distance, surfel_radius, trigger_rule
 
 
@@ -15,34 +15,25 @@ def _surface(obj, name, q=0.0) -> Surface:
     return Surface(pts, nrm, surfel_radius(obj.labels[name][1]))
 
 
-def _thumb_at(hand, target: torch.Tensor) -> GraspPose:
-    """The open hand translated so that its thumb tip sits exactly at target (B,3)."""
-    B = target.shape[0]
-    pose = hand.named_pose("open", B)
-    tips, _ = hand.fingertips(hand.link_poses(pose))
-    pose.trans = target - tips[:, hand.finger_roles.index("thumb")]
-    return pose
-
-
-def test_pen_rule_thumb_on_the_button_passes_3mm_away_fails(shadow):
+def test_pen_rule_thumb_on_the_button_passes_3mm_away_fails(thumb_at, shadow):
     from dextog_dist.objects.model import ObjectModel
 
     pen = ObjectModel.generated("pen", 0)
     button, normal = pen.label_points("button_top_surface")
     centre = button[0].mean(0)
     targets = torch.stack([centre, centre + 0.003 * pen.labels["button_top_surface"][3], centre + torch.tensor([0.002, 0, 0])])
-    ok = rule_pass("pen_press", shadow, pen, _thumb_at(shadow, targets))
+    ok = rule_pass("pen_press", shadow, pen, thumb_at(shadow, targets))
     assert ok.tolist() == [True, False, True]  # on it; 3 mm off (> 2.5 mm); 2 mm off (within)
     # Thresholds come from config.
-    assert rule_pass("pen_press", shadow, pen, _thumb_at(shadow, targets[1:2]), cfg=RuleConfig(pen_mm=3.5)).item()
+    assert rule_pass("pen_press", shadow, pen, thumb_at(shadow, targets[1:2]), cfg=RuleConfig(pen_mm=3.5)).item()
 
 
-def test_spray_press_rule_follows_the_pressed_button(shadow):
+def test_spray_press_rule_follows_the_pressed_button(thumb_at, shadow):
     from dextog_dist.objects.model import ObjectModel
 
     spray = ObjectModel.generated("spray_press", 0)
     top, _ = spray.label_points("button_top_surface", spray.joint.upper)
-    pose = _thumb_at(shadow, top[0].mean(0)[None])
+    pose = thumb_at(shadow, top[0].mean(0)[None])
     assert rule_pass("spray_press", shadow, spray, pose, object_q=spray.joint.upper).item()
     assert not rule_pass("spray_press", shadow, spray, pose, object_q=0.0).item()  # the button came back up
 
@@ -159,7 +150,7 @@ def test_rule_refuses_the_wrong_family_and_agnostic_task(shadow):
         rule_pass("juggle", shadow, pen, pose)
 
 
-def test_rule_energy_is_zero_on_the_button_and_grows_off_it(shadow):
+def test_rule_energy_is_zero_on_the_button_and_grows_off_it(thumb_at, shadow):
     from dextog_dist.grasp.rules import rule_energy
     from dextog_dist.objects.model import ObjectModel
 
@@ -167,7 +158,7 @@ def test_rule_energy_is_zero_on_the_button_and_grows_off_it(shadow):
     button, _ = pen.label_points("button_top_surface")
     centre = button[0].mean(0)
     up = pen.labels["button_top_surface"][3]
-    pose = _thumb_at(shadow, torch.stack([centre, centre + 0.01 * up, centre + 0.02 * up]))
+    pose = thumb_at(shadow, torch.stack([centre, centre + 0.01 * up, centre + 0.02 * up]))
     button_only = RuleConfig(pen_grip_weight=0.0)  # the holding pads' term is tested below
     e = rule_energy("pen_press", shadow, pen, shadow.link_poses(pose), cfg=button_only)
     assert e[0] == 0  # on the button: the soft rule is met
@@ -203,13 +194,13 @@ def test_pen_holding_term_is_the_distance_beyond_the_tolerance_and_the_pads_faci
     torch.testing.assert_close(h[16:], torch.full((8,), 0.01 * (1 + FACING)), atol=2e-3, rtol=0)
 
 
-def test_actuating_fingers_pick_the_finger_on_the_part(shadow):
+def test_actuating_fingers_pick_the_finger_on_the_part(thumb_at, shadow):
     from dextog_dist.grasp.rules import actuating_fingers
     from dextog_dist.objects.model import ObjectModel
 
     pen = ObjectModel.generated("pen", 0)
     button, _ = pen.label_points("button_top_surface")
-    pose = _thumb_at(shadow, button[0].mean(0)[None])
+    pose = thumb_at(shadow, button[0].mean(0)[None])
     roles = shadow.finger_roles
     assert actuating_fingers("pen_press", shadow, pen, pose)[0].tolist() == [r == "thumb" for r in roles]
     trig = ObjectModel.generated("spray_trigger", 0)
@@ -217,12 +208,9 @@ def test_actuating_fingers_pick_the_finger_on_the_part(shadow):
     assert not actuating_fingers("cap_twist", shadow, ObjectModel.generated("bottle", 0), pose).any()
 
 
-# A cap-twist grasp of bottle_000 from task-guided synthesis (session 9; Q1 0.088): every
-# fingertip within 2 cm of the cap centre, no self-penetration.
-_CAP_T = [-0.058, -0.0402, 0.0562]
-_CAP_R = [[-0.897, -0.1013, 0.4303], [0.0472, -0.9898, -0.1345], [0.4395, -0.1003, 0.8926]]
-_CAP_Q = [-0.2039, 0.923, 0.5249, 0.8874, 0.1666, 0.5054, 0.7991, 0.724, 0.349, 0.7216, 0.4553, 0.5648, 0.4528,
-          0.1524, 0.2678, 0.9281, 0.7403, 0.4739, 1.0338, 0.1773, -0.3859, -0.0047]
+from dextog_dist.grasp.examples import CAP_TWIST_Q as _CAP_Q  # noqa: E402
+from dextog_dist.grasp.examples import CAP_TWIST_R as _CAP_R  # noqa: E402
+from dextog_dist.grasp.examples import CAP_TWIST_T as _CAP_T  # noqa: E402
 
 
 def test_cap_soft_rule_is_met_by_a_grasp_without_self_penetration(shadow):
@@ -239,6 +227,6 @@ def test_cap_soft_rule_is_met_by_a_grasp_without_self_penetration(shadow):
     assert float(shadow.self_penetration(lp, shadow.collision_points(lp))[0]) < 1e-4
     assert float(rules.rule_energy("cap_twist", shadow, bottle, lp)[0]) == 0.0
     tips, _ = shadow.fingertips(lp)
-    d = (tips - bottle.label_point("cap_centre", bottle._q(0.0, 1))[:, None]).norm(dim=-1)[0]
+    d = (tips - bottle.label_point("cap_centre", bottle.joint_states(0.0, 1))[:, None]).norm(dim=-1)[0]
     half = 0.5 * RuleConfig().cap_cm * 1e-2
     assert float(torch.relu(d - half).sum()) > 0.02  # what the old target (half of cap_cm) asked

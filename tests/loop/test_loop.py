@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray")
+import actors  # noqa: E402  (the actor factories the entry point hands the driver)
 # One xdist worker runs every Ray test, one after another: `ray stop` (the job test) stops every
 # Ray process it can see, and the kill test classifies the machine's Ray processes by name.
 pytestmark = pytest.mark.xdist_group("ray")
@@ -32,11 +33,11 @@ def _cfg(tmp_path, *extra):
 def base_run(ray_cluster, tmp_path_factory):
     """One undisturbed debug run, shared: the export and resume checks read its folder, the
     fault test compares its own figures with this run's report (a debug run with the cluster
-    start: 60-80 s on 2 cores, session 13)."""
+    start: 60-80 s on 2 cores)."""
     from dextog_dist.loop.driver import run
 
     folder = tmp_path_factory.mktemp("base")
-    return folder, run(_cfg(folder), progress=False)
+    return folder, run(_cfg(folder), actors, progress=False)
 
 
 def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(base_run):
@@ -55,8 +56,8 @@ def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(base_run):
     before = GraspStore(tmp_path / "store")
     uids_before = np.concatenate([c["uid"] for c in before.query().values()])
     with pytest.raises(LoopError, match="--resume"):
-        run(_cfg(tmp_path), progress=False)
-    run(_cfg(tmp_path), resume=True, progress=False)
+        run(_cfg(tmp_path), actors, progress=False)
+    run(_cfg(tmp_path), actors, resume=True, progress=False)
     after = GraspStore(tmp_path / "store")
     uids_after = np.concatenate([c["uid"] for c in after.query().values()])
     assert set(uids_before) <= set(uids_after)  # nothing acknowledged was lost
@@ -95,7 +96,7 @@ def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, bas
 
     th = threading.Thread(target=killer, daemon=True)
     th.start()
-    rep = run(cfg, progress=False)
+    rep = run(cfg, actors, progress=False)
     th.join(timeout=5)
     assert killed == ["sampler-0", "verifier-0"]
     assert rep["rounds"][0]["verified"] == base["rounds"][0]["verified"]
@@ -104,7 +105,7 @@ def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, bas
     assert store.pending() == 0  # every candidate got its answer despite the kills
 
 
-def test_bad_input_fails_before_any_actor(tmp_path):
+def test_bad_input_fails_before_any_actor(broken_object, tmp_path):
     from dextog_dist.config import ConfigError
     from dextog_dist.loop.__main__ import main
 
@@ -116,9 +117,7 @@ def test_bad_input_fails_before_any_actor(tmp_path):
                  "loop.tasks=[lift_and_hold]"]) == 2
     assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
                  f"loop.policies={{cap_twist: {tmp_path / 'no-policy'}}}"]) == 2  # a missing checkpoint
-    from tests.objects.test_sim_and_import import _broken_copy
-
-    broken = _broken_copy(tmp_path / "src", "concave")
+    broken = broken_object(tmp_path / "src", "concave")
     assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
                  f"loop.objects=[{broken}]"]) == 2  # an object that fails import validation
     with pytest.raises(ConfigError, match="loop.policies"):

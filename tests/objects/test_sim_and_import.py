@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -71,44 +70,6 @@ def test_importer_round_trips_a_generated_object(tmp_path: Path):
     np.testing.assert_allclose(a.surface_points(0.0, 256)[0].numpy(), b.surface_points(0.0, 256)[0].numpy())
 
 
-def _broken_copy(tmp_path: Path, how: str) -> Path:
-    src = tmp_path / how
-    shutil.copytree(generated_object("stapler", 0), src)
-    parts = json.loads((src / "parts.json").read_text())
-    if how == "missing_mesh":
-        (src / "meshes" / "arm_0.obj").unlink()
-    elif how == "no_joint":
-        text = (src / "object.urdf").read_text().replace('type="revolute"', 'type="fixed"')
-        (src / "object.urdf").write_text(text)
-    elif how == "bad_label":
-        parts["parts"]["top_surface"]["link"] = "lever"
-    elif how == "nan_vertex":
-        mesh = src / "meshes" / "base_0.obj"
-        lines = mesh.read_text().splitlines()
-        lines[0] = "v nan 0.0 0.0"
-        mesh.write_text("\n".join(lines) + "\n")
-    elif how == "concave":  # an L-shaped collision piece
-        import trimesh
-
-        from dextog_dist.objects.export import obj_text
-
-        L = trimesh.util.concatenate([trimesh.creation.box((0.1, 0.02, 0.02)),
-                                      trimesh.creation.box((0.02, 0.02, 0.08)).apply_translation((0.04, 0, 0.04))])
-        (src / "meshes" / "base_0.obj").write_text(obj_text(L.vertices, L.faces))
-    elif how == "huge":
-        for mesh in (src / "meshes").glob("*_*.obj"):
-            mesh.write_text("\n".join(
-                " ".join(["v"] + [f"{1000 * float(x):.3f}" for x in l.split()[1:]]) if l.startswith("v ") else l
-                for l in mesh.read_text().splitlines()) + "\n")
-    elif how == "tiny":
-        for mesh in (src / "meshes").glob("*_*.obj"):
-            mesh.write_text("\n".join(
-                " ".join(["v"] + [f"{0.01 * float(x):.9f}" for x in l.split()[1:]]) if l.startswith("v ") else l
-                for l in mesh.read_text().splitlines()) + "\n")
-    (src / "parts.json").write_text(json.dumps(parts))
-    return src
-
-
 @pytest.mark.parametrize("how,match", [
     ("missing_mesh", "arm_0.obj"),
     ("no_joint", "no movable joint"),
@@ -118,9 +79,9 @@ def _broken_copy(tmp_path: Path, how: str) -> Path:
     ("huge", "absurd scale"),
     ("tiny", "absurd scale"),
 ])
-def test_importer_rejects_broken_objects(tmp_path: Path, how, match):
+def test_importer_rejects_broken_objects(broken_object, tmp_path: Path, how, match):
     with pytest.raises(ObjectAssetError, match=match) if how != "missing_mesh" else pytest.raises(Exception, match=match):
-        import_object(_broken_copy(tmp_path, how))
+        import_object(broken_object(tmp_path, how))
 
 
 def test_benchmark_set_and_split():

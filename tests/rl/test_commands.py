@@ -10,18 +10,19 @@ pytest.importorskip("mani_skill")
 
 def test_verify_and_rl_train_commands(shadow, objects, tmp_path):
     from dextog_dist.cli import main
-    from dextog_dist.dataset import read_dataset, records_to_arrays, write_dataset
-    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.dataset import read_dataset, write_dataset
+    from dextog_dist.records import to_columns
+    from dextog_dist.pose import GraspPose
     from dextog_dist.records import GraspRecord, Provenance
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     bottle = objects("bottle", 0)
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     beside = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([[_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]]]),
                                    torch.zeros(1, 22))
-    rec = GraspRecord.create(torch.cat([wrap, beside]), hand="shadow", object_id=bottle.id, task_id="lift_and_hold",
+    rec = GraspRecord.create(torch.cat([wrap, beside]), hand="shadow", object_id=bottle.id, task="lift_and_hold",
                              text="pick up the bottle", source=Provenance.ANALYTIC)
-    ds = write_dataset(tmp_path / "d", shadow, [(bottle, "seen")], {bottle.id: records_to_arrays(rec)}, ["lift_and_hold"])
+    ds = write_dataset(tmp_path / "d", shadow, [(bottle, "seen")], {bottle.id: to_columns(rec)}, ["lift_and_hold"])
     out = tmp_path / "verified"
     assert main(["verify", str(ds), "--task", "lift_and_hold", "--out", str(out)]) == 0
     cols = read_dataset(out).grasps(bottle.id)

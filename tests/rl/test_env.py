@@ -10,12 +10,12 @@ pytest.importorskip("mani_skill")
 
 @pytest.fixture(scope="module")
 def env(objects):
-    from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.rl.env import DexTogEnv
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.rl.env import RLTaskEnv
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     g = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
-    e = DexTogEnv("lift_and_hold", objects("bottle", 0).folder, torch.cat([g, g]))
+    e = RLTaskEnv("lift_and_hold", objects("bottle", 0).folder, torch.cat([g, g]))
     yield e
     e.close()
 
@@ -43,15 +43,15 @@ def test_the_scripted_base_replays_the_scripted_verifier(objects):
     open hand beside it does not), the observation carries the phase, and specs still hold."""
     from torchrl.envs.utils import check_env_specs
 
-    from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.rl.env import DexTogEnv
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.rl.env import RLTaskEnv
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     beside = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([[_WRAP_T[0] + 0.03, *_WRAP_T[1:]]]),
                                    torch.zeros(1, 22))
-    e = DexTogEnv("lift_and_hold", objects("bottle", 0).folder, torch.cat([wrap, beside]), base="scripted")
-    plain = DexTogEnv("lift_and_hold", objects("bottle", 0).folder, wrap)
+    e = RLTaskEnv("lift_and_hold", objects("bottle", 0).folder, torch.cat([wrap, beside]), base="scripted")
+    plain = RLTaskEnv("lift_and_hold", objects("bottle", 0).folder, wrap)
     try:
         check_env_specs(e)
         assert e.observation_spec["observation"].shape[-1] == plain.observation_spec["observation"].shape[-1] + 1
@@ -65,7 +65,7 @@ def test_the_scripted_base_replays_the_scripted_verifier(objects):
         assert torch.allclose(phase, torch.arange(len(phase)) / 100.0)
         assert bool(out[0]["next", "success"].any()) and not bool(out[1]["next", "success"].any())
         with pytest.raises(ValueError, match="unknown action base"):
-            DexTogEnv("lift_and_hold", objects("bottle", 0).folder, wrap, base="arm")
+            RLTaskEnv("lift_and_hold", objects("bottle", 0).folder, wrap, base="arm")
     finally:
         e.close()
         plain.close()
@@ -79,17 +79,17 @@ def test_an_offset_residual_shifts_the_targets_once_a_delta_residual_integrates(
     """A constant action c on the scripted base: "offset" holds the wrist target c x scale x 1 cm
     off the scripted path however long it acts; "delta" adds c x 1 cm every step (the drift that
     made PPO fall below its base). A zero action is the scripted path under both."""
-    from dextog_dist.grasp.pose import GraspPose
-    from dextog_dist.rl.env import DexTogEnv
+    from dextog_dist.pose import GraspPose
+    from dextog_dist.rl.env import RLTaskEnv
     from dextog_dist.sim.agent import ROOT_DELTA_M
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     folder = objects("bottle", 0).folder
     c, steps = 0.2, 15
     x_target = {}
     for residual, scale, action in (("offset", 1.0, 0.0), ("offset", 1.0, c), ("offset", 0.5, c), ("delta", 1.0, c)):
-        e = DexTogEnv("lift_and_hold", folder, wrap, base="scripted", residual=residual, residual_scale=scale)
+        e = RLTaskEnv("lift_and_hold", folder, wrap, base="scripted", residual=residual, residual_scale=scale)
         try:
             e.set_seed(0)
             a = torch.zeros(1, 28)
@@ -103,4 +103,4 @@ def test_an_offset_residual_shifts_the_targets_once_a_delta_residual_integrates(
     assert x_target[("offset", 0.5, c)] - x0 == pytest.approx(0.5 * c * ROOT_DELTA_M, abs=1e-6)
     assert x_target[("delta", 1.0, c)] - x0 == pytest.approx(steps * c * ROOT_DELTA_M, abs=1e-6)
     with pytest.raises(ValueError, match="unknown residual"):
-        DexTogEnv("lift_and_hold", folder, wrap, base="scripted", residual="sum")
+        RLTaskEnv("lift_and_hold", folder, wrap, base="scripted", residual="sum")

@@ -10,16 +10,16 @@ pytest.importorskip("mani_skill")
 
 def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     from dextog_dist.config import PPOConfig
-    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.pose import GraspPose
     from dextog_dist.rl.env import ppo_env
     from dextog_dist.rl.ppo import load_policy, train_ppo, verify
     from dextog_dist.sim.scripted import ScriptParams
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     folder = objects("bottle", 0).folder
-    # A residual on the scripted base, added to its steps ("delta"), with the 2 cm squeeze of the
-    # verifier before session 10: exploration noise makes some early episodes drop the bottle;
+    # A residual on the scripted base, added to its steps ("delta"), with the verifier's former
+    # 2 cm squeeze: exploration noise makes some early episodes drop the bottle;
     # training learns to keep the grasp through the lift. (With the default "offset" residual or
     # the 3 cm squeeze the noise leaves this grasp held from the first batch, so a short run has
     # nothing to raise; at init_std 0.2 or more the offset residual drops it every episode.)
@@ -89,10 +89,10 @@ def test_multi_object_ppo_collects_from_one_env_per_object(objects, tmp_path, wo
     from torchrl.envs.utils import check_env_specs
 
     from dextog_dist.config import PPOConfig
-    from dextog_dist.grasp.pose import GraspPose
+    from dextog_dist.pose import GraspPose
     from dextog_dist.rl.env import ppo_env
     from dextog_dist.rl.ppo import train_ppo, training_env
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     cfg = PPOConfig(frames_per_batch=100, total_frames=200, minibatch=50, epochs=1, hidden=32, workers=workers)

@@ -5,14 +5,14 @@ from __future__ import annotations
 import pytest
 import torch
 
-from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.pose import GraspPose
 
 pytest.importorskip("mani_skill")
 
 
 @pytest.fixture(scope="module")
 def grasps():
-    from tests.sim.test_lift import _WRAP_Q, _WRAP_R, _WRAP_T
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     beside = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([[_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]]]),

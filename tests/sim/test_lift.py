@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from dextog_dist.config import LiftConfig
-from dextog_dist.grasp.pose import GraspPose
+from dextog_dist.pose import GraspPose
 
 pytest.importorskip("sapien")
 

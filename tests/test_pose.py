@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from dextog_dist.grasp.pose import GraspPose, PoseNormalizer, matrix_to_rot6d, pack, pose_dim, rot6d_to_matrix, unpack
+from dextog_dist.pose import GraspPose, PoseNormalizer, matrix_to_rot6d, pack, pose_dim, rot6d_to_matrix, unpack
 
 
 def _random_rotations(n: int, seed: int = 0) -> torch.Tensor:
