@@ -9,6 +9,17 @@ from pathlib import Path
 import yaml
 
 
+def _positive_int(text: str) -> int:
+    """argparse type: a count (-n, --epochs, ...) must be a positive integer."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {v}")
+    return v
+
+
 def _parse_qpos(text: str, joint_names: tuple[str, ...]) -> dict[str, float]:
     """"FFJ2=0.8,THJ4=1" (named) or "0,0.1,..." (all joints in order) -> joint -> value."""
     text = text.strip()
@@ -98,8 +109,11 @@ def _filter(args) -> int:
     from dextog_dist.config import load_config
     from dextog_dist.stages import filter_dataset
 
+    from dextog_dist.dataset import check_output
+
     cfg = load_config(args.config, args.set)
     out = args.out or Path(f"{args.dataset}_{args.task}")
+    check_output(out, args.dataset)
     rep = filter_dataset(args.dataset, args.task, out, cfg.rules, seed=cfg.seed, overwrite=args.overwrite)
     print(f"task {rep['task']}: {rep['passed']} of {rep['candidates']} task-agnostic grasps pass "
           f"({100 * rep['rate']:.3f} %)")
@@ -163,6 +177,10 @@ def _train(args) -> int:
         model = build_model(args.kind, hand, d, enc.dim)
     r = train(model, data, d, args.out, kind=args.kind, text_encoder=cfg.text.encoder, resume=args.resume,
               seed=cfg.seed, epochs=args.epochs)
+    if not r["new_steps"]:
+        print(f"nothing to train: {args.out} has {r['steps']} steps over at least {args.epochs or d.epochs} epochs "
+              "already; its checkpoint is unchanged")
+        return 0
     print(f"trained {r['steps']} steps in {r['seconds']:.1f} s; final loss {r.get('loss', float('nan')):.4f}; "
           f"checkpoint {args.out}, log {args.out / 'train_log.csv'}")
     return 0
@@ -170,7 +188,7 @@ def _train(args) -> int:
 
 def _amplify(args) -> int:
     from dextog_dist.config import load_config
-    from dextog_dist.diffusion.amplify import amplify
+    from dextog_dist.loop.amplify import amplify
 
     cfg = load_config(args.config, args.set)
     log = amplify(args.dataset, args.task, args.out, cfg, iterations=args.iterations, samples=args.samples,
@@ -189,7 +207,7 @@ def _evaluate(args) -> int:
 
     from dextog_dist.config import load_config
     from dextog_dist.dataset import read_dataset
-    from dextog_dist.diffusion.evaluate import evaluate_model
+    from dextog_dist.evaluation.generator import evaluate_model
     from dextog_dist.diffusion.train import load_checkpoint
     from dextog_dist.hand.model import HandModel
     from dextog_dist.io import atomic_write_text
@@ -207,7 +225,8 @@ def _evaluate(args) -> int:
     if not objects:
         raise ValueError(f"none of the objects is in the {args.split!r} split")
     analytic = [read_dataset(a) for a in args.analytic] if args.analytic else None
-    rep = evaluate_model(model, objects, cfg, n=args.n, seed=cfg.seed, analytic=analytic, task_refine=args.task_refine)
+    rep = evaluate_model(model, objects, cfg, n=args.n, seed=cfg.seed, analytic=analytic, task_refine=args.task_refine,
+                         partial=args.out)
     atomic_write_text(args.out, json.dumps(rep, indent=1) + "\n")
     for split, s in rep["summary"].items():
         print(f"{split}: {s['objects']} objects, {s['grasps']} grasps: Q1 {s['q1']:.4f}, penetration "
@@ -253,6 +272,8 @@ def _task_grasps(ds, task_id: str, object_id: str | None):
 
     from dextog_dist.tasks import get_task
 
+    from dextog_dist.records import Columns as C
+
     task = get_task(task_id)
     out = []
     for o in ds.objects:
@@ -261,7 +282,7 @@ def _task_grasps(ds, task_id: str, object_id: str | None):
         cols = ds.grasps(o["id"])
         if not cols:
             continue
-        keep = cols["task"] == task_id if task.task_oriented else np.ones(len(cols["trans"]), bool)
+        keep = cols[C.TASK] == task_id if task.task_oriented else np.ones(len(cols[C.TRANS]), bool)
         if keep.any():
             out.append((o, {k: v[keep] for k, v in cols.items()}))
     if not out:
@@ -302,7 +323,10 @@ def _verify(args) -> int:
     from dextog_dist.records import Columns, Provenance, relabel
     from dextog_dist.stages import verdicts, verify
 
+    from dextog_dist.dataset import check_output
+
     cfg = load_config(args.config, args.set)
+    check_output(args.out, args.dataset)
     ds = read_dataset(args.dataset)
     hand = HandModel.from_name(ds.hand["name"])
     objects, grasps, total, passed = [], {}, 0, 0
@@ -335,6 +359,8 @@ def _generate(args) -> int:
     from dextog_dist.tasks import get_task
 
     cfg = load_config(args.config, args.set)
+    if args.text and not args.text.strip():
+        raise ValueError("--text is blank; give a task description, or leave --text out for task-agnostic grasps")
     task = get_task(args.task).id if args.task else TASK_AGNOSTIC
     hand = HandModel.from_config(cfg.hand)
     model, meta = load_checkpoint(args.checkpoint, hand)
@@ -377,6 +403,7 @@ def _config_show(args) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="dextog", description=__doc__)
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error (also DEXTOG_DEBUG=1)")
     sub = p.add_subparsers(dest="command", required=True)
 
     hand = sub.add_parser("hand", help="the hand model: info, pictures")
@@ -398,7 +425,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ob = osub.add_parser("build", help="generate the benchmark set (and SDF grids) into the cache")
     ob.add_argument("--families", nargs="+", default=list(FAMILY_ORDER), choices=FAMILY_ORDER)
-    ob.add_argument("--per-family", type=int, default=SEEDS_PER_FAMILY)
+    ob.add_argument("--per-family", type=_positive_int, default=SEEDS_PER_FAMILY)
     ob.add_argument("--no-sdf", action="store_true", help="skip building the signed-distance grids")
     ob.set_defaults(func=_objects_build)
     osh = osub.add_parser("show", help="draw an object at rest and at its joint limit with its labels")
@@ -415,7 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     syn = sub.add_parser("synthesize", help="analytic task-agnostic grasps for objects -> a dataset")
     syn.add_argument("--objects", nargs="+", required=True, help="ids (bottle_003) or object folders")
-    syn.add_argument("-n", type=int, default=128, help="grasps attempted per object")
+    syn.add_argument("-n", type=_positive_int, default=128, help="grasps attempted per object")
     syn.add_argument("--out", type=Path, required=True)
     syn.add_argument("--overwrite", action="store_true")
     syn.add_argument("--resume", action="store_true",
@@ -442,10 +469,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--kind", default="dexdiffu", choices=["dexdiffu", "cvae"], help="cvae: the GraspTTA-TOG baseline")
     tr.add_argument("--tasks", nargs="+", default=None, help="only grasps of these tasks")
     tr.add_argument("--sources", nargs="+", default=None, help="only grasps of these sources (analytic, rule, ...)")
-    tr.add_argument("--epochs", type=int, default=None, help="default: diffusion.epochs")
+    tr.add_argument("--epochs", type=_positive_int, default=None, help="default: diffusion.epochs")
     tr.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
     tr.add_argument("--config", type=Path, default=None)
-    tr.add_argument("--max-per-object", type=int, default=None,
+    tr.add_argument("--max-per-object", type=_positive_int, default=None,
                     help="at most N grasps of each object from each dataset (a seeded random subset)")
     tr.add_argument("--init", type=Path, default=None, help="fine-tune from this checkpoint's (EMA) weights")
     tr.add_argument("--set", action="append", default=[], metavar="A.B=VALUE", help="e.g. diffusion.batch=128")
@@ -454,9 +481,9 @@ def build_parser() -> argparse.ArgumentParser:
     am.add_argument("dataset", type=Path, help="a rule-filtered dataset (dextog filter)")
     am.add_argument("--task", required=True, choices=[t for t in TASKS if TASKS[t].task_oriented])
     am.add_argument("--out", type=Path, required=True)
-    am.add_argument("--iterations", type=int, default=3)
-    am.add_argument("--samples", type=int, default=10240, help="poses sampled per iteration (all objects)")
-    am.add_argument("--epochs", type=int, default=50, help="training epochs per iteration")
+    am.add_argument("--iterations", type=_positive_int, default=3)
+    am.add_argument("--samples", type=_positive_int, default=10240, help="poses sampled per iteration (all objects)")
+    am.add_argument("--epochs", type=_positive_int, default=50, help="training epochs per iteration")
     am.add_argument("--min-steps", type=int, default=0,
                     help="at least this many optimiser steps per iteration (a few grasps make one-step epochs)")
     am.add_argument("--init", type=Path, default=None, help="start from this DexDiffu checkpoint instead of scratch")
@@ -473,7 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--checkpoint", type=Path, required=True)
     ev.add_argument("--objects", nargs="+", required=True, help="object ids (bottle_008) or folders")
     ev.add_argument("--split", default="all", choices=["seen", "unseen", "all"])
-    ev.add_argument("-n", type=int, default=64, help="samples per object and condition")
+    ev.add_argument("-n", type=_positive_int, default=64, help="samples per object and condition")
     ev.add_argument("--analytic", type=Path, nargs="+", default=None,
                     help="analytic datasets: the rule-pass reference (per object, else pooled over the family)")
     ev.add_argument("--out", type=Path, required=True, help="report JSON")
@@ -506,7 +533,7 @@ def build_parser() -> argparse.ArgumentParser:
     ve.add_argument("dataset", type=Path)
     ve.add_argument("--task", required=True, choices=sorted(TASKS))
     ve.add_argument("--policy", type=Path, default=None, help="a PPO policy folder (default: the scripted verifier)")
-    ve.add_argument("--seeds", type=int, default=1)
+    ve.add_argument("--seeds", type=_positive_int, default=1)
     ve.add_argument("--out", type=Path, required=True)
     ve.add_argument("--overwrite", action="store_true")
     ve.add_argument("--config", type=Path, default=None)
@@ -517,7 +544,7 @@ def build_parser() -> argparse.ArgumentParser:
     ge.add_argument("--object", required=True, help="an object id (bottle_003) or folder")
     ge.add_argument("--text", default="", help="the task description; empty: task-agnostic")
     ge.add_argument("--task", default=None, help="task id recorded with the grasps (default: task-agnostic)")
-    ge.add_argument("-n", type=int, default=64)
+    ge.add_argument("-n", type=_positive_int, default=64)
     ge.add_argument("--out", type=Path, required=True)
     ge.add_argument("--overwrite", action="store_true")
     ge.add_argument("--no-refine", action="store_true", help="skip the test-time penetration descent")
@@ -534,22 +561,47 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _command(args) -> str:
+    """The subcommand as typed: "rl train", "objects import", "filter", ..."""
+    sub = [getattr(args, k) for k in ("hand_command", "objects_command", "rl_command", "config_command")
+           if getattr(args, k, None)]
+    return " ".join([args.command, *sub])
+
+
+def error_line(command: str, e: BaseException) -> str:
+    """One line for a failure: the command, then what was wrong (a bare KeyError's key alone
+    says nothing, so it is named as a missing field)."""
+    if isinstance(e, KeyError):
+        what = f"missing field {e.args[0]!r}" if e.args else "missing field"
+    else:
+        what = str(e.args[0]) if e.args and isinstance(e.args[0], str) else str(e)
+    return f"dextog {command}: {' '.join(what.split())}"
+
+
 def main(argv: list[str] | None = None) -> int:
+    import os
+
     args = build_parser().parse_args(argv)
     from dextog_dist.config import ConfigError
     from dextog_dist.errors import AssetError
     from dextog_dist.hand.spec import HandSpecError
 
+    debug = args.debug or bool(os.environ.get("DEXTOG_DEBUG"))
     try:
         return args.func(args)
-    except (ConfigError, HandSpecError, AssetError, KeyError, ValueError) as e:
-        # Bad input gets one clear line; DEXTOG_DEBUG=1 shows the traceback (to tell a bug).
-        import os
-
-        if os.environ.get("DEXTOG_DEBUG"):
+    except (ConfigError, HandSpecError, AssetError, KeyError, ValueError, OSError) as e:
+        # Bad input (or a file that cannot be read or written) gets one clear line; --debug
+        # shows the traceback, to tell a bug from bad input.
+        if debug:
             raise
-        print(f"dextog: {e.args[0] if e.args else e}", file=sys.stderr)
+        print(error_line(_command(args), e), file=sys.stderr)
         return 2
+    except Exception as e:  # a bug: still one line, and how to see more
+        if debug:
+            raise
+        print(error_line(_command(args), e) + f" (internal error {type(e).__name__}; rerun with --debug)",
+              file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from typing import Any
 
 import yaml
 
-from dextog_dist.io import read_document
+from dextog_dist.io import read_document, yaml_load
 
 
 class ConfigError(ValueError):
@@ -676,6 +676,9 @@ class LoopConfig:
     train_epochs: int = 20  # learner epochs per round ...
     train_min_steps: int = 300  # ... and at least this many optimiser steps (small data sets)
     max_pending: int = 512  # candidates awaiting verification before samplers wait
+    # Samplers keep only grasps with at least this Q1 as well (0: the task's rule and the
+    # collision check alone, as the paper; > 0 also asks for force closure, at a convex hull per grasp).
+    min_q1: float = 0.0
     export_per_object: int = 500  # per object: up to this many task-oriented and task-agnostic
     ray_address: str = "local"  # "local": a private loopback cluster; "auto" or host:port to join one
     local_cpus: int = 2
@@ -703,6 +706,8 @@ class LoopConfig:
             raise ConfigError(f"loop.guided_per_task must be >= 0, got {self.guided_per_task}")
         if self.store.count != 1 or self.learner.count != 1:
             raise ConfigError("loop.store.count and loop.learner.count must be 1")
+        if not 0 <= self.min_q1 < 1:
+            raise ConfigError(f"loop.min_q1 must be in [0, 1), got {self.min_q1}")
         if not self.adapters or not all(p.isidentifier() for p in self.adapters.split(".")):
             raise ConfigError(f"loop.adapters must be a module name, got {self.adapters!r}")
 
@@ -835,7 +840,10 @@ def _override_dict(item: str) -> dict:
     key, sep, raw = item.partition("=")
     if not sep or not key.strip():
         raise ConfigError(f"override {item!r} must look like section.field=value")
-    value = yaml.safe_load(raw)
+    try:
+        value = yaml_load(raw)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"--set {item!r}: the value is not valid YAML ({str(e).splitlines()[0]})") from None
     for part in reversed(key.strip().split(".")):
         value = {part: value}
     return value

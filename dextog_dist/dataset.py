@@ -79,6 +79,9 @@ def write_dataset(root: str | Path, hand, objects: list[tuple[object, str]], gra
     root = Path(root)
     if root.exists() and not overwrite:
         raise DatasetError(f"{root} exists; pass overwrite=True to replace it")
+    if root.exists() and not is_dataset(root):
+        raise DatasetError(f"{root} exists and is not a dataset (no {FORMAT} manifest.json): overwriting replaces "
+                           "only a dataset folder; choose another output")
     ids = [o.id for o, _ in objects]
     if len(set(ids)) != len(ids):
         raise DatasetError("duplicate object ids in a dataset")
@@ -86,8 +89,10 @@ def write_dataset(root: str | Path, hand, objects: list[tuple[object, str]], gra
     if unknown:
         raise DatasetError(f"grasps for objects not in the dataset: {unknown}")
     staging = root.with_name(root.name + ".new")
-    if staging.exists():
-        shutil.rmtree(staging)
+    # What an interrupted write of this folder left beside it (this writer's own names only).
+    for stale in [staging, *root.parent.glob(f".{staging.name}.*")] if root.parent.is_dir() else []:
+        if stale.is_dir():
+            shutil.rmtree(stale)
     with atomic_directory(staging) as tmp:
         _copy_urdf_with_meshes(hand.asset.urdf, tmp / "hand", "hand.urdf")
         _copy_urdf_with_meshes(hand.asset.urdf_novisual, tmp / "hand", "hand_novisual.urdf")
@@ -96,15 +101,20 @@ def write_dataset(root: str | Path, hand, objects: list[tuple[object, str]], gra
             if split not in SPLITS:
                 raise DatasetError(f"object {obj.id}: split must be one of {SPLITS}, got {split!r}")
             shutil.copytree(obj.folder, tmp / "objects" / obj.id)
+            # "grasps": the row count of grasps/<id>.npz, so a reader can tell a deleted file
+            # from an object without grasps (datasets written before it lack the key).
             entries.append({"id": obj.id, "family": obj.family, "urdf": f"objects/{obj.id}/object.urdf",
-                            "parts": f"objects/{obj.id}/parts.json", "split": split})
+                            "parts": f"objects/{obj.id}/parts.json", "split": split,
+                            "grasps": int(len(grasps[obj.id][Columns.TRANS])) if obj.id in grasps else 0})
         (tmp / "grasps").mkdir()
         manifest = {"format": FORMAT, "version": VERSION, "created_by": f"dextog_dist {__version__}",
                     "hand": {"name": hand.spec.name, "urdf": "hand/hand.urdf", "root_link": hand.spec.root_link,
                              "joints": list(hand.joint_names)},
                     "objects": entries, "tasks": list(tasks)}
+        limits = _joint_limits(hand.asset.urdf, list(hand.joint_names))
         for oid, cols in grasps.items():
             _validate_columns(cols, manifest, f"grasps for {oid}")
+            _validate_values(cols, limits, f"grasps for {oid}")
             atomic_write_bytes(tmp / "grasps" / f"{oid}.npz", _npz_bytes(cols))
         atomic_write_text(tmp / "manifest.json", json.dumps(manifest, indent=1) + "\n")  # last
     if root.exists():
@@ -115,6 +125,70 @@ def write_dataset(root: str | Path, hand, objects: list[tuple[object, str]], gra
     else:
         staging.rename(root)
     return root
+
+
+def is_dataset(root: str | Path) -> bool:
+    """Whether ``root`` holds a dataset of this format (its manifest names the format)."""
+    path = Path(root) / "manifest.json"
+    try:
+        return path.is_file() and json.loads(path.read_text()).get("format") == FORMAT
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def check_output(out: str | Path, *inputs: str | Path) -> None:
+    """Refuse an output folder that is one of the inputs or contains or lies inside one: writing
+    it would replace what the command reads."""
+    o = Path(out).resolve()
+    for i in inputs:
+        i = Path(i).resolve()
+        if o == i or i in o.parents or o in i.parents:
+            raise DatasetError(f"--out {out} would overwrite the input {i}; choose another output folder")
+
+
+# Values a grasp row cannot plausibly hold: a hand root more than this far from the object's
+# frame (metres), joints beyond their limits by more than this (radians; the simulator's own slack).
+MAX_TRANS_M = 1.0
+JOINT_TOLERANCE = 0.05
+
+
+def _joint_limits(urdf: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(lower, upper) of the named joints from the dataset's hand URDF, or None if it lacks one."""
+    try:
+        joints = {j.get("name"): j.find("limit") for j in ET.parse(urdf).getroot().iter("joint")}
+    except (OSError, ET.ParseError):
+        return None
+    if not all(joints.get(n) is not None for n in names):
+        return None
+    lo = np.array([float(joints[n].get("lower", "-inf")) for n in names])
+    hi = np.array([float(joints[n].get("upper", "inf")) for n in names])
+    return lo, hi
+
+
+def _validate_values(cols: dict, limits, where: str) -> None:
+    """Finite is not enough: refuse rows no grasp can have (joints far outside their limits,
+    a hand metres away, Q1 outside [0, 1], negative penetration)."""
+    n = len(cols[Columns.TRANS])
+    if not n:
+        return
+    far = np.linalg.norm(np.asarray(cols[Columns.TRANS], dtype=np.float64), axis=1)
+    if (far > MAX_TRANS_M).any():
+        r = int(np.argmax(far))
+        raise DatasetError(f"{where}: trans of row {r} is {far[r]:.3g} m from the object (more than {MAX_TRANS_M} m)")
+    if limits is not None:
+        q = np.asarray(cols[Columns.QPOS], dtype=np.float64)
+        lo, hi = limits
+        bad = (q < lo - JOINT_TOLERANCE) | (q > hi + JOINT_TOLERANCE)
+        if bad.any():
+            r, j = map(int, np.argwhere(bad)[0])
+            raise DatasetError(f"{where}: qpos of row {r}, joint {j}, is {q[r, j]:.4g} rad, outside its limits "
+                               f"[{lo[j]:.3f}, {hi[j]:.3f}]")
+    q1 = np.asarray(cols[Columns.Q1], dtype=np.float64)
+    if (~np.isnan(q1) & ((q1 < 0) | (q1 > 1) | ~np.isfinite(q1))).any():
+        raise DatasetError(f"{where}: q1 must be in [0, 1] or NaN (not measured)")
+    pen = np.asarray(cols[Columns.PEN_CM], dtype=np.float64)
+    if (~np.isnan(pen) & ((pen < 0) | ~np.isfinite(pen))).any():
+        raise DatasetError(f"{where}: pen_cm must be >= 0 and finite, or NaN (not measured)")
 
 
 # ---------------------------------------------------------------------------------- reading
@@ -155,6 +229,7 @@ def _validate_columns(cols: dict, manifest: dict, where: str) -> int:
 class Dataset:
     root: Path
     manifest: dict
+    _limits: tuple | None = None  # (the hand's joint limits or None,), read once
 
     @property
     def hand(self) -> dict:
@@ -171,14 +246,22 @@ class Dataset:
         if object_id not in {o["id"] for o in self.objects}:
             raise DatasetError(f"{self.root}: no object {object_id!r} in the manifest")
         path = self.root / "grasps" / f"{object_id}.npz"
+        entry = next(o for o in self.objects if o["id"] == object_id)
         if not path.is_file():
+            if entry.get("grasps", 0):
+                raise DatasetError(f"{path} is missing: the manifest lists {entry['grasps']} grasps of {object_id}")
             return {}
         try:
             with np.load(path, allow_pickle=False) as z:
                 cols = {k: z[k] for k in z.files}
         except Exception as e:  # zipfile / format errors of a truncated file
             raise DatasetError(f"{path}: unreadable ({type(e).__name__}: {e})") from e
-        _validate_columns(cols, self.manifest, str(path))
+        n = _validate_columns(cols, self.manifest, str(path))
+        if "grasps" in entry and entry["grasps"] != n:
+            raise DatasetError(f"{path}: {n} rows, the manifest lists {entry['grasps']}")
+        if self._limits is None:
+            self._limits = (_joint_limits(self.root / self.hand["urdf"], list(self.hand["joints"])),)
+        _validate_values(cols, self._limits[0], str(path))
         return cols
 
     def records(self, object_id: str) -> GraspRecord | None:

@@ -53,6 +53,9 @@ def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp's 0700 would publish a folder only its owner can read
     try:
         yield tmp
         try:
@@ -74,6 +77,27 @@ def cache_root() -> Path:
     return root
 
 
+def yaml_load(text: str):
+    """yaml.safe_load that refuses a key given twice in one mapping (PyYAML keeps the last one
+    silently, so a doubled key in a config would drop the first value unseen)."""
+    import yaml
+
+    class _Strict(yaml.SafeLoader):
+        pass
+
+    def mapping(loader, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"key {key!r} given twice", key_node.start_mark)
+            seen.add(key)
+        return loader.construct_mapping(node, deep)
+
+    _Strict.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    return yaml.load(text, Loader=_Strict)
+
+
 def read_document(path: str | os.PathLike, error: type[Exception], fmt: str | None = None,
                   version: int | None = None, required: tuple[str, ...] = ()) -> dict:
     """Read a JSON (``.json``) or YAML file that must be a mapping; optionally check its
@@ -87,9 +111,9 @@ def read_document(path: str | os.PathLike, error: type[Exception], fmt: str | No
     if not path.is_file():
         raise error(f"file not found: {path}")
     try:
-        doc = json.loads(path.read_text()) if path.suffix == ".json" else yaml.safe_load(path.read_text())
+        doc = json.loads(path.read_text()) if path.suffix == ".json" else yaml_load(path.read_text())
     except (json.JSONDecodeError, yaml.YAMLError) as e:
-        raise error(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {e}") from e
+        raise error(f"{path}: not valid {'JSON' if path.suffix == '.json' else 'YAML'}: {' '.join(str(e).split())}") from e
     if not isinstance(doc, dict):
         raise error(f"{path}: the top level must be a mapping")
     if fmt is not None and doc.get("format") != fmt:

@@ -111,7 +111,8 @@ def thumb_at():
 @pytest.fixture(scope="session")
 def broken_object():
     """``broken_object(tmp_path, how)``: a copy of stapler_000 broken one way (missing_mesh,
-    no_joint, bad_label, nan_vertex, concave, huge, tiny) for the importer's refusals."""
+    no_joint, parts_list, mass_zero, bad_id, bad_label, nan_vertex, concave, huge, tiny) for the
+    importer's refusals."""
     return _broken_copy
 
 
@@ -128,6 +129,12 @@ def _broken_copy(tmp_path, how: str):
     elif how == "no_joint":
         text = (src / "object.urdf").read_text().replace('type="revolute"', 'type="fixed"')
         (src / "object.urdf").write_text(text)
+    elif how == "parts_list":
+        parts["parts"] = list(parts["parts"].values())
+    elif how == "mass_zero":
+        parts["mass_kg"] = 0
+    elif how == "bad_id":
+        parts["id"] = "../../x"
     elif how == "bad_label":
         parts["parts"]["top_surface"]["link"] = "lever"
     elif how == "nan_vertex":

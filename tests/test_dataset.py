@@ -71,6 +71,12 @@ def _mutate_npz(path: Path, **changes):
     ("missing_field", "missing fields"),
     ("version", "version 2"),
     ("format", "format"),
+    ("qpos_100_rad", "outside its limits"),
+    ("trans_1000x", "from the object"),
+    ("q1_inf", "q1 must be"),
+    ("pen_negative", "pen_cm must be"),
+    ("deleted_npz", "manifest lists 8 grasps"),
+    ("rows_differ", "the manifest lists 8"),
 ])
 def test_reader_rejects_broken_datasets(small_dataset, how, match):
     root, _ = small_dataset
@@ -87,6 +93,24 @@ def test_reader_rejects_broken_datasets(small_dataset, how, match):
         _mutate_npz(npz, rot=np.full((8, 3, 3), 0.5, np.float32))
     elif how == "nan_trans":
         _mutate_npz(npz, trans=np.full((8, 3), np.nan, np.float32))
+    elif how == "qpos_100_rad":
+        with np.load(npz) as z:
+            q = z["qpos"].copy()
+        q[3, 5] = 100.0
+        _mutate_npz(npz, qpos=q)
+    elif how == "trans_1000x":
+        with np.load(npz) as z:
+            _mutate_npz(npz, trans=z["trans"][:3].repeat(3, 0)[:8] * 1000)
+    elif how == "q1_inf":
+        _mutate_npz(npz, q1=np.full(8, np.inf, np.float32))
+    elif how == "pen_negative":
+        _mutate_npz(npz, pen_cm=np.full(8, -5.0, np.float32))
+    elif how == "deleted_npz":
+        npz.unlink()
+    elif how == "rows_differ":
+        with np.load(npz) as z:
+            cols = {k: z[k][:5] for k in z.files}
+        np.savez(npz, **cols)
     elif how == "missing_field":
         with np.load(npz) as z:
             cols = {k: z[k] for k in z.files if k != "success"}
@@ -109,6 +133,48 @@ def test_writer_refuses_to_clobber_and_replaces_atomically(small_dataset, shadow
     assert sorted(p.name for p in root.parent.iterdir()) == ["ds"]  # no staging folder left behind
 
 
+def test_overwrite_replaces_only_a_dataset_and_never_the_input(small_dataset, tmp_path: Path, shadow, objects):
+    """--overwrite once removed whatever folder --out named (notes included), and --out equal to
+    the input replaced the dataset being read with its filtered subset."""
+    from dextog_dist.cli import main
+
+    root, rec = small_dataset
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "todo.txt").write_text("mine")
+    before = (root / "grasps" / "pen_000.npz").read_bytes()
+    assert main(["filter", str(root), "--task", "pen_press", "--out", str(notes), "--overwrite"]) == 2
+    assert (notes / "todo.txt").read_text() == "mine"
+    assert main(["filter", str(root), "--task", "pen_press", "--out", str(root), "--overwrite"]) == 2
+    assert main(["verify", str(root), "--task", "pen_press", "--out", str(root / "inside"), "--overwrite"]) == 2
+    assert (root / "grasps" / "pen_000.npz").read_bytes() == before and not (root / "inside").exists()
+    with pytest.raises(DatasetError, match="not a dataset"):
+        write_dataset(notes, shadow, [(objects("pen", 0), "seen")], {}, ["lift_and_hold"], overwrite=True)
+    # Another dataset is replaced as asked, and the folder it publishes is readable by others.
+    out = tmp_path / "rule"
+    assert main(["filter", str(root), "--task", "pen_press", "--out", str(out)]) == 0
+    assert main(["filter", str(root), "--task", "pen_press", "--out", str(out), "--overwrite"]) == 0
+    assert out.stat().st_mode & 0o055 == 0o055 & ~_umask()
+
+
+def _umask() -> int:
+    import os
+
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
+def test_an_interrupted_write_leaves_nothing_the_next_write_trips_on(small_dataset, shadow, objects):
+    root, rec = small_dataset
+    stale = root.parent / f".{root.name}.new.abc123"  # what a killed writer leaves beside the folder
+    stale.mkdir()
+    (stale / "half.npz").write_bytes(b"x")
+    write_dataset(root, shadow, [(objects("pen", 0), "seen")], {"pen_000": to_columns(rec[:1])}, ["lift_and_hold"],
+                  overwrite=True)
+    assert not stale.exists() and len(read_dataset(root).grasps("pen_000")["trans"]) == 1
+
+
 def test_filter_keeps_the_thumb_on_button_grasps(small_dataset, tmp_path: Path):
     from dextog_dist.cli import main
 
@@ -122,3 +188,27 @@ def test_filter_keeps_the_thumb_on_button_grasps(small_dataset, tmp_path: Path):
     assert cols["source"].tolist() == ["rule"] * 3 and cols["kind"].tolist() == ["task_oriented"] * 3
     assert cols["task"].tolist() == ["pen_press"] * 3 and all(len(t) > 5 for t in cols["text"])
     assert [o["id"] for o in ds.objects] == ["pen_000"]  # only the task's family
+
+
+def test_a_v1_dataset_written_before_the_column_schema_still_reads(tmp_path: Path, shadow):
+    """tests/data/dataset_v1_727dac5: written by the writer of commit 727dac5 (2026-12-21, before
+    records.Columns and the manifest's per-object grasp counts); its hand meshes were removed to
+    keep the repository small (the reader does not open them)."""
+    import shutil
+
+    from dextog_dist.records import Columns, from_columns
+    from dextog_dist.stages import filter_dataset
+
+    root = tmp_path / "old"
+    shutil.copytree(Path(__file__).parent / "data" / "dataset_v1_727dac5", root)
+    ds = read_dataset(root)
+    assert "grasps" not in ds.objects[0]  # the old manifest has no counts: read as before
+    cols = ds.grasps("pen_000")
+    assert set(cols) == set(Columns.ALL) and cols[Columns.SUCCESS].tolist() == [1, 0, -1]
+    np.testing.assert_allclose(cols[Columns.Q1], [0.1, 0.2, 0.0], rtol=1e-6)
+    np.testing.assert_allclose(cols[Columns.PEN_CM], [0.0, 0.3, 0.0], rtol=1e-6)
+    assert ds.grasps("bottle_000") == {}
+    rec = from_columns(cols, "shadow", "pen_000")
+    assert list(rec.task) == ["lift_and_hold"] * 3 and rec.verification[Columns.SUCCESS].tolist() == [1, 0, -1]
+    rep = filter_dataset(root, "pen_press", tmp_path / "rule")  # the stages read it too
+    assert (rep["candidates"], rep["passed"]) == (3, 2)

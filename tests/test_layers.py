@@ -71,3 +71,20 @@ def test_the_entry_point_loads_the_adapters_by_name():
         load_adapters("no_such_adapters")
     with pytest.raises(ConfigError, match="module name"):
         load_config(None, ["loop.adapters=../x"])
+
+
+ORDER = ("pose", "errors", "io", "urdf", "visual", "language", "tasks", "hand", "objects", "records", "dataset",
+         "config", "grasp", "diffusion", "sim", "rl", "stages", "loop", "evaluation", "cli")
+
+
+def test_every_import_points_down_the_layer_order():
+    """One order for the whole package: a module imports only layers below its own (so no cycle)."""
+    rank = {name: i for i, name in enumerate(ORDER)}
+    bad = []
+    for mod, names in _imports().items():
+        layer = mod.split("/")[0].removesuffix(".py")
+        if layer in ("__init__", "__main__"):
+            continue
+        assert layer in rank, f"{mod}: layer {layer!r} is not in ORDER"
+        bad += [(mod, n) for n in sorted(names) if n != "actors" and rank.get(n, -1) > rank[layer]]
+    assert bad == []

@@ -22,6 +22,7 @@ import torch
 from tensordict import TensorDict
 
 from dextog_dist.dataset import DatasetError, read_dataset
+from dextog_dist.records import Columns as C
 
 
 @dataclass
@@ -78,19 +79,19 @@ def training_set_from_columns(cols_by_object: dict[str, dict], objects: dict, en
     rows, clouds, object_ids, texts, task_of = [], [], [], [], []
     text_index: dict[str, int] = {}
     for oid, cols in cols_by_object.items():
-        if not len(cols["trans"]):
+        if not len(cols[C.TRANS]):
             continue
         obj = objects[oid]
         object_ids.append(oid)
         clouds.append(object_clouds(obj, n_points, n_clouds))
         oi = len(object_ids) - 1
-        for i in range(len(cols["trans"])):
-            t = str(cols["text"][i])
+        for i in range(len(cols[C.TRANS])):
+            t = str(cols[C.TEXT][i])
             if t not in text_index:
                 text_index[t] = len(texts)
                 texts.append(t)
-            rows.append((cols["trans"][i], cols["rot"][i], cols["qpos"][i], oi, text_index[t]))
-            task_of.append(str(cols["task"][i]))
+            rows.append((cols[C.TRANS][i], cols[C.ROT][i], cols[C.QPOS][i], oi, text_index[t]))
+            task_of.append(str(cols[C.TASK][i]))
     if not rows:
         raise DatasetError("no grasps to train on")
     tr, rot, q, oi, ti = zip(*rows)
@@ -120,13 +121,13 @@ def load_training_set(folders: list[str | Path], hand, encoder, n_points: int, n
             raise DatasetError(f"{folder}: grasps are for hand {ds.hand['name']!r}, the model uses {hand.spec.name!r}")
         for o in ds.objects:
             cols = ds.grasps(o["id"])
-            if not cols or not len(cols["trans"]):
+            if not cols or not len(cols[C.TRANS]):
                 continue
-            keep = np.ones(len(cols["trans"]), dtype=bool)
+            keep = np.ones(len(cols[C.TRANS]), dtype=bool)
             if tasks is not None:
-                keep &= np.isin(cols["task"], tasks)
+                keep &= np.isin(cols[C.TASK], tasks)
             if sources is not None:
-                keep &= np.isin(cols["source"], sources)
+                keep &= np.isin(cols[C.SOURCE], sources)
             if not keep.any():
                 continue
             if max_per_object is not None and keep.sum() > max_per_object:

@@ -1,11 +1,15 @@
 """Training of the generative models (DexDiffu and the CVAE baseline), checkpoints and resume.
 
 A checkpoint is a folder:
-    model.safetensors   the weights ("model.*") and their EMA ("ema.*")
-    optimizer.pt        optimiser state and the step counter (for --resume)
-    meta.json           {"format": "dextog-checkpoint", "version": 1, "kind", "hand", "text_encoder",
-                         "text_dim", "config": {diffusion section}, "epoch", "step"}
-each file written atomically and meta.json last, so a folder with a meta.json is complete.
+    model-<step>.safetensors  the weights ("model.*") and their EMA ("ema.*")
+    optimizer-<step>.pt       optimiser state and the step counter (for --resume)
+    meta.json                 {"format": "dextog-checkpoint", "version": 1, "kind", "hand",
+                               "text_encoder", "text_dim", "config": {diffusion section}, "epoch",
+                               "step", "files": {"model", "optimizer"}}
+A save writes the step's files beside the previous ones, then meta.json (atomically), which
+names them: the checkpoint is the set meta.json names, so a save cut off at any point leaves the
+previous set whole. The files meta.json no longer names are removed after it. (Checkpoints
+written before "files" existed hold model.safetensors and optimizer.pt; they load as before.)
 Figures go to ``train_log.csv`` beside it (step, epoch, losses, lr, seconds) and to TensorBoard
 when the ``tensorboard`` package is installed.
 """
@@ -22,7 +26,7 @@ from pathlib import Path
 import torch
 
 from dextog_dist.config import DiffusionConfig
-from dextog_dist.errors import AssetError
+from dextog_dist.errors import CheckpointError  # noqa: F401  (raised here; importers may name it from here)
 from dextog_dist.io import (
     atomic_write_bytes,
     atomic_write_csv,
@@ -33,10 +37,6 @@ from dextog_dist.io import (
 
 CHECKPOINT_FORMAT = "dextog-checkpoint"
 CHECKPOINT_VERSION = 1
-
-
-class CheckpointError(AssetError):
-    """A checkpoint folder is missing, incomplete, or for another hand or text encoder."""
 
 
 def build_model(kind: str, hand, cfg: DiffusionConfig, text_dim: int):
@@ -85,20 +85,36 @@ def _ema(model, decay: float):
     return AveragedModel(model, multi_avg_fn=update, use_buffers=True)
 
 
+LEGACY_FILES = {"model": "model.safetensors", "optimizer": "optimizer.pt"}
+
+
 def save_checkpoint(folder: Path, model, ema, opt, meta: dict) -> Path:
     from safetensors.torch import save
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    files = {"model": f"model-{int(meta['step']):08d}.safetensors", "optimizer": f"optimizer-{int(meta['step']):08d}.pt"}
     tensors = {f"model.{k}": v.detach().contiguous() for k, v in model.state_dict().items()}
     tensors.update({f"ema.{k}": v.detach().contiguous() for k, v in ema.module.state_dict().items()})
-    atomic_write_bytes(folder / "model.safetensors", save(tensors))
+    atomic_write_bytes(folder / files["model"], save(tensors))
     buf = io.BytesIO()
     torch.save({"optimizer": opt.state_dict(), "step": meta["step"], "ema_n": ema.n_averaged}, buf)
-    atomic_write_bytes(folder / "optimizer.pt", buf.getvalue())
+    atomic_write_bytes(folder / files["optimizer"], buf.getvalue())
     atomic_write_text(folder / "meta.json", json.dumps({"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION,
-                                                        **meta}, indent=2))
+                                                        **meta, "files": files}, indent=2))
+    for old in [*folder.glob("model-*.safetensors"), *folder.glob("optimizer-*.pt"),
+                *(folder / f for f in LEGACY_FILES.values())]:
+        if old.name not in files.values() and old.is_file():
+            old.unlink()
     return folder
+
+
+def checkpoint_files(folder: str | Path, meta: dict) -> dict[str, Path]:
+    """The files of the set ``meta`` describes (legacy names for checkpoints without "files")."""
+    files = meta.get("files", LEGACY_FILES)
+    if not isinstance(files, dict) or set(files) != set(LEGACY_FILES):
+        raise CheckpointError(f"{folder}/meta.json: files must name the model and optimizer files, got {files!r}")
+    return {k: Path(folder) / str(v) for k, v in files.items()}
 
 
 def read_meta(folder: str | Path) -> dict:
@@ -107,15 +123,14 @@ def read_meta(folder: str | Path) -> dict:
         raise CheckpointError(f"{folder}: not a checkpoint (no meta.json)")
     meta = read_document(folder / "meta.json", CheckpointError, CHECKPOINT_FORMAT, CHECKPOINT_VERSION,
                          ("kind", "hand", "text_encoder", "text_dim", "config", "step"))
-    if not (folder / "model.safetensors").is_file():
-        raise CheckpointError(f"{folder}: model.safetensors is missing")
+    weights = checkpoint_files(folder, meta)["model"]
+    if not weights.is_file():
+        raise CheckpointError(f"{folder}: {weights.name}, which meta.json names, is missing")
     return meta
 
 
 def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
     """-> (model in eval mode, meta). Refuses a checkpoint trained for another hand."""
-    from safetensors.torch import load_file
-
     from dextog_dist.config import _build
 
     meta = read_meta(folder)
@@ -129,13 +144,38 @@ def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
     saved.setdefault("rot_scale", 1.0)
     cfg = _build(DiffusionConfig, saved, "diffusion")
     model = build_model(meta["kind"], hand, cfg, int(meta["text_dim"]))
-    tensors = load_file(str(Path(folder) / "model.safetensors"))
+    tensors = _load_tensors(checkpoint_files(folder, meta)["model"])
     prefix = "ema." if use_ema else "model."
     state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise CheckpointError(f"{folder}: weights do not match the model (missing {missing[:3]}, unexpected {unexpected[:3]})")
     return model.eval(), meta
+
+
+def load_weights(folder: str | Path, meta: dict, prefix: str = "model.") -> dict:
+    """The raw (``model.``) or averaged (``ema.``) weights of a checkpoint, as a state dict."""
+    tensors = _load_tensors(checkpoint_files(folder, meta)["model"])
+    return {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+
+
+def _load_tensors(path: Path) -> dict:
+    from safetensors.torch import load_file
+
+    try:
+        return load_file(str(path))
+    except Exception as e:  # a truncated or foreign file: safetensors' own errors name no file
+        raise CheckpointError(f"{path}: unreadable weights ({type(e).__name__}: {e})") from e
+
+
+def _check_resumable(out: Path, meta: dict, cfg: DiffusionConfig, kind: str) -> None:
+    """--resume continues the same network: another kind or width would not load its weights."""
+    if meta["kind"] != kind:
+        raise CheckpointError(f"{out}: resuming a {meta['kind']} checkpoint as {kind}; use the same --kind, or --init")
+    for f in DiffusionConfig.NETWORK_FIELDS:
+        if f in meta["config"] and meta["config"][f] != getattr(cfg, f):
+            raise CheckpointError(f"{out}: diffusion.{f} is {meta['config'][f]!r} in the checkpoint and "
+                                  f"{getattr(cfg, f)!r} in this run; --resume keeps the checkpoint's network")
 
 
 def epochs_for(n_grasps: int, batch: int, epochs: int, min_steps: int = 0) -> int:
@@ -160,18 +200,23 @@ def train(model, data, cfg: DiffusionConfig, out: str | Path, *, kind: str, text
     start_epoch, step, rows = 0, 0, []
     log_path = out / "train_log.csv"
     if resume and (out / "meta.json").is_file():
-        from safetensors.torch import load_file
-
         meta = read_meta(out)
-        tensors = load_file(str(out / "model.safetensors"))
+        _check_resumable(out, meta, cfg, kind)
+        files = checkpoint_files(out, meta)
+        tensors = _load_tensors(files["model"])
         model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
         ema.module.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("ema.")})
-        st = torch.load(out / "optimizer.pt", weights_only=False)
+        if not files["optimizer"].is_file():
+            raise CheckpointError(f"{out}: {files['optimizer'].name}, which meta.json names, is missing")
+        st = torch.load(files["optimizer"], weights_only=False)
         opt.load_state_dict(st["optimizer"])
         ema.n_averaged.fill_(int(st["ema_n"]))
         start_epoch, step = int(meta["epoch"]), int(meta["step"])
         if log_path.is_file():
             rows = list(csv.DictReader(log_path.open()))
+    if epochs <= 0:
+        raise ValueError(f"train: epochs must be positive, got {epochs}")
+    first_step = step
     writer = tensorboard_writer(out / "tensorboard")
     g = torch.Generator().manual_seed(seed + 7919 * start_epoch)
     n = len(data)
@@ -212,6 +257,7 @@ def train(model, data, cfg: DiffusionConfig, out: str | Path, *, kind: str, text
     if writer is not None:
         writer.close()
     model.eval()
-    return {"steps": step, "seconds": time.perf_counter() - t0, **last}
+    # new_steps 0: the checkpoint had trained ``epochs`` already, and nothing was written.
+    return {"steps": step, "new_steps": step - first_step, "seconds": time.perf_counter() - t0, **last}
 
 

@@ -42,6 +42,7 @@ import torch
 from dextog_dist.config import Config
 from dextog_dist.errors import AssetError
 from dextog_dist.io import read_csv
+from dextog_dist.records import Columns as C
 
 EVAL_FORMAT, EVAL_VERSION = "dextog-eval", 1
 
@@ -80,7 +81,7 @@ def eval_objects(cfg: Config, ds) -> list[tuple[object, str]]:
 
 
 def _dataset_cols(ds) -> dict[str, dict]:
-    return {o["id"]: c for o in ds.objects if (c := ds.grasps(o["id"])) and len(c["trans"])}
+    return {o["id"]: c for o in ds.objects if (c := ds.grasps(o["id"])) and len(c[C.TRANS])}
 
 
 def _train_models(cfg: Config, ds_root: Path, out: Path, hand, encoder, progress: bool) -> dict:
@@ -175,7 +176,7 @@ class _Verify:
         from dextog_dist.records import take
         from dextog_dist.stages import verdicts, verify
 
-        m = min(len(cols["trans"]), self.cfg.eval.verify_max)
+        m = min(len(cols[C.TRANS]), self.cfg.eval.verify_max)
         if m == 0:
             return np.zeros(0, dtype=np.int8)
         self.episodes += m
@@ -183,7 +184,7 @@ class _Verify:
 
     def train_policy(self, obj, task_id: str, cols: dict, name: str) -> str | None:
         """A PPO policy trained from these grasps (Table IV), or None for the scripted verifier."""
-        if self.cfg.eval.ppo_frames <= 0 or not len(cols["trans"]):
+        if self.cfg.eval.ppo_frames <= 0 or not len(cols[C.TRANS]):
             return None
         import dataclasses
 
@@ -214,7 +215,7 @@ def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples
         q_a, p_a = [], []
         for obj in tqdm(objs, desc=f"table I analytic {split}", disable=not progress, leave=False):
             cols = ds_cols.get(obj.id)
-            if cols is not None and (m := (cols["source"] == "analytic")).any():
+            if cols is not None and (m := (cols[C.SOURCE] == "analytic")).any():
                 pose = from_columns({k: v[m] for k, v in cols.items()}, hand.spec.name, obj.id).pose
             else:
                 rec = synthesize(hand, obj, cfg.eval.analytic_per_object, cfg, seed=cfg.eval.seeds[0], lift=False).record
@@ -279,7 +280,7 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
             cols = ds_cols.get(obj.id)
             if split != "seen" or obj.family != fam or cols is None:
                 continue
-            m = (cols["task"] == task_id) & (cols["kind"] == "task_oriented") & (cols["success"] != 0)
+            m = (cols[C.TASK] == task_id) & (cols[C.KIND] == "task_oriented") & (cols[C.SUCCESS] != 0)
             if m.any():
                 ok_ds.append(verify(obj, task_id, {k: v[m] for k, v in cols.items()}))
         ok = np.concatenate(ok_ds) if ok_ds else np.zeros(0)
@@ -324,7 +325,7 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
             passes = []
             for obj in objs:
                 cols = ds_cols.get(obj.id)
-                if cols is not None and (m := cols["source"] == "analytic").any():
+                if cols is not None and (m := cols[C.SOURCE] == "analytic").any():
                     passes.append(rule_filter(hand, obj, take(cols, m), task_id, cfg.rules)[0])
             if passes:
                 p = np.concatenate(passes)
@@ -349,17 +350,17 @@ def _table_loop_effect(cfg, hand, objects, ds_cols, verify, tasks, progress) -> 
             cols = ds_cols.get(obj.id)
             if split != "seen" or obj.family != fam or cols is None:
                 continue
-            ana = cols["source"] == "analytic"
+            ana = cols[C.SOURCE] == "analytic"
             stage = {"raw": ana}
             if ana.any():
                 ok, _ = rule_filter(hand, obj, take(cols, ana), task_id, cfg.rules)
                 stage["rule"] = np.zeros(len(ana), bool)
                 stage["rule"][np.flatnonzero(ana)[ok]] = True
-            stage["loop"] = (cols["task"] == task_id) & (cols["kind"] == "task_oriented") & (cols["success"] != 0)
+            stage["loop"] = (cols[C.TASK] == task_id) & (cols[C.KIND] == "task_oriented") & (cols[C.SUCCESS] != 0)
             for name, m in stage.items():
                 if m.any():
                     sel = {k: v[m] for k, v in cols.items()}
-                    sel["task"] = np.array([task_id] * int(m.sum()))
+                    sel[C.TASK] = np.array([task_id] * int(m.sum()))
                     policy = verify.train_policy(obj, task_id, sel, name)
                     res[name].append(verify(obj, task_id, sel, policy))
         for name, parts in res.items():

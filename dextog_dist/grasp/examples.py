@@ -47,13 +47,16 @@ def pen_held_pinch() -> GraspPose:
     return GraspPose.from_matrix(torch.tensor([PEN_HELD_R]), torch.tensor([PEN_HELD_T]), torch.tensor([PEN_HELD_Q]))
 
 
-def bottle_side_wrap(n: int = 1, jitter_m: float = 0.0, jitter_rad: float = 0.0, seed: int = 0) -> GraspPose:
-    """n copies of the grasp, optionally jittered (translation, joints; clamped to the Shadow
-    hand's limits by the caller if needed)."""
+def bottle_side_wrap(n: int = 1, jitter_m: float = 0.0, jitter_rad: float = 0.0, seed: int = 0,
+                     hand=None) -> GraspPose:
+    """n copies of the grasp, optionally jittered (translation, joints); with ``hand`` the
+    joints are clamped to its limits (a jittered joint at its limit would leave them)."""
     g = torch.Generator().manual_seed(seed)
     R = torch.tensor(BOTTLE_WRAP_R).expand(n, 3, 3).contiguous()
     t = torch.tensor(BOTTLE_WRAP_T) + jitter_m * torch.randn(n, 3, generator=g)
     q = torch.tensor(BOTTLE_WRAP_Q) + jitter_rad * torch.randn(n, len(BOTTLE_WRAP_Q), generator=g)
+    if hand is not None:
+        q = torch.maximum(torch.minimum(q, hand.joint_upper.cpu()), hand.joint_lower.cpu())
     return GraspPose.from_matrix(R, t, q)
 
 

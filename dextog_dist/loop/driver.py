@@ -222,14 +222,19 @@ def rounds_stage(st: RunState) -> None:
     st.started.extend([learner, *samplers, *verifiers])
     _wait_started(ray, st.ledger, {"learner": [learner], "sampler": samplers, "verifier": verifiers})
     state_path = st.run_dir / "loop_state.json"
-    first = 0
+    first, fitted = 0, None
     if st.resume and state_path.is_file():
         state = json.loads(state_path.read_text())
-        first, st.log[:] = int(state["rounds_done"]), state["log"]
+        first, st.log[:], fitted = int(state["rounds_done"]), state["log"], state.get("fitted")
     tb = tensorboard_writer(st.run_dir / "tensorboard")
     for r in tqdm(range(first, L.rounds), desc="rounds", unit="round", disable=not st.progress,
                   initial=first, total=L.rounds):
-        row = {"round": r, **_fit(st, learner, samplers, r)}
+        # A round cut off after its fit continues from that fit's weights (the checkpoint holds
+        # them): fitting again would train on a store the cut-off round had already added to.
+        again = fitted if fitted and fitted.get("round") == r else None
+        row = {"round": r, **_fit(st, learner, samplers, r, again)}
+        atomic_write_text(state_path, json.dumps({"rounds_done": r, "log": st.log, "fitted": {"round": r, **row}},
+                                                 indent=1) + "\n")
         t = time.perf_counter()
         row.update(_stream_round(st, samplers, verifiers, r))
         row.update(_diversity(ray.get(st.store.query.remote(kind="task_oriented")), st.hand))
@@ -247,26 +252,46 @@ def rounds_stage(st: RunState) -> None:
         tb.close()
 
 
-def _fit(st: RunState, learner, samplers, r: int) -> dict:
-    """The learner's fit on every grasp not failed so far; its weights go to every sampler
-    through the object store (one put per version)."""
+def _fit(st: RunState, learner, samplers, r: int, done: dict | None = None) -> dict:
+    """The learner's fit on every grasp not failed so far (in uid order: the same set trains the
+    same way however its records arrived); its weights go to every sampler through the object
+    store (one put per version). ``done``: the figures of this round's fit, already made before a
+    crash: its weights are the learner's checkpoint, published without fitting again."""
     import ray
 
     from dextog_dist.records import take
 
     t = time.perf_counter()
-    train = {oid: take(c, c[C.SUCCESS] != 0) for oid, c in ray.get(st.store.query.remote()).items()}
-    train = {oid: c for oid, c in train.items() if len(c[C.TRANS])}
     out = {}
+    if done is not None and "version" in done:
+        version, weights = ray.get(learner.current.remote())
+        if version == done["version"]:
+            return _publish(st, samplers, version, weights, {k: done[k] for k in ("version", "train_grasps", "loss")}, t)
+    cols = ray.get(st.store.query.remote())
+    train = {}
+    for oid in sorted(cols):
+        c = cols[oid]
+        keep = np.flatnonzero(c[C.SUCCESS] != 0)
+        if len(keep):
+            train[oid] = take(c, keep[np.argsort(c[C.UID][keep], kind="stable")])
     if train:
         ref = learner.timed.remote("fit", train, st.cfg.loop.train_epochs, st.cfg.seed + r)
         st.ledger.submit(ref, "learner", "learner", "fit")
         version, weights, stats = st.ledger.done(ref, ray.get(ref))
-        tp = time.perf_counter()
-        wref = ray.put(weights)  # once per version: every sampler reads the same object
-        st.ledger.put("weights", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in weights.values()))
-        ray.get([s.set_weights.remote(version, wref) for s in samplers])
         out = {"version": version, "train_grasps": stats["grasps"], "loss": stats.get("loss", float("nan"))}
+        return _publish(st, samplers, version, weights, out, t)
+    st.timed("learner", t)
+    return out
+
+
+def _publish(st: RunState, samplers, version: int, weights: dict, out: dict, t: float) -> dict:
+    """Weights to every sampler: one put per version, which every sampler reads."""
+    import ray
+
+    tp = time.perf_counter()
+    wref = ray.put(weights)
+    st.ledger.put("weights", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in weights.values()))
+    ray.get([s.set_weights.remote(version, wref) for s in samplers])
     st.timed("learner", t)
     return out
 
@@ -432,6 +457,8 @@ def _markdown(rep: dict) -> str:
     for src, per in sorted(rep["store"]["by_source"].items()):
         for task, n in sorted(per.items()):
             lines.append(f"| {src} | {task} | {n} |")
+    for q in rep["store"].get("quarantined", []):
+        lines += ["", f"**A store segment was unreadable and set aside** (its records are lost): {q['file']} ({q['error']})"]
     lines += ["", "## Verified successes per task", "", "| task | successes |", "|---|---|"]
     for task, n in sorted(rep["store"]["verified_success"].items()):
         lines.append(f"| {task} | {n} |")

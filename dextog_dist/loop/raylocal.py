@@ -12,6 +12,16 @@ from contextlib import contextmanager
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # before any import of ray
 
 
+def _loopback_even_if_imported_early() -> None:
+    """Ray reads the variable once, when it is first imported: a process that imported Ray
+    before this module (a test's importorskip, a user's script) would bind to and probe the
+    external interface. Its constant is set here to what the variable says."""
+    from ray._private import ray_constants
+
+    if os.environ.get("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER") == "0":
+        ray_constants.ENABLE_RAY_CLUSTER = False
+
+
 @contextmanager
 def local_ray(num_cpus: int = 2):
     import ray
@@ -27,8 +37,9 @@ def local_ray(num_cpus: int = 2):
     old = os.environ.get("HOME")
     os.environ["HOME"] = home
     try:
+        _loopback_even_if_imported_early()
         ray.init(address="local", num_cpus=num_cpus, _temp_dir=os.path.join(base, "t"), include_dashboard=False,
-                 log_to_driver=False)
+                 _node_ip_address="127.0.0.1", log_to_driver=False)
         yield ray
     finally:
         ray.shutdown()
@@ -36,3 +47,7 @@ def local_ray(num_cpus: int = 2):
             os.environ.pop("HOME", None)
         else:
             os.environ["HOME"] = old
+        # The private cluster's session folder (logs, sockets; ~14 MB a run) goes with it.
+        import shutil
+
+        shutil.rmtree(base, ignore_errors=True)

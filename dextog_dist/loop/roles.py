@@ -15,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from dextog_dist.config import Config
 from dextog_dist.records import Provenance, to_columns
@@ -32,6 +33,10 @@ class ObjectCache:
         for f in folders:  # import_object is idempotent: the cached copy is found by content hash
             obj = ObjectModel.load(import_object(f))
             self._cache[obj.id] = obj
+
+    def add(self, obj) -> None:
+        """Make an already loaded object (a dataset's copy) answer to its id."""
+        self._cache[obj.id] = obj
 
     def __call__(self, object_id: str):
         from dextog_dist.objects.library import resolve_object
@@ -76,16 +81,21 @@ class SamplerRole:
             self.version = version
         return self.version
 
-    def generate(self, object_id: str, task: str, n: int, seed: int = 0) -> tuple[dict, dict]:
-        """n samples conditioned on a training phrasing of the task, refined; returns the ones
-        that pass the task's rule and are collision-free (source amplified, unverified)."""
+    def generate(self, object_id: str, task: str, n: int, seed: int = 0, text: str | None = None,
+                 measure_q1: bool = False) -> tuple[dict, dict]:
+        """n samples conditioned on ``text`` (default: a training phrasing of the task drawn
+        with ``seed``), refined; returns the ones that pass the task's rule, are collision-free
+        and, with ``loop.min_q1`` > 0, reach that Q1 (source amplified, unverified). Q1 is
+        measured on them with ``measure_q1`` or ``loop.min_q1`` > 0."""
         from dextog_dist.language.templates import sample_descriptions
         from dextog_dist.stages import generate
 
         obj = self.objects(object_id)
-        text = sample_descriptions(task, 1, seed=seed)[0]
-        out = generate(self.model, self.hand, obj, self.cfg, n, text, self.encoder, task=task, seed=seed)
-        keep = out.keep
+        text = text or sample_descriptions(task, 1, seed=seed)[0]
+        min_q1 = self.cfg.loop.min_q1
+        out = generate(self.model, self.hand, obj, self.cfg, n, text, self.encoder, task=task, seed=seed,
+                       measure_q1="kept" if measure_q1 or min_q1 > 0 else "none")
+        keep = out.keep & (out.q1 >= min_q1) if min_q1 > 0 else out.keep
         stats = {"sampled": n, "kept": int(keep.sum()), "version": self.version}
         if not keep.any():
             return {}, stats
@@ -109,24 +119,44 @@ class VerifierRole:
 
 
 class LearnerRole:
-    def __init__(self, cfg: Config, text_dim: int, out: str | Path):
+    """``init``: a DexDiffu checkpoint to start from (its networks, this run's training settings;
+    ``cfg`` then reports the network the samplers must build). A checkpoint in ``out`` is
+    continued instead (a resumed run)."""
+
+    def __init__(self, cfg: Config, text_dim: int, out: str | Path, init: str | Path | None = None):
+        import dataclasses
+
         from dextog_dist.diffusion.model import DexDiffu
+        from dextog_dist.diffusion.train import init_model
         from dextog_dist.hand.model import HandModel
         from dextog_dist.language.encoder import TextEncoder
 
-        self.cfg = cfg
         self.hand = HandModel.from_config(cfg.hand)
-        self.model = DexDiffu(self.hand, cfg.diffusion, text_dim)
+        if init is not None:
+            self.model, d = init_model(init, self.hand, cfg.diffusion, "dexdiffu", cfg.text.encoder, text_dim)
+            cfg = dataclasses.replace(cfg, diffusion=d)
+        else:
+            # Seeded: a fresh process's global RNG is not, and the run's first weights (so all it
+            # samples) would differ from one run, or one restart, to the next.
+            with torch.random.fork_rng():
+                torch.manual_seed(cfg.seed)
+                self.model = DexDiffu(self.hand, cfg.diffusion, text_dim)
+        self.cfg = cfg
         self.encoder = TextEncoder.from_config(cfg.text)
         self.objects = ObjectCache(cfg.loop.objects)
         self.out = Path(out)
         self.version = 0
         self.epochs_done = 0
         if (self.out / "meta.json").is_file():  # resuming a run: continue from its checkpoint
-            from dextog_dist.diffusion.train import read_meta
+            from dextog_dist.diffusion.train import load_weights, read_meta
 
             meta = read_meta(self.out)
             self.epochs_done = self.version = int(meta["epoch"])
+            self.model.load_state_dict(load_weights(self.out, meta))
+
+    def current(self) -> tuple[int, dict]:
+        """(version, weights) as they stand: a restarted learner's are its checkpoint's."""
+        return self.version, {k: v.detach().clone() for k, v in self.model.state_dict().items()}
 
     def fit(self, cols_by_object: dict[str, dict], epochs: int, seed: int = 0) -> tuple[int, dict, dict]:
         """Continue training on these grasps for ``epochs``; returns (version, weights, stats)."""

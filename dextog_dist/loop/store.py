@@ -24,17 +24,18 @@ from pathlib import Path
 import numpy as np
 
 from dextog_dist.io import atomic_write_bytes
+from dextog_dist.records import Columns as C
 
-COLUMNS = ("trans", "rot", "qpos", "object_qpos", "task", "text", "kind", "source", "q1", "pen_cm", "success")
+COLUMNS = C.ALL  # a record as the store keeps it: the dataset columns (+ its uid)
 
 
 def record_uids(object_id: str, cols: dict[str, np.ndarray]) -> np.ndarray:
-    n = len(cols["trans"])
+    n = len(cols[C.TRANS])
     out = []
     for i in range(n):
         h = hashlib.sha1(object_id.encode())
-        h.update(str(cols["task"][i]).encode())
-        for k in ("trans", "rot", "qpos"):
+        h.update(str(cols[C.TASK][i]).encode())
+        for k in (C.TRANS, C.ROT, C.QPOS):
             h.update(np.ascontiguousarray(cols[k][i], dtype=np.float32).tobytes())
         out.append(h.hexdigest()[:20])
     return np.array(out, dtype=str)
@@ -47,9 +48,25 @@ class GraspStore:
         self._cols: dict[str, dict[str, np.ndarray]] = {}  # object id -> columns (+ uid)
         self._uid_index: dict[str, tuple[str, int]] = {}
         self._seq = 0
+        self.quarantined: list[dict] = []  # segments set aside on opening: {file, error}
         for path in sorted((self.root / "segments").glob("*.npz")):
-            self._apply(path)
-            self._seq = max(self._seq, int(path.stem.split("_")[0]) + 1)
+            try:
+                self._seq = max(self._seq, int(path.stem.split("_")[0]) + 1)
+                self._apply(path)
+            except Exception as e:  # a damaged segment (truncated, foreign): set it aside, replay the rest
+                self._quarantine(path, e)
+
+    def _quarantine(self, path: Path, error: Exception) -> None:
+        """Move an unreadable segment to ``root/quarantine`` (kept for inspection, never replayed
+        again) and remember it: the records it held are lost to this store."""
+        import warnings
+
+        dest = self.root / "quarantine" / path.name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        path.replace(dest)
+        self.quarantined.append({"file": str(dest), "error": f"{type(error).__name__}: {error}"})
+        warnings.warn(f"store {self.root}: segment {path.name} is unreadable ({type(error).__name__}); "
+                      f"moved to {dest}, the rest replayed", stacklevel=3)
 
     # ------------------------------------------------------------------ persistence
     def _write_segment(self, kind: str, arrays: dict[str, np.ndarray]) -> None:
@@ -62,26 +79,26 @@ class GraspStore:
         with np.load(path, allow_pickle=False) as z:
             a = {k: z[k] for k in z.files}
         if path.stem.endswith("_add"):
-            self._insert(str(a["object_id"]), {k: a[k] for k in (*COLUMNS, "uid")})
+            self._insert(str(a["object_id"]), {k: a[k] for k in (*COLUMNS, C.UID)})
         elif path.stem.endswith("_success"):
-            self._set(a["uid"], a["success"], a.get("source"))
+            self._set(a[C.UID], a[C.SUCCESS], a.get(C.SOURCE))
 
     def _insert(self, object_id: str, cols: dict[str, np.ndarray]) -> np.ndarray:
-        keep = np.array([u not in self._uid_index for u in cols["uid"]], dtype=bool)
-        _, first = np.unique(cols["uid"], return_index=True)  # within one batch, the first copy
+        keep = np.array([u not in self._uid_index for u in cols[C.UID]], dtype=bool)
+        _, first = np.unique(cols[C.UID], return_index=True)  # within one batch, the first copy
         mask = np.zeros(len(keep), bool)
         mask[first] = True
         keep &= mask
         if not keep.any():
             return np.array([], dtype=str)
         new = {k: v[keep] for k, v in cols.items()}
-        new["source"] = new["source"].astype("<U16")  # room for "verified" (numpy strings are fixed-width)
+        new[C.SOURCE] = new[C.SOURCE].astype("<U16")  # room for "verified" (numpy strings are fixed-width)
         old = self._cols.get(object_id)
-        base = 0 if old is None else len(old["uid"])
+        base = 0 if old is None else len(old[C.UID])
         self._cols[object_id] = new if old is None else {k: np.concatenate([old[k], new[k]]) for k in old}
-        for i, u in enumerate(new["uid"]):
+        for i, u in enumerate(new[C.UID]):
             self._uid_index[str(u)] = (object_id, base + i)
-        return new["uid"]
+        return new[C.UID]
 
     def _set(self, uids, success, source=None) -> None:
         for j, u in enumerate(uids):
@@ -89,9 +106,9 @@ class GraspStore:
             if where is None:
                 continue
             oid, i = where
-            self._cols[oid]["success"][i] = success[j]
+            self._cols[oid][C.SUCCESS][i] = success[j]
             if source is not None and str(source[j]):
-                self._cols[oid]["source"][i] = source[j]
+                self._cols[oid][C.SOURCE][i] = source[j]
 
     # ------------------------------------------------------------------ API
     def add(self, object_id: str, cols: dict[str, np.ndarray]) -> int:
@@ -105,12 +122,12 @@ class GraspStore:
         missing = [k for k in COLUMNS if k not in cols]
         if missing:
             raise ValueError(f"store.add: columns {missing} missing")
-        n = len(cols["trans"])
+        n = len(cols[C.TRANS])
         if n == 0:
             return np.array([], dtype=str)
         cols = {k: np.asarray(cols[k]) for k in COLUMNS}
-        cols["uid"] = record_uids(object_id, cols)
-        fresh = np.array([u not in self._uid_index for u in cols["uid"]], dtype=bool)
+        cols[C.UID] = record_uids(object_id, cols)
+        fresh = np.array([u not in self._uid_index for u in cols[C.UID]], dtype=bool)
         if not fresh.any():
             return np.array([], dtype=str)
         cols = {k: v[fresh] for k, v in cols.items()}
@@ -122,7 +139,7 @@ class GraspStore:
         uids = np.asarray(uids, dtype=str)
         success = np.asarray(success, dtype=np.int8)
         source = np.where(success == 1, "verified", "") if verified_source else np.full(len(uids), "")
-        self._write_segment("success", {"uid": uids, "success": success, "source": source.astype(str)})
+        self._write_segment("success", {C.UID: uids, C.SUCCESS: success, C.SOURCE: source.astype(str)})
         self._set(uids, success, source)
 
     def query(self, object_id: str | None = None, task: str | None = None, source: str | None = None,
@@ -132,8 +149,8 @@ class GraspStore:
         for oid, cols in self._cols.items():
             if object_id is not None and oid != object_id:
                 continue
-            m = np.ones(len(cols["uid"]), bool)
-            for key, val in (("task", task), ("source", source), ("kind", kind), ("success", status)):
+            m = np.ones(len(cols[C.UID]), bool)
+            for key, val in ((C.TASK, task), (C.SOURCE, source), (C.KIND, kind), (C.SUCCESS, status)):
                 if val is not None:
                     m &= cols[key] == val
             if m.any():
@@ -142,14 +159,15 @@ class GraspStore:
 
     def pending(self) -> int:
         """Task-oriented candidates awaiting verification (the backpressure measure)."""
-        return sum(int(((c["success"] == -1) & (c["kind"] == "task_oriented")).sum()) for c in self._cols.values())
+        return sum(int(((c[C.SUCCESS] == -1) & (c[C.KIND] == "task_oriented")).sum()) for c in self._cols.values())
 
     def counts(self) -> dict:
-        """{source: {task: n}} and the verified successes per task."""
-        out: dict = {"total": 0, "by_source": {}, "verified_success": {}}
+        """{source: {task: n}}, the verified successes per task, and the segments set aside as
+        unreadable when the store was opened (their records are lost)."""
+        out: dict = {"total": 0, "by_source": {}, "verified_success": {}, "quarantined": list(self.quarantined)}
         for cols in self._cols.values():
-            out["total"] += len(cols["uid"])
-            for s, t, ok in zip(cols["source"], cols["task"], cols["success"]):
+            out["total"] += len(cols[C.UID])
+            for s, t, ok in zip(cols[C.SOURCE], cols[C.TASK], cols[C.SUCCESS]):
                 out["by_source"].setdefault(str(s), {}).setdefault(str(t), 0)
                 out["by_source"][str(s)][str(t)] += 1
                 if ok == 1:
@@ -157,4 +175,4 @@ class GraspStore:
         return out
 
     def __len__(self) -> int:
-        return sum(len(c["uid"]) for c in self._cols.values())
+        return sum(len(c[C.UID]) for c in self._cols.values())

@@ -42,7 +42,26 @@ class ObjectAsset:
 
 
 def load_parts(path: Path) -> dict:
-    return read_document(path, ObjectAssetError, PARTS_FORMAT, PARTS_VERSION, ("id", "mass_kg", "joint", "parts"))
+    doc = read_document(path, ObjectAssetError, PARTS_FORMAT, PARTS_VERSION, ("id", "mass_kg", "joint", "parts"))
+    # The shapes every reader relies on, named here rather than failing later as a bare
+    # AttributeError (a list where a mapping belongs).
+    for key, kind in (("joint", dict), ("parts", dict), ("points", dict)):
+        if key in doc and not isinstance(doc[key], kind):
+            raise ObjectAssetError(f"{path}: {key!r} must be a mapping, got {type(doc[key]).__name__}")
+    for group in ("parts", "points"):
+        for name, lab in doc.get(group, {}).items():
+            if not isinstance(lab, dict):
+                raise ObjectAssetError(f"{path}: {group}.{name} must be a mapping, got {type(lab).__name__}")
+    import re
+
+    # The id names folders (the cache, datasets): a plain name only, nothing that leaves them.
+    if not isinstance(doc["id"], str) or not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", doc["id"]) \
+            or ".." in doc["id"]:
+        raise ObjectAssetError(f"{path}: 'id' must be a plain name (letters, digits, _ . -), got {doc['id']!r}")
+    mass = doc["mass_kg"]
+    if isinstance(mass, bool) or not isinstance(mass, (int, float)) or not mass > 0:
+        raise ObjectAssetError(f"{path}: 'mass_kg' must be a positive number, got {mass!r}")
+    return doc
 
 
 def _is_convex(mesh, rel: float = 1e-3) -> bool:

@@ -142,18 +142,24 @@ def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress
 def save_policy(out: Path, actor, critic, cfg: PPOConfig, obs_dim: int, act_dim: int) -> None:
     from safetensors.torch import save
 
+    import hashlib
+
     tensors = {f"actor.{k}": v.contiguous() for k, v in actor.state_dict().items()}
     tensors.update({f"critic.{k}": v.contiguous() for k, v in critic.state_dict().items()})
-    atomic_write_bytes(Path(out) / "policy.safetensors", save(tensors))
+    blob = save(tensors)
+    # policy.json, written last, carries the weights' hash: a save cut off between the two
+    # files leaves weights that the reader refuses instead of pairing them with another config.
+    atomic_write_bytes(Path(out) / "policy.safetensors", blob)
     atomic_write_text(Path(out) / "policy.json", json.dumps({"format": "dextog-policy", "version": 7, "obs_dim": obs_dim,
-                                                             "act_dim": act_dim, "config": dataclasses.asdict(cfg)}))
+                                                             "act_dim": act_dim, "config": dataclasses.asdict(cfg),
+                                                             "weights_sha256": hashlib.sha256(blob).hexdigest()}))
 
 
 def load_policy(folder: str | Path):
     from safetensors.torch import load_file
 
     from dextog_dist.config import _build
-    from dextog_dist.diffusion.train import CheckpointError
+    from dextog_dist.errors import CheckpointError
     from dextog_dist.io import read_document
 
     folder = Path(folder)
@@ -183,7 +189,18 @@ def load_policy(folder: str | Path):
         conf.update(residual="delta", residual_scale=1.0)
     cfg = _build(PPOConfig, conf, "ppo")
     actor, critic = build_policy(meta["obs_dim"], meta["act_dim"], cfg.hidden, cfg.init_std)
-    t = load_file(str(folder / "policy.safetensors"))
+    weights = folder / "policy.safetensors"
+    if not weights.is_file():
+        raise CheckpointError(f"{folder}: policy.safetensors is missing")
+    if "weights_sha256" in meta:  # policies saved before the hash was recorded are read as they are
+        import hashlib
+
+        if hashlib.sha256(weights.read_bytes()).hexdigest() != meta["weights_sha256"]:
+            raise CheckpointError(f"{weights}: not the weights policy.json describes (an interrupted save?)")
+    try:
+        t = load_file(str(weights))
+    except Exception as e:
+        raise CheckpointError(f"{weights}: unreadable ({type(e).__name__}: {e})") from e
     actor.load_state_dict({k[6:]: v for k, v in t.items() if k.startswith("actor.")})
     critic.load_state_dict({k[7:]: v for k, v in t.items() if k.startswith("critic.")})
     return actor, critic, cfg

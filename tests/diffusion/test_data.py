@@ -16,10 +16,10 @@ def test_max_per_object_is_a_seeded_subset_per_dataset(shadow, objects, tmp_path
     from dextog_dist.records import GraspRecord, Provenance
 
     bottle = objects("bottle", 0)
-    rec = GraspRecord.create(bottle_side_wrap(6, 0.003, 0.03, seed=1), hand="shadow", object_id=bottle.id,
+    rec = GraspRecord.create(bottle_side_wrap(6, 0.003, 0.03, seed=1, hand=shadow), hand="shadow", object_id=bottle.id,
                              task="lift_and_hold", text="pick up the bottle", source=Provenance.ANALYTIC)
     a = write_dataset(tmp_path / "a", shadow, [(bottle, "seen")], {bottle.id: to_columns(rec)}, ["lift_and_hold"])
-    rec2 = GraspRecord.create(bottle_side_wrap(2, 0.003, 0.03, seed=2), hand="shadow", object_id=bottle.id,
+    rec2 = GraspRecord.create(bottle_side_wrap(2, 0.003, 0.03, seed=2, hand=shadow), hand="shadow", object_id=bottle.id,
                               task="lift_and_hold", text="hold the bottle", source=Provenance.ANALYTIC)
     b = write_dataset(tmp_path / "b", shadow, [(bottle, "seen")], {bottle.id: to_columns(rec2)}, ["lift_and_hold"])
     enc = TextEncoder.from_config(Config().text)

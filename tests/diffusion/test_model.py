@@ -97,6 +97,53 @@ def test_resume_continues_the_step_count(trained, shadow, tmp_path):
     assert r["steps"] == stats["steps"] + 3
 
 
+def test_an_interrupted_save_leaves_the_previous_checkpoint_whole(trained, shadow, tmp_path, monkeypatch):
+    """The checkpoint is the set meta.json names: a save that dies before meta.json (a full disk)
+    leaves the previous weights, optimizer and meta together."""
+    import dataclasses
+    import json
+    import shutil
+
+    import dextog_dist.diffusion.train as train_mod
+
+    model, _, data, out, stats, _ = trained
+    ck = tmp_path / "ck"
+    shutil.copytree(out, ck)
+    before = json.loads((ck / "meta.json").read_text())
+    assert set(before["files"]) == {"model", "optimizer"} and all((ck / f).is_file() for f in before["files"].values())
+    real = train_mod.atomic_write_text
+
+    def disk_full(path, text):
+        if path.name == "meta.json":
+            raise OSError(28, "No space left on device")
+        return real(path, text)
+
+    monkeypatch.setattr(train_mod, "atomic_write_text", disk_full)
+    again = build_model("dexdiffu", shadow, model.cfg, 16)
+    with pytest.raises(OSError, match="No space"):
+        train(again, data, model.cfg, ck, kind="dexdiffu", text_encoder="test", resume=True, progress=False,
+              epochs=model.cfg.epochs + 2)
+    monkeypatch.undo()
+    assert json.loads((ck / "meta.json").read_text()) == before
+    loaded, meta = load_checkpoint(ck, shadow, use_ema=False)
+    for k, v in model.state_dict().items():  # the old weights, as meta.json says
+        assert torch.equal(loaded.state_dict()[k], v), k
+    # The next save completes the set and removes what meta.json no longer names.
+    train(build_model("dexdiffu", shadow, model.cfg, 16), data, model.cfg, ck, kind="dexdiffu", text_encoder="test",
+          resume=True, progress=False, epochs=model.cfg.epochs + 1)
+    after = json.loads((ck / "meta.json").read_text())
+    assert after["step"] == stats["steps"] + 1
+    assert sorted(p.name for p in ck.glob("model-*")) == [after["files"]["model"]]
+    # --resume keeps the checkpoint's network and kind: another width or kind is refused by name.
+    wide = dataclasses.replace(model.cfg, hidden=model.cfg.hidden * 2)
+    with pytest.raises(CheckpointError, match="diffusion.hidden"):
+        train(build_model("dexdiffu", shadow, wide, 16), data, wide, ck, kind="dexdiffu", text_encoder="test",
+              resume=True, progress=False, epochs=model.cfg.epochs + 2)
+    with pytest.raises(CheckpointError, match="as cvae"):
+        train(build_model("cvae", shadow, model.cfg, 16), data, model.cfg, ck, kind="cvae", text_encoder="test",
+              resume=True, progress=False, epochs=model.cfg.epochs + 2)
+
+
 def test_bad_conditions_fail_clearly(trained):
     model, _, data, _, _, _ = trained
     with pytest.raises(ConditionError, match="empty"):
@@ -170,6 +217,16 @@ def test_train_and_generate_commands(two_grasps, shadow, objects, tmp_path):
     assert rep_u["task_refine"] is True
     assert lang_u["split"] == "unseen" and lang_u["analytic_ref"] == "family" and lang_u["n_analytic"] == 2
     assert lang_u["rule_pass_analytic"] == lang["rule_pass_analytic"]  # the same two grasps, the same rule
+    # A pen (held: no table term) beside a bottle in one call: the summary's table depth is the
+    # bottle's alone (it once died on the key the pen's row lacks).
+    assert main(["eval-model", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_000", "pen_000", "-n", "2",
+                 "--out", str(tmp_path / "mixed.json"), "--set", "diffusion.refine_steps=2",
+                 "--set", "diffusion.sample_steps=3"]) == 0
+    mixed = json.loads((tmp_path / "mixed.json").read_text())
+    rows = {r["object"]: r for r in mixed["objects"]}
+    assert "table_cm_before" in rows["bottle_000"] and "table_cm_before" not in rows["pen_000"]
+    assert mixed["summary"]["seen"]["table_cm_before"] == rows["bottle_000"]["table_cm_before"]
+    assert mixed["summary"]["seen"]["objects"] == 2
     assert main(["evaluate", "--checkpoint", str(tmp_path / "ck"), "--objects", "bottle_000", "--split", "unseen",
                  "--out", str(tmp_path / "e2.json")]) == 2  # bottle_000 is a seen object
     assert main(["train", str(ds), "--out", str(tmp_path / "x"), "--tasks", "juggle"]) == 2

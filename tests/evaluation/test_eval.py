@@ -39,9 +39,9 @@ def tiny_run(tmp_path_factory):
     run = tmp_path_factory.mktemp("run")
     hand = HandModel.from_config(cfg.hand)
     bottle = ObjectModel.generated("bottle", 0)
-    ana = GraspRecord.create(bottle_side_wrap(4, 0.003, 0.03, seed=1), hand="shadow", object_id=bottle.id,
+    ana = GraspRecord.create(bottle_side_wrap(4, 0.003, 0.03, seed=1, hand=hand), hand="shadow", object_id=bottle.id,
                              task=TASK_AGNOSTIC, text="pick up the bottle", source=Provenance.ANALYTIC)
-    rule = GraspRecord.create(bottle_side_wrap(3, 0.003, 0.03, seed=2), hand="shadow", object_id=bottle.id,
+    rule = GraspRecord.create(bottle_side_wrap(3, 0.003, 0.03, seed=2, hand=hand), hand="shadow", object_id=bottle.id,
                               task="cap_twist", text="twist the cap off the bottle", source=Provenance.RULE)
     cols = {k: np.concatenate([a, b]) for (k, a), b in zip(to_columns(ana).items(),
                                                            to_columns(rule).values())}

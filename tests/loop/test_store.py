@@ -41,3 +41,27 @@ def test_add_refuses_missing_columns(tmp_path):
     del c["success"]
     with pytest.raises(ValueError, match="success"):
         GraspStore(tmp_path).add("bottle_000", c)
+
+
+def test_a_damaged_segment_is_set_aside_and_the_rest_replayed(tmp_path):
+    """A truncated segment (a full disk, a copy cut short) used to end every later --resume with
+    a BadZipFile; it is now moved to quarantine/, named in counts(), and the other records stay."""
+    s = GraspStore(tmp_path)
+    s.add("bottle_000", _cols(3))
+    s.add("pen_000", _cols(2, task="pen_press", seed=2))
+    uids = s.query(object_id="bottle_000")["bottle_000"]["uid"]
+    s.set_success(uids[:1], [1])
+    segments = sorted((tmp_path / "segments").glob("*.npz"))
+    assert len(segments) == 3
+    damaged = segments[1]  # the pen's add
+    damaged.write_bytes(damaged.read_bytes()[: damaged.stat().st_size // 2])
+    with pytest.warns(UserWarning, match=damaged.name):
+        again = GraspStore(tmp_path)
+    assert len(again) == 3 and set(again.query()) == {"bottle_000"}  # the bottle's records and its answer
+    assert again.counts()["verified_success"] == {"cap_twist": 1}
+    (q,) = again.counts()["quarantined"]
+    assert q["file"].endswith(damaged.name) and "BadZipFile" in q["error"]
+    assert not damaged.exists() and (tmp_path / "quarantine" / damaged.name).is_file()
+    assert again.add("pen_000", _cols(2, task="pen_press", seed=2)) == 2  # the lost records can be made again
+    third = GraspStore(tmp_path)  # reopened: nothing left to set aside, nothing lost since
+    assert len(third) == 5 and third.counts()["quarantined"] == []

@@ -73,6 +73,9 @@ def test_importer_round_trips_a_generated_object(tmp_path: Path):
 @pytest.mark.parametrize("how,match", [
     ("missing_mesh", "arm_0.obj"),
     ("no_joint", "no movable joint"),
+    ("parts_list", "'parts' must be a mapping"),
+    ("mass_zero", "'mass_kg' must be a positive number"),
+    ("bad_id", "plain name"),
     ("bad_label", "top_surface"),
     ("nan_vertex", "non-finite"),
     ("concave", "not convex"),

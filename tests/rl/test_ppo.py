@@ -108,3 +108,32 @@ def test_multi_object_ppo_collects_from_one_env_per_object(objects, tmp_path, wo
     assert [r["frames"] for r in log] == [100, 200]
     with pytest.raises(ValueError, match="at least one"):
         training_env([], 1)
+
+
+def test_a_policy_folder_whose_weights_are_not_its_own_is_refused(tmp_path):
+    """policy.json carries its weights' hash: weights from another save (an interrupted one, a
+    copied file) are refused by name rather than loaded under the wrong config."""
+    import pytest
+
+    from dextog_dist.config import PPOConfig
+    from dextog_dist.errors import CheckpointError
+    from dextog_dist.rl.ppo import build_policy, load_policy, save_policy
+
+    cfg = PPOConfig(hidden=16)
+    actor, critic = build_policy(5, 3, cfg.hidden, cfg.init_std)
+    (tmp_path / "a").mkdir()
+    save_policy(tmp_path / "a", actor, critic, cfg, 5, 3)
+    loaded, _, lcfg = load_policy(tmp_path / "a")
+    assert lcfg.hidden == 16
+    other, other_c = build_policy(5, 3, cfg.hidden, cfg.init_std)
+    with torch.no_grad():
+        for p in other.parameters():
+            p.add_(1.0)
+    (tmp_path / "b").mkdir()
+    save_policy(tmp_path / "b", other, other_c, cfg, 5, 3)
+    (tmp_path / "a" / "policy.safetensors").write_bytes((tmp_path / "b" / "policy.safetensors").read_bytes())
+    with pytest.raises(CheckpointError, match="not the weights policy.json describes"):
+        load_policy(tmp_path / "a")
+    (tmp_path / "a" / "policy.safetensors").unlink()
+    with pytest.raises(CheckpointError, match="missing"):
+        load_policy(tmp_path / "a")

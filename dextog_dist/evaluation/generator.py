@@ -29,9 +29,14 @@ def _mean(xs: list[float]) -> float:
 
 
 def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int = 64, seed: int = 0,
-                   analytic=None, progress: bool = True, task_refine: bool = False) -> dict:
+                   analytic=None, progress: bool = True, task_refine: bool = False, partial=None) -> dict:
     """``objects``: (ObjectModel, split) pairs; ``analytic``: a Dataset, a list of them, or None.
-    ``task_refine``: refine the text-conditioned samples with their task's soft rule as well."""
+    ``task_refine``: refine the text-conditioned samples with their task's soft rule as well.
+    ``partial``: a JSON path rewritten (atomically) after every object with the rows so far
+    (``"partial": true``), so a run that dies after an hour keeps what it measured."""
+    import json
+
+    from dextog_dist.io import atomic_write_text
     from tqdm import tqdm
 
     from dextog_dist.grasp.metrics import collision_free_rate
@@ -95,6 +100,9 @@ def evaluate_model(model, objects: list[tuple[object, str]], cfg: Config, n: int
             if ref is not None:
                 entry["rule_pass_analytic"], entry["n_analytic"], entry["analytic_ref"] = ref
             lang.append(entry)
+        if partial is not None:
+            atomic_write_text(partial, json.dumps({"partial": True, "n_per_object": n, "seed": seed, "objects": rows,
+                                                   "language": lang}, indent=1) + "\n")
     summary = {}
     for split in ("seen", "unseen"):
         sel = [r for r in rows if r["split"] == split]
