@@ -64,7 +64,7 @@ def shadow(hand_models):
     return hand_models("shadow")
 
 
-def random_pose(hand, n: int, seed: int = 0, wrist: bool = True):
+def _random_pose(hand, n: int, seed: int = 0, wrist: bool = True):
     """Random grasp poses: joints uniform in their limits, random wrist rotation and translation."""
     import torch
 
@@ -77,6 +77,13 @@ def random_pose(hand, n: int, seed: int = 0, wrist: bool = True):
         pose.rot6d = torch.randn(n, 6, generator=g, dtype=lo.dtype).to(hand.device)
         pose.trans = (0.1 * torch.randn(n, 3, generator=g, dtype=lo.dtype)).to(hand.device)
     return pose
+
+
+@pytest.fixture(scope="session")
+def random_pose():
+    """``random_pose(hand, n, seed=0, wrist=True)``: joints uniform in their limits, and (with
+    ``wrist``) a random wrist rotation and translation."""
+    return _random_pose
 
 
 @pytest.fixture(scope="session")

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from tests.conftest import HANDS, random_pose
+from tests.conftest import HANDS
 
 
-def test_fk_matches_mujoco_on_random_configurations(hand_models):
+def test_fk_matches_mujoco_on_random_configurations(random_pose, hand_models):
     import mujoco
 
     hand = hand_models("shadow", torch.float64)
@@ -41,7 +41,7 @@ def test_fk_matches_mujoco_on_random_configurations(hand_models):
 
 
 @pytest.mark.parametrize("name", HANDS)
-def test_fk_matches_sapien(hand_models, name):
+def test_fk_matches_sapien(random_pose, hand_models, name):
     sapien = pytest.importorskip("sapien")
     hand = hand_models(name)
     scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
@@ -85,7 +85,7 @@ def test_pad_normals_face_the_palm_in_a_fist(hand_models, name):
     assert torch.allclose(pads.norm(dim=-1), torch.ones(1, len(hand.finger_roles)))
 
 
-def test_wrist_pose_moves_the_hand_rigidly(shadow):
+def test_wrist_pose_moves_the_hand_rigidly(random_pose, shadow):
     pose = random_pose(shadow, 4, seed=5)
     local = pose.clone()
     local.rot6d = torch.tensor([1.0, 0, 0, 0, 1, 0]).expand(4, 6).clone()
@@ -95,7 +95,7 @@ def test_wrist_pose_moves_the_hand_rigidly(shadow):
     torch.testing.assert_close(T_world, expect)
 
 
-def test_gradients_flow_through_fk(hand_models):
+def test_gradients_flow_through_fk(random_pose, hand_models):
     hand = hand_models("shadow", torch.float64)
     pose = random_pose(hand, 2, seed=7)
 
@@ -116,7 +116,7 @@ def test_wrong_joint_count_is_refused(shadow):
 
 
 @pytest.mark.parametrize("name", HANDS)
-def test_level_fk_equals_pytorch_kinematics(hand_models, name):
+def test_level_fk_equals_pytorch_kinematics(random_pose, hand_models, name):
     hand = hand_models(name, torch.float64)
     pose = random_pose(hand, 8, seed=2, wrist=False)
     ours = hand.link_poses(pose).matrix()

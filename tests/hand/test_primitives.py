@@ -8,7 +8,7 @@ import torch
 
 from dextog_dist.hand.geometry import primitive_mesh
 from dextog_dist.hand.primitives import Primitive, PrimitiveTable, hand_sdf, primitive_sdf
-from tests.conftest import HANDS, random_pose
+from tests.conftest import HANDS
 
 
 def _rotation(seed: int) -> np.ndarray:
@@ -68,7 +68,7 @@ def test_sign_and_value_on_analytic_points():
 
 
 @pytest.mark.parametrize("name", HANDS)
-def test_hand_sdf_is_the_union_of_its_primitive_meshes(hand_models, name):
+def test_hand_sdf_is_the_union_of_its_primitive_meshes(random_pose, hand_models, name):
     import trimesh
 
     hand = hand_models(name, torch.float64)
@@ -91,7 +91,7 @@ def test_hand_sdf_is_the_union_of_its_primitive_meshes(hand_models, name):
     np.testing.assert_allclose(ours, ref, atol=5e-4)
 
 
-def test_sdf_gradient_is_a_unit_vector_outside(shadow):
+def test_sdf_gradient_is_a_unit_vector_outside(random_pose, shadow):
     pose = random_pose(shadow, 2, seed=2)
     link_T = shadow.link_poses(pose)
     pts = (shadow.surface_points(link_T) + 0.02 * torch.randn(2, 1024, 3)).detach().requires_grad_(True)
@@ -102,7 +102,7 @@ def test_sdf_gradient_is_a_unit_vector_outside(shadow):
     torch.testing.assert_close(g.norm(dim=-1)[outside], torch.ones(int(outside.sum())), atol=1e-3, rtol=0)
 
 
-def test_gradients_flow_from_sdf_to_the_pose(shadow):
+def test_gradients_flow_from_sdf_to_the_pose(random_pose, shadow):
     pose = random_pose(shadow, 3, seed=4)
     qpos = pose.qpos.clone().requires_grad_(True)
     trans = pose.trans.clone().requires_grad_(True)
@@ -153,7 +153,7 @@ def _reference_sdf(points, R, t, table):
 
 
 @pytest.mark.parametrize("name", HANDS)
-def test_fast_sdf_value_and_gradient_equal_the_plain_definition(hand_models, name):
+def test_fast_sdf_value_and_gradient_equal_the_plain_definition(random_pose, hand_models, name):
     hand = hand_models(name, torch.float64)
     pose = random_pose(hand, 3, seed=6)
     q = pose.qpos.clone().requires_grad_(True)
@@ -197,7 +197,7 @@ def test_segment_distance_matches_dense_sampling():
 
 
 @pytest.mark.parametrize("name", HANDS)
-def test_depth_inside_equals_the_penetration_of_the_plain_definition(hand_models, name):
+def test_depth_inside_equals_the_penetration_of_the_plain_definition(random_pose, hand_models, name):
     """hand.depth_inside (broad phase on bounding spheres, deepest primitive per point) against
     sum relu(-d) of the plain union distance: value, and gradient to the points and the joints."""
     hand = hand_models(name, torch.float64)

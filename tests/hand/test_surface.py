@@ -7,11 +7,11 @@ import torch
 
 from dextog_dist.hand.model import HandModel
 from dextog_dist.hand.visual import scene_meshes
-from tests.conftest import HANDS, random_pose
+from tests.conftest import HANDS
 
 
 @pytest.mark.parametrize("name", HANDS)
-def test_cloud_lies_on_the_visual_meshes_placed_by_fk(hand_models, name):
+def test_cloud_lies_on_the_visual_meshes_placed_by_fk(random_pose, hand_models, name):
     import trimesh
 
     hand = hand_models(name, torch.float64)
@@ -41,7 +41,7 @@ def test_cloud_size_is_configurable_and_validated():
         HandModel.from_name("shadow", n_surface_points=0)
 
 
-def test_gradients_flow_through_the_cloud(shadow):
+def test_gradients_flow_through_the_cloud(random_pose, shadow):
     pose = random_pose(shadow, 2, seed=1)
     q = pose.qpos.clone().requires_grad_(True)
     r = pose.rot6d.clone().requires_grad_(True)
@@ -107,7 +107,7 @@ def test_self_collision_pairs_exclude_adjacent_links(shadow):
 
 
 @pytest.mark.parametrize("name", HANDS)
-def test_self_penetration_gradient_equals_autograd_of_the_definition(hand_models, name):
+def test_self_penetration_gradient_equals_autograd_of_the_definition(random_pose, hand_models, name):
     """The sparse pair pass (broad phase on bounding spheres, then only the candidate pairs)
     against the dense definition: every sample against every primitive, masked."""
     from dextog_dist.hand.primitives import primitive_sdf

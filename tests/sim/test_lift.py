@@ -172,14 +172,12 @@ def test_floating_root_qpos_round_trips():
     assert np.allclose(R, R2, atol=1e-9) and np.allclose(t, t2)
 
 
-def test_floating_urdf_places_the_hand_like_fk(shadow):
+def test_floating_urdf_places_the_hand_like_fk(random_pose, shadow):
     """SAPIEN with the six root joints set from a pose puts every link where our FK does."""
     import numpy as np
     import sapien
 
     from dextog_dist.sim.floating import ROOT_JOINTS, floating_urdf, root_qpos
-
-    from tests.conftest import random_pose
 
     pose = random_pose(shadow, 1, seed=3)
     scene = sapien.Scene([sapien.physx.PhysxCpuSystem()])
