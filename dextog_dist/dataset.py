@@ -111,7 +111,7 @@ def write_dataset(root: str | Path, hand, objects: list[tuple[object, str]], gra
                     "hand": {"name": hand.spec.name, "urdf": "hand/hand.urdf", "root_link": hand.spec.root_link,
                              "joints": list(hand.joint_names)},
                     "objects": entries, "tasks": list(tasks)}
-        limits = _joint_limits(hand.asset.urdf, list(hand.joint_names))
+        limits = (hand.joint_lower.cpu().numpy(), hand.joint_upper.cpu().numpy())  # read from the same URDF
         for oid, cols in grasps.items():
             _validate_columns(cols, manifest, f"grasps for {oid}")
             _validate_values(cols, limits, f"grasps for {oid}")

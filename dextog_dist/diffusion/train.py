@@ -144,9 +144,7 @@ def load_checkpoint(folder: str | Path, hand, use_ema: bool = True):
     saved.setdefault("rot_scale", 1.0)
     cfg = _build(DiffusionConfig, saved, "diffusion")
     model = build_model(meta["kind"], hand, cfg, int(meta["text_dim"]))
-    tensors = _load_tensors(checkpoint_files(folder, meta)["model"])
-    prefix = "ema." if use_ema else "model."
-    state = {k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)}
+    state = load_weights(folder, meta, "ema." if use_ema else "model.")
     missing, unexpected = model.load_state_dict(state, strict=False)
     if missing or unexpected:
         raise CheckpointError(f"{folder}: weights do not match the model (missing {missing[:3]}, unexpected {unexpected[:3]})")

@@ -125,7 +125,8 @@ class _Draws:
         self._cache: dict = {}
         self.grasps = 0
 
-    def __call__(self, model, name: str, obj, text: str | None, seed: int) -> dict:
+    def __call__(self, model, name: str, obj, text: str | None, seed: int):
+        """-> the stage's ``Generated`` (raw and refined poses, penetration and Q1 of both)."""
         key = (name, obj.id, text, seed)
         if key in self._cache:
             return self._cache[key]
@@ -133,10 +134,8 @@ class _Draws:
 
         # Tables I-III measure the generator and the collision refinement, not the task's soft
         # rule: no task is given to the refinement here.
-        g = generate(model, self.hand, obj, self.cfg, self.cfg.eval.n, text, self.encoder, seed=seed,
-                     measure_q1="all+raw")
-        out = {"raw": g.raw, "refined": g.pose, "pen_raw": g.pen_raw_cm, "pen": g.pen_cm, "q1_raw": g.q1_raw,
-               "q1": g.q1}
+        out = generate(model, self.hand, obj, self.cfg, self.cfg.eval.n, text, self.encoder, seed=seed,
+                       measure_q1="all+raw")
         self._cache[key] = out
         self.grasps += self.cfg.eval.n
         return out
@@ -164,13 +163,6 @@ class _Verify:
     def __init__(self, cfg: Config, hand, out: Path, progress: bool):
         self.cfg, self.hand, self.out, self.progress = cfg, hand, out, progress
         self.episodes = 0
-
-    def columns(self, obj, task_id: str, pose, text: str) -> dict:
-        from dextog_dist.records import GraspRecord, to_columns
-
-        rec = GraspRecord.create(pose, hand=self.hand.spec.name, object_id=obj.id, task=task_id, text=text,
-                                 source="amplified")
-        return to_columns(rec)
 
     def __call__(self, obj, task_id: str, cols: dict, policy: str | None = None) -> np.ndarray:
         from dextog_dist.records import take
@@ -233,7 +225,7 @@ def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples
             for seed in cfg.eval.seeds:
                 for obj in objs:
                     dr = draws(models[name], name, obj, None, seed)
-                    qs.setdefault(seed, []).append(dr["q1"]), ps.setdefault(seed, []).append(dr["pen"])
+                    qs.setdefault(seed, []).append(dr.q1), ps.setdefault(seed, []).append(dr.pen_cm)
             rows[label][split] = {"q1": _split_cells(qs, lambda x: float(x.mean())),
                                   "pen_cm": _split_cells(ps, lambda x: float(x.mean()))}
             out_samples[f"pen_{name}_{split}"] = torch.cat([torch.cat(v) for v in ps.values()]).tolist()
@@ -252,8 +244,8 @@ def _table_ablation(cfg, objects, models, draws) -> dict:
             for seed in cfg.eval.seeds:
                 for obj in objs:
                     dr = draws(models[name], name, obj, None, seed)
-                    qs.setdefault(seed, []).append(dr["q1"] if refined else dr["q1_raw"])
-                    ps.setdefault(seed, []).append(dr["pen"] if refined else dr["pen_raw"])
+                    qs.setdefault(seed, []).append(dr.q1 if refined else dr.q1_raw)
+                    ps.setdefault(seed, []).append(dr.pen_cm if refined else dr.pen_raw_cm)
             rows[label][split] = {"q1": _split_cells(qs, lambda x: float(x.mean())),
                                   "pen_cm": _split_cells(ps, lambda x: float(x.mean())),
                                   "eta_f": _split_cells(ps, lambda x: float((x < 0.5).float().mean()))}
@@ -263,10 +255,9 @@ def _table_ablation(cfg, objects, models, draws) -> dict:
 def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, progress, sheet) -> tuple[dict, list]:
     from tqdm import tqdm
 
-    from dextog_dist.grasp.metrics import COLLISION_FREE_CM
     from dextog_dist.grasp.rules import rule_pass
     from dextog_dist.language.templates import sample_descriptions
-    from dextog_dist.records import take
+    from dextog_dist.records import take, to_columns
     from dextog_dist.stages import rule_filter
     from dextog_dist.tasks import TASKS
 
@@ -300,16 +291,17 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
                             if name == "dexdiffu" and phr == "train" and not any(
                                     e["task"] == task_id and e["split"] == split for e in sheet):
                                 k = min(cfg.eval.sheet_grasps, cfg.eval.n)
-                                p = dr["refined"][:k]
+                                p = dr.pose[:k]
                                 sheet.append({"task": task_id, "split": split, "object": obj.id, "text": text,
                                               "trans": p.trans.tolist(), "rot6d": p.rot6d.tolist(),
-                                              "qpos": p.qpos.tolist(), "q1": dr["q1"][:k].tolist(),
-                                              "pen_cm": dr["pen"][:k].tolist()})
+                                              "qpos": p.qpos.tolist(), "q1": dr.q1[:k].tolist(),
+                                              "pen_cm": dr.pen_cm[:k].tolist()})
                             with torch.no_grad():
-                                passed.append(rule_pass(task_id, hand, obj, dr["refined"], 0.0, cfg.rules))
-                            free = dr["pen"] < COLLISION_FREE_CM
+                                passed.append(rule_pass(task_id, hand, obj, dr.pose, 0.0, cfg.rules))
+                            free = dr.collision_free
                             if free.any():
-                                succ.append(verify(obj, task_id, verify.columns(obj, task_id, dr["refined"][free], text)))
+                                rec = dr.records(hand, obj, "amplified", free, task=task_id)
+                                succ.append(verify(obj, task_id, to_columns(rec)))
                         s = np.concatenate(succ) if succ else np.zeros(0)
                         p = torch.cat(passed) if passed else torch.zeros(0)
                         if len(s):

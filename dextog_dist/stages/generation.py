@@ -48,7 +48,8 @@ class Generated:
 
     def records(self, hand, obj, source: str, mask: torch.Tensor | None = None, model_version: int = -1,
                 task: str | None = None) -> GraspRecord:
-        """The (masked) grasps as records with their metrics; ``task`` overrides the stored task."""
+        """The (masked) grasps as records with their metrics; ``task`` names the task they are for
+        where the generation had none (samples drawn task-agnostically, judged for a task)."""
         from dextog_dist.records import TASK_AGNOSTIC
 
         m = torch.ones(self.pose.batch_size[0], dtype=torch.bool) if mask is None else mask

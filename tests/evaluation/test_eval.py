@@ -119,9 +119,9 @@ def test_sampled_metrics_are_reproducible_per_seed(tiny_run):
     a = _Draws(hand, cfg, enc)(model, "m", obj, "twist the cap", 5)
     b = _Draws(hand, cfg, enc)(model, "m", obj, "twist the cap", 5)
     c = _Draws(hand, cfg, enc)(model, "m", obj, "twist the cap", 6)
-    for k in ("q1", "pen", "pen_raw"):
-        assert torch.equal(a[k], b[k])
-    assert not torch.equal(a["refined"].trans, c["refined"].trans)
+    for k in ("q1", "pen_cm", "pen_raw_cm"):
+        assert torch.equal(getattr(a, k), getattr(b, k))
+    assert not torch.equal(a.pose.trans, c.pose.trans)
 
 
 def test_bad_run_folders_fail_clearly(tmp_path, tiny_run):
