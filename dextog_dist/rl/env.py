@@ -86,6 +86,13 @@ class RLTaskEnv(EnvBase):
     def unwrapped(self):
         return self._env.unwrapped
 
+    def set_grasps(self, grasps) -> None:
+        """Start later episodes from these grasps (see ``DexTogEnv.set_grasps``): a verifier
+        keeps one env per object and task across calls."""
+        self.unwrapped.set_grasps(grasps)
+        if self._plan is not None:
+            self._plan._cache.clear()
+
     @property
     def gym_env(self):
         """The wrapped ManiSkill gym env (the scripted controller steps it directly)."""

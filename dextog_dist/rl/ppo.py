@@ -207,13 +207,17 @@ def load_policy(folder: str | Path):
 
 
 @torch.no_grad()
-def verify(actor, env, seeds: int = 1, max_steps: int = 100,
-           jitter: tuple[float, float] = (SEED_JITTER_M, SEED_JITTER_RAD)) -> dict:
-    """Deterministic rollouts from every grasp of the env's table -> per-grasp success share
-    and mean return (env: a ``rl.env.RLTaskEnv`` with batch size 1). Seed 0 starts at the grasp,
-    seeds 1.. from it perturbed by up to ``jitter`` (m, rad), as ``sim.scripted.scripted_verify``."""
+def verify(actor, env, seeds=1, max_steps: int = 100,
+           jitter: tuple[float, float] | None = (SEED_JITTER_M, SEED_JITTER_RAD)) -> dict:
+    """Deterministic rollouts from every grasp of the env's table, one per start seed
+    (``seeds``: k for 0..k-1, or the seeds) -> per-grasp success share and mean return (env: a
+    ``rl.env.RLTaskEnv`` with batch size 1). Each seed places the object and perturbs the start
+    as ``sim.scripted.scripted_verify`` does."""
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+    from dextog_dist.sim.scripted import start_seeds
+
+    seeds = start_seeds(seeds)
     n = len(env.unwrapped.grasp_table)
     success, returns = torch.zeros(n), torch.zeros(n)
     ignore, fresh = env.ignore_terminations, env.fresh_resets
@@ -222,13 +226,13 @@ def verify(actor, env, seeds: int = 1, max_steps: int = 100,
     try:
         with set_exploration_type(ExplorationType.DETERMINISTIC):
             for g in range(n):
-                for s in range(seeds):
+                for s in seeds:
                     env.next_grasp_index = g
-                    env.next_start_jitter = jitter if s > 0 else None
+                    env.next_start_jitter = jitter
                     env.set_seed(s)
                     td = env.rollout(max_steps, policy=actor, break_when_any_done=True)
-                    success[g] += float(td["next", "success"].any()) / seeds
-                    returns[g] += float(td["next", "reward"].sum()) / seeds
+                    success[g] += float(td["next", "success"].any()) / len(seeds)
+                    returns[g] += float(td["next", "reward"].sum()) / len(seeds)
     finally:
         env.next_grasp_index = env.next_start_jitter = None
         env.ignore_terminations, env.fresh_resets = ignore, fresh

@@ -46,6 +46,13 @@ MAX_DEPENETRATION_M_S = 0.2
 SEED_JITTER_M = 0.002
 SEED_JITTER_RAD = 0.02
 
+# Placement (``tasks.Task.placement``): every episode stands the object at a yaw uniform in
+# [-pi, pi) about the vertical, and a "random_on_ground" object (stapler, pen) also anywhere in a
+# square of this half width on the ground, drawn from the episode RNG before the start jitter
+# (so a seed fixes both). The grasp table is in the object's frame; the hand starts at the grasp
+# carried by the placement. Reset option ``placement``: explicit (x, y, yaw) per env.
+PLACE_XY_M = 0.05
+
 # An episode on the CPU backend depends on the episodes before it (PhysX keeps state a reset
 # does not clear), which moved verdicts by a few grasps per set. Verification therefore resets
 # with ``options={"reconfigure": True}`` (a rebuilt scene, ~0.3-0.4 s), so a grasp's verdict is
@@ -130,6 +137,43 @@ def _jittered(start: torch.Tensor, rngs, metres: float, radians: float) -> torch
         axis /= np.linalg.norm(axis)
         dR = Rotation.from_rotvec(axis * rng.uniform(-radians, radians)).as_matrix()
         R[i], t[i] = dR @ R[i], t[i] + rng.uniform(-metres, metres, size=3)
+    q[:, :6] = torch.as_tensor(root_qpos(R, t))
+    return q.to(start.dtype)
+
+
+def draw_placement(rngs, random_on_ground: bool) -> torch.Tensor:
+    """B,3 placements (x m, y m, yaw rad), one from each env's episode RNG (``rngs``: a list, or
+    ManiSkill's BatchedRNG)."""
+    rngs = list(getattr(rngs, "rngs", rngs))
+    out = torch.zeros(len(rngs), 3, dtype=torch.float64)
+    for i, rng in enumerate(rngs):
+        yaw = rng.uniform(-np.pi, np.pi)
+        xy = rng.uniform(-PLACE_XY_M, PLACE_XY_M, size=2) if random_on_ground else np.zeros(2)
+        out[i] = torch.tensor([xy[0], xy[1], yaw])
+    return out
+
+
+def yaw_matrix(yaw: torch.Tensor) -> torch.Tensor:
+    """B,3,3 rotations about world z by ``yaw`` (B)."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    z, o = torch.zeros_like(yaw), torch.ones_like(yaw)
+    return torch.stack([c, -s, z, s, c, z, z, z, o], dim=-1).reshape(-1, 3, 3)
+
+
+def placed(start: torch.Tensor, place: torch.Tensor, inverse: bool = False) -> torch.Tensor:
+    """B,6+J hand starts carried from the object's frame to the world by the placements ``place``
+    (B,3: x, y, yaw), or back with ``inverse``. Finger joints are kept."""
+    from dextog_dist.sim.floating import root_pose, root_qpos
+
+    q = start.double().clone()
+    R, t = root_pose(q[:, :6].numpy())
+    Rz = yaw_matrix(place[:, 2].double()).numpy()
+    p = np.concatenate([place[:, :2].double().numpy(), np.zeros((len(q), 1))], axis=1)
+    if inverse:
+        RzT = Rz.transpose(0, 2, 1)
+        R, t = RzT @ R, np.einsum("bij,bj->bi", RzT, t - p)
+    else:
+        R, t = Rz @ R, np.einsum("bij,bj->bi", Rz, t) + p
     q[:, :6] = torch.as_tensor(root_qpos(R, t))
     return q.to(start.dtype)
 

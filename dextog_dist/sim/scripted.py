@@ -113,26 +113,25 @@ class ScriptedPlan:
         # Plans by grasp index: a plan depends only on the starting grasp, and planning one
         # (squeeze targets by damped least squares on the fingertip Jacobian) costs ~0.2 s, a
         # tenth of a PPO episode's collection when every reset replans.
-        self._cache: dict[int, tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = {}
+        self._cache: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}
 
     def plan(self, env_idx: torch.Tensor | None = None) -> None:
         """Plan the envs ``env_idx`` (all by default) from their current starting grasps."""
         u = self.u
         idx = torch.arange(u.num_envs) if env_idx is None else torch.as_tensor(env_idx).reshape(-1).cpu()
         grasps = u.grasp_index[idx].cpu().tolist()
+        # The finger plans are a grasp's (its start in the object's frame); a twist turns the
+        # wrist in the world, so it is planned again for each placement.
         new = [(row, g) for row, g in zip(idx.tolist(), grasps) if g not in self._cache]
         if new:
             rows = torch.tensor([row for row, _ in new])
             self._plan(rows)
             for row, g in new:
-                n_act = int(self.n_act[row])
-                self._cache[g] = (self.close_step[row].clone(), self.press_step[row].clone(),
-                                  self.twist_step[row, :n_act].clone())
+                self._cache[g] = (self.close_step[row].clone(), self.press_step[row].clone())
         for row, g in zip(idx.tolist(), grasps):
-            close, press, twist = self._cache[g]
-            self.close_step[row], self.press_step[row] = close, press
-            if self.u.task.id == "cap_twist":
-                self._set_twist(row, twist)
+            self.close_step[row], self.press_step[row] = self._cache[g]
+        if self.u.task.id == "cap_twist" and self.u.task.task_oriented and self.p.act > 0:
+            self._plan_twist(idx)
 
     def _set_twist(self, row: int, a: torch.Tensor) -> None:
         if len(a) > self.twist_step.shape[1]:
@@ -148,7 +147,7 @@ class ScriptedPlan:
         from dextog_dist.grasp.rules import actuating_fingers
 
         u, p = self.u, self.p
-        start = u.goal[idx].detach().cpu().double()
+        start = u.start_local[idx].detach().cpu().double()
         R, t = root_pose(start[:, :6].numpy())
         hand, task = u.hand_model, u.task
         pose = GraspPose(trans=torch.as_tensor(t, dtype=torch.float32),
@@ -165,21 +164,29 @@ class ScriptedPlan:
         if not task.task_oriented or p.act <= 0:
             return
         if task.id == "cap_twist":
-            centre = u.object_model.label_point("cap_centre", 0.0)[0].double().numpy()
-            for row, s6 in zip(idx.tolist(), start[:, :6].numpy()):
-                a = twist_actions(s6, centre, p.twist_rad, p.act, max_steps=HORIZON - p.close)  # the cap has no lift
-                self._set_twist(row, torch.as_tensor(a, dtype=torch.float32))
-        else:
-            if p.press_along == "travel" and task.id != "stapler_click":
-                # The way the button or trigger moves at the fingertip: a pad normal tilted off
-                # the head's axis pushes it sideways and tips the sprayer in the grip.
-                tips, _ = hand.fingertips(hand.link_poses(pose))
-                way = u.object_model.joint_motion(tips.detach())
-                offset = torch.where(fingers[..., None], press * way, torch.zeros_like(way))
-                q_press = squeeze_targets(hand, pose, squeeze, offset=offset)
-            else:  # a stapler: thumb and index / middle close on each other along their pads
-                q_press = squeeze_targets(hand, pose, torch.where(fingers, act + press, grip))
-            self.press_step[idx] = (q_press - q_goal) / p.act / FINGER_DELTA_RAD
+            return  # the wrist's turn: _plan_twist
+        if p.press_along == "travel" and task.id != "stapler_click":
+            # The way the button or trigger moves at the fingertip: a pad normal tilted off
+            # the head's axis pushes it sideways and tips the sprayer in the grip.
+            tips, _ = hand.fingertips(hand.link_poses(pose))
+            way = u.object_model.joint_motion(tips.detach())
+            offset = torch.where(fingers[..., None], press * way, torch.zeros_like(way))
+            q_press = squeeze_targets(hand, pose, squeeze, offset=offset)
+        else:  # a stapler: thumb and index / middle close on each other along their pads
+            q_press = squeeze_targets(hand, pose, torch.where(fingers, act + press, grip))
+        self.press_step[idx] = (q_press - q_goal) / p.act / FINGER_DELTA_RAD
+
+    def _plan_twist(self, idx: torch.Tensor) -> None:
+        """The wrist's turn about world z through the placed cap centre, from each env's start."""
+        from dextog_dist.sim.envs import yaw_matrix
+
+        u, p = self.u, self.p
+        centre = u.object_model.label_point("cap_centre", 0.0)[0].double()
+        place = u.placement[idx].double()
+        world = (yaw_matrix(place[:, 2]) @ centre) + torch.cat([place[:, :2], torch.zeros(len(idx), 1).double()], 1)
+        for row, s6, c in zip(idx.tolist(), u.goal[idx, :6].double().numpy(), world.numpy()):
+            a = twist_actions(s6, c, p.twist_rad, p.act, max_steps=HORIZON - p.close)  # the cap has no lift
+            self._set_twist(row, torch.as_tensor(a, dtype=torch.float32))
 
     def action(self, k: torch.Tensor) -> torch.Tensor:
         """n,28 normalised actions for the envs at control steps ``k`` (n)."""
@@ -224,19 +231,29 @@ def scripted_episode(env, grasp_index: int, seed: int = 0, params: ScriptParams 
             **{k: float(last[k].reshape(-1)[0]) for k in ("r_t", "r_l", "r_c", "p_d", "rise", "theta")}}
 
 
-def scripted_verify(env, seeds: int = 1, progress: bool = False, params: ScriptParams | None = None,
+def start_seeds(seeds) -> list[int]:
+    """A verification's start seeds: an int k means 0..k-1, a sequence is taken as it is."""
+    out = list(range(seeds)) if isinstance(seeds, int) else [int(s) for s in seeds]
+    if not out or any(s < 0 for s in out):
+        raise ValueError(f"verification needs at least one non-negative start seed, got {seeds!r}")
+    return out
+
+
+def scripted_verify(env, seeds=1, progress: bool = False, params: ScriptParams | None = None,
                     jitter: tuple[float, float] = (SEED_JITTER_M, SEED_JITTER_RAD)) -> dict:
-    """Every grasp of the env's table, ``seeds`` episodes each -> per-grasp success share
-    (``params``: the phases, ``ppo.script``; None: the defaults). Seed 0 starts at the grasp,
-    seeds 1.. from it perturbed by up to ``jitter`` (m, rad)."""
+    """Every grasp of the env's table, one episode per start seed (``seeds``: k for 0..k-1, or
+    the seeds) -> per-grasp success share (``params``: the phases, ``ppo.script``; None: the
+    defaults). Each seed places the object (``sim.envs.PLACE_XY_M``) and perturbs the start by
+    up to ``jitter`` (m, rad) from its own RNG; jitter None starts at the grasp exactly."""
     from tqdm import tqdm
 
+    seeds = start_seeds(seeds)
     n = len(env.unwrapped.grasp_table)
     success = torch.zeros(n)
     returns = torch.zeros(n)
     for g in tqdm(range(n), desc="scripted verify", unit="grasp", disable=not progress):
-        for s in range(seeds):
-            r = scripted_episode(env, g, seed=s, params=params, jitter=jitter if s > 0 else None)
-            success[g] += r["success"] / seeds
-            returns[g] += r["return"] / seeds
+        for s in seeds:
+            r = scripted_episode(env, g, seed=s, params=params, jitter=jitter)
+            success[g] += r["success"] / len(seeds)
+            returns[g] += r["return"] / len(seeds)
     return {"success": success, "return": returns}

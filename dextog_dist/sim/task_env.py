@@ -31,6 +31,8 @@ from dextog_dist.sim.envs import (
     SUPPORT_IGNORE_BIT,
     _grasp_table,
     _jittered,
+    draw_placement,
+    placed,
     joint_drive,
     quat_rotate,
 )
@@ -46,7 +48,8 @@ class DexTogEnv(BaseEnv):
     def __init__(self, *args, task_id: str = "lift_and_hold", object_folder: str | None = None,
                  grasps=None, hand: str = "shadow", friction: float = 1.0, sim_freq: int = SIM_FREQ,
                  solver_iterations: int = SOLVER_POSITION_ITERATIONS,
-                 max_depenetration_velocity: float | None = MAX_DEPENETRATION_M_S, **kwargs):
+                 max_depenetration_velocity: float | None = MAX_DEPENETRATION_M_S, random_placement: bool = True,
+                 **kwargs):
         if not (sim_freq > 0 and sim_freq % CONTROL_FREQ == 0):
             raise ValueError(f"sim_freq must be a positive multiple of the {CONTROL_FREQ} Hz control rate, got {sim_freq}")
         if not solver_iterations >= 1:
@@ -62,11 +65,17 @@ class DexTogEnv(BaseEnv):
         if self.task.family is not None and self.object_model.family != self.task.family:
             raise ValueError(f"task {task_id!r} needs a {self.task.family} object, not {self.object_model.id}")
         self.hand_model = HandModel.from_name(hand)
-        self.grasp_table = _grasp_table(self.hand_model, grasps, rot6d_to_matrix, root_qpos)
+        self.random_placement = bool(random_placement)  # the task's placement (sim.envs.PLACE_XY_M); False: at the origin
+        self.set_grasps(grasps)
         uid = register_floating_hand(self.hand_model, friction=friction)
         centre = self.object_model.surface_points(0.0, 2048, seed=0)[0][0]
         self._centre_local = (centre.amin(0) + centre.amax(0)) / 2
         super().__init__(*args, robot_uids=uid, **kwargs)
+
+    def set_grasps(self, grasps) -> None:
+        """Start later episodes from these grasps (a GraspPose or dataset columns, object frame):
+        one env serves many calls of a verifier (the next reconfiguring reset applies them)."""
+        self.grasp_table = _grasp_table(self.hand_model, grasps, rot6d_to_matrix, root_qpos)
 
     @property
     def _default_sim_config(self):
@@ -117,12 +126,23 @@ class DexTogEnv(BaseEnv):
             gi = torch.as_tensor(options["grasp_index"]).reshape(-1).expand(b)
         else:
             gi = torch.as_tensor(self._batched_episode_rng[env_idx].randint(0, len(table)), dtype=torch.long).reshape(b)
-        self.obj.set_pose(Pose.create_from_pq(p=torch.zeros(b, 3), q=torch.tensor([[1.0, 0, 0, 0]]).expand(b, 4)))
+        rngs = self._batched_episode_rng[env_idx]
+        if options.get("placement") is not None:
+            place = torch.as_tensor(options["placement"], dtype=torch.float64).reshape(-1, 3).expand(b, 3)
+        elif self.random_placement:
+            place = draw_placement(rngs, self.task.placement == "random_on_ground")
+        else:
+            place = torch.zeros(b, 3, dtype=torch.float64)
+        yaw = place[:, 2]
+        quat = torch.stack([torch.cos(yaw / 2), 0 * yaw, 0 * yaw, torch.sin(yaw / 2)], dim=-1).float()
+        p = torch.cat([place[:, :2], torch.zeros(b, 1, dtype=torch.float64)], dim=1).float()
+        self.obj.set_pose(Pose.create_from_pq(p=p, q=quat))
         self.obj.set_qpos(torch.zeros(b, self.obj.max_dof))
         self.obj.set_qvel(torch.zeros(b, self.obj.max_dof))
-        start = table[gi]
+        start_local = table[gi]
         if options.get("start_jitter") is not None:
-            start = _jittered(start, self._batched_episode_rng[env_idx], *options["start_jitter"])
+            start_local = _jittered(start_local, rngs, *options["start_jitter"])
+        start = placed(start_local, place)
         q = torch.zeros(b, len(self._order))
         q[:, self._order] = start.float()
         self.agent.reset(q)
@@ -130,10 +150,14 @@ class DexTogEnv(BaseEnv):
         self.agent.controller.reset()
         if not hasattr(self, "goal") or self.goal.shape[0] != self.num_envs:
             self.goal = torch.zeros(self.num_envs, table.shape[1])
+            self.start_local = torch.zeros(self.num_envs, table.shape[1])
+            self.placement = torch.zeros(self.num_envs, 3)
             self.grasp_index = torch.zeros(self.num_envs, dtype=torch.long)
             self.h0 = torch.zeros(self.num_envs)
             self.theta0 = torch.zeros(self.num_envs)
-        self.goal[env_idx] = start.float()  # where this episode's hand starts (the grasp, perturbed or not)
+        self.goal[env_idx] = start.float()  # where this episode's hand starts, in the world (placed, perturbed or not)
+        self.start_local[env_idx] = start_local.float()  # the same in the object's frame
+        self.placement[env_idx] = place.float()
         self.grasp_index[env_idx] = gi
         self.h0[env_idx] = 0.0
         self.theta0[env_idx] = 0.0

@@ -30,16 +30,49 @@ def lift_env(objects, grasps):
 
 
 def test_spaces_and_the_hand_starts_at_the_grasp(lift_env, grasps, shadow):
-    obs, info = lift_env.reset(seed=0, options={"grasp_index": 0})
+    # At the origin placement the palm link sits where our FK puts it for the grasp; at a drawn
+    # placement it sits there carried by the object's own pose (the grasp is in the object frame).
+    from dextog_dist.sim.envs import yaw_matrix
+
+    lp = shadow.link_poses(grasps[0:1])
+    palm = lp.t[0, shadow.link_names.index("palm")].double()
     u = lift_env.unwrapped
+    obs, info = lift_env.reset(seed=0, options={"grasp_index": 0, "placement": (0.0, 0.0, 0.0)})
     assert lift_env.action_space.shape == (6 + 22,)
     assert obs.shape[0] == 1 and torch.isfinite(obs).all()
-    # The hand's palm link sits where our FK puts it for the grasp.
-    lp = shadow.link_poses(grasps[0:1])
-    palm = lp.t[0, shadow.link_names.index("palm")]
-    assert torch.allclose(u.agent.robot.links_map["palm"].pose.p[0], palm, atol=1e-4)
+    assert torch.allclose(u.agent.robot.links_map["palm"].pose.p[0].double(), palm, atol=1e-4)
     assert torch.allclose(u.goal[0, 6:], grasps.qpos[0], atol=1e-6)
     assert set(info) >= {"success", "reward", "r_t", "r_l", "r_c", "p_d"}
+    for seed in (0, 3):
+        lift_env.reset(seed=seed, options={"grasp_index": 0})
+        x, y, yaw = u.placement[0].double().tolist()
+        assert x == y == 0.0 and -torch.pi <= yaw < torch.pi  # lift-and-hold stands the object upright
+        q = u.obj.pose.q[0].double()
+        assert torch.allclose(q, torch.tensor([torch.cos(torch.tensor(yaw / 2)), 0, 0, torch.sin(torch.tensor(yaw / 2))],
+                                              dtype=torch.float64), atol=1e-5)
+        want = yaw_matrix(torch.tensor([yaw], dtype=torch.float64))[0] @ palm
+        assert torch.allclose(u.agent.robot.links_map["palm"].pose.p[0].double(), want, atol=1e-4)
+        assert torch.allclose(u.start_local[0].double(), u.grasp_table[0].double(), atol=1e-5)
+
+
+def test_placements_follow_the_task_and_the_seed(objects):
+    # A stapler lies anywhere in the stated square at any yaw; the same seed places it the same way.
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q, BOTTLE_WRAP_R, BOTTLE_WRAP_T
+    from dextog_dist.sim.envs import PLACE_XY_M, make_env
+
+    g = GraspPose.from_matrix(torch.tensor([BOTTLE_WRAP_R]), torch.tensor([BOTTLE_WRAP_T]), torch.tensor([BOTTLE_WRAP_Q]))
+    env = make_env("stapler_click", objects("stapler", 0).folder, g)
+    try:
+        u, seen = env.unwrapped, {}
+        for seed in (0, 1, 2, 1):
+            env.reset(seed=seed, options={"grasp_index": 0})
+            seen.setdefault(seed, []).append(u.placement[0].clone())
+            assert torch.allclose(u.obj.pose.p[0, :2], u.placement[0, :2], atol=1e-6)
+        places = torch.stack([v[0] for v in seen.values()])
+        assert (places[:, :2].abs() <= PLACE_XY_M + 1e-6).all() and (places[:, :2].abs() > 0).all()
+        assert torch.equal(seen[1][0], seen[1][1]) and not torch.equal(seen[0][0], seen[2][0])
+    finally:
+        env.close()
 
 
 def test_seeded_resets_draw_the_same_grasps(objects, grasps):
@@ -79,9 +112,10 @@ def test_a_verification_episode_does_not_depend_on_the_one_before(lift_env):
     assert first == after_open == after_jitter
 
 
-def test_seed_zero_starts_at_the_grasp_and_other_seeds_nearby(lift_env, grasps):
-    # The start jitter: seed 0 exact; seeds 1 and 2 each move the root within the stated bounds
-    # (a cube of half width 2 mm, a turn of at most 0.02 rad), reproducibly and differently.
+def test_jittered_starts_stay_near_the_grasp_and_follow_the_seed(lift_env, grasps):
+    # The start jitter (in the object's frame): no jitter starts exactly at the grasp; seeds 1 and
+    # 2 each move the root within the stated bounds (a cube of half width 2 mm, a turn of at most
+    # 0.02 rad), reproducibly and differently; the hand is where the episode's goal says.
     import numpy as np
     from scipy.spatial.transform import Rotation
 
@@ -93,17 +127,17 @@ def test_seed_zero_starts_at_the_grasp_and_other_seeds_nearby(lift_env, grasps):
     for seed, jitter in ((0, None), (1, (0.002, 0.02)), (2, (0.002, 0.02)), (1, (0.002, 0.02))):
         opts = {"grasp_index": 0} if jitter is None else {"grasp_index": 0, "start_jitter": jitter}
         lift_env.reset(seed=seed, options=opts)
-        starts.setdefault(seed, []).append(u.goal[0].double().numpy().copy())
+        starts.setdefault(seed, []).append(u.start_local[0].double().numpy().copy())
         q = u.agent.robot.get_qpos()[0][u._order].double().numpy()
-        np.testing.assert_allclose(q, starts[seed][-1], atol=1e-5)  # the hand is where the goal says
-    np.testing.assert_allclose(starts[0][0], table, atol=1e-6)
+        np.testing.assert_allclose(q, u.goal[0].double().numpy(), atol=1e-5)
+    np.testing.assert_allclose(starts[0][0], table, atol=1e-5)
     np.testing.assert_allclose(starts[1][0], starts[1][1], atol=1e-9)  # the same seed, the same start
     R0, t0 = root_pose(table[None, :6])
     for seed in (1, 2):
         R, t = root_pose(starts[seed][0][None, :6])
         shift = np.abs(t - t0).max()
         turn = np.linalg.norm(Rotation.from_matrix(R[0] @ R0[0].T).as_rotvec())
-        assert 0 < shift <= 0.002 + 1e-9 and 0 < turn <= 0.02 + 1e-9
+        assert 0 < shift <= 0.002 + 1e-6 and 0 < turn <= 0.02 + 1e-6
         np.testing.assert_allclose(starts[seed][0][6:], table[6:], atol=1e-6)  # fingers as in the grasp
     assert np.abs(starts[1][0] - starts[2][0]).max() > 1e-5
     with pytest.raises(ValueError, match="start_jitter"):
