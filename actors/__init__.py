@@ -57,8 +57,14 @@ def sampler_actors(cfg, text_dim: int, run: str):
 def verifier_actors(cfg, run: str):
     from dextog_dist.loop.roles import VerifierRole
 
-    return [_remote(VerifierRole, cfg.loop.verifiers, 2, f"{run}/verifier-{i}").remote(cfg, dict(cfg.loop.policies))
+    return [_remote(VerifierRole, cfg.loop.verifiers, 2, f"{run}/verifier-{i}").remote(cfg)
             for i in range(cfg.loop.verifiers.count)]
+
+
+def policy_learner_actor(cfg, out, run: str):
+    from dextog_dist.loop.roles import PolicyLearnerRole
+
+    return _remote(PolicyLearnerRole, cfg.loop.policy_learner, 1, f"{run}/policy-learner").remote(cfg, str(out))
 
 
 def learner_actor(cfg, text_dim: int, out, run: str):

@@ -21,7 +21,15 @@ diffusion:
   object_clouds: 2
   sample_steps: 3
   refine_steps: 3
+ppo:  # a tiny policy: the loop's PPO fit is one short batch per task and round
+  frames_per_batch: 100
+  minibatch: 50
+  epochs: 1
+  hidden: 32
+verify:
+  starts: 2
 loop:
+  ppo_frames_per_round: 100
   families: [bottle]
   tasks: [cap_twist]
   analytic_per_object: 8

@@ -640,6 +640,46 @@ class PPOConfig:
 
 
 @dataclass
+class VerifyConfig:
+    """How a grasp's verdict is reached in DexTOG-v1 (``stages.verification``): its success share
+    over ``starts`` episodes, each from its own seed (an object placement by the task's rule and
+    a jittered hand start), against ``threshold``. Labels use seeds below ``held_out_seed``; the
+    benchmark's figures use seeds from it on, so no figure re-runs a start that labelled a grasp."""
+
+    starts: int = 3
+    threshold: float = 0.5  # success = share >= threshold
+    jitter_m: float = 0.002  # the start's translation, uniform in a cube of this half width
+    jitter_rad: float = 0.02  # and a turn about a random axis of up to this angle
+    held_out_seed: int = 1_000_000
+
+    def __post_init__(self):
+        if self.starts < 1:
+            raise ConfigError(f"verify.starts must be at least 1, got {self.starts}")
+        if not 0 < self.threshold <= 1:
+            raise ConfigError(f"verify.threshold must be in (0, 1], got {self.threshold}")
+        if self.jitter_m < 0 or self.jitter_rad < 0:
+            raise ConfigError("verify.jitter_m and verify.jitter_rad must be >= 0")
+        if self.held_out_seed <= self.starts:
+            raise ConfigError(f"verify.held_out_seed must exceed verify.starts, got {self.held_out_seed}")
+
+    @property
+    def jitter(self) -> tuple[float, float]:
+        return self.jitter_m, self.jitter_rad
+
+    def label_seeds(self, base: int = 0) -> list[int]:
+        """The k start seeds that label a grasp (``base``: the run's seed offset), all below the held-out ones."""
+        seeds = [base + s for s in range(self.starts)]
+        if base < 0 or seeds[-1] >= self.held_out_seed:
+            raise ConfigError(f"labelling start seeds {seeds[0]}..{seeds[-1]} reach verify.held_out_seed "
+                              f"{self.held_out_seed}")
+        return seeds
+
+    def held_out_seeds(self, offset: int = 0) -> list[int]:
+        """k start seeds no label uses (``offset``: to draw another held-out set)."""
+        return [self.held_out_seed + offset * self.starts + s for s in range(self.starts)]
+
+
+@dataclass
 class RoleConfig:
     """Ray resources of one role and how many actors play it."""
 
@@ -668,9 +708,19 @@ class LoopConfig:
     # soft rule (grasp.rules.rule_energy). 0 = the paper's path only (rule filter on analytic
     # grasps, ~0.1% pass); a few dozen give the bootstrapping its first seeds on a laptop.
     guided_per_task: int = 0
-    # PPO policies of the verifiers, task id -> policy folder (dextog rl train); tasks without
-    # one are verified by the scripted verifier.
+    # The policies the loop's PPO starts from, task id -> policy folder (dextog rl train); a
+    # task without one starts from a fresh residual policy (its mean action is ~0: the scripted
+    # controller's verdicts until PPO has trained it).
     policies: dict[str, str] = field(default_factory=dict)
+    # Who labels the candidates: "ppo" (the task's current policy) or "scripted".
+    verifier: str = "ppo"
+    # PPO frames per task and round, trained by the policy learner on the task's grasps while
+    # the DexDiffu learner fits (0: the starting policies verify every round).
+    ppo_frames_per_round: int = 1000
+    # Also run the scripted controller on the same candidates and starts (report.md's column).
+    scripted_column: bool = True
+    # Candidates sent to verification per (object, task) and round (0: all of them).
+    verify_per_job: int = 0
     rounds: int = 2  # learner fit -> sample -> verify rounds
     samples_per_task: int = 64  # DexDiffu samples per (object, task) per round
     train_epochs: int = 20  # learner epochs per round ...
@@ -688,6 +738,7 @@ class LoopConfig:
     samplers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
     verifiers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
     learner: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
+    policy_learner: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
     store: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.0))
 
     def __post_init__(self):
@@ -704,8 +755,13 @@ class LoopConfig:
             raise ConfigError(f"loop.train_min_steps must be >= 0, got {self.train_min_steps}")
         if self.guided_per_task < 0:
             raise ConfigError(f"loop.guided_per_task must be >= 0, got {self.guided_per_task}")
-        if self.store.count != 1 or self.learner.count != 1:
-            raise ConfigError("loop.store.count and loop.learner.count must be 1")
+        if self.store.count != 1 or self.learner.count != 1 or self.policy_learner.count != 1:
+            raise ConfigError("loop.store.count, loop.learner.count and loop.policy_learner.count must be 1")
+        if self.verifier not in ("ppo", "scripted"):
+            raise ConfigError(f"loop.verifier must be 'ppo' or 'scripted', got {self.verifier!r}")
+        for k in ("ppo_frames_per_round", "verify_per_job"):
+            if getattr(self, k) < 0:
+                raise ConfigError(f"loop.{k} must be >= 0, got {getattr(self, k)}")
         if not 0 <= self.min_q1 < 1:
             raise ConfigError(f"loop.min_q1 must be in [0, 1), got {self.min_q1}")
         if not self.adapters or not all(p.isidentifier() for p in self.adapters.split(".")):
@@ -747,6 +803,7 @@ class Config:
     lift: LiftConfig = field(default_factory=LiftConfig)
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    verify: VerifyConfig = field(default_factory=VerifyConfig)
     loop: LoopConfig = field(default_factory=LoopConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
     seed: int = 0

@@ -11,7 +11,11 @@
                            object base frame; qpos [N,J] rad (manifest joint order); object_qpos
                            [N,K]; task, text, kind ("task_agnostic" | "task_oriented"), source
                            ("analytic" | "rule" | "amplified" | "verified"); q1, pen_cm (NaN:
-                           not measured); success (-1 unknown, 0, 1)
+                           not measured); success (-1 unknown, 0, 1); share (success share
+                           over the verification's k starts, NaN: not verified), start_seed (the
+                           first of its k start seeds, -1), policy (-2 not verified, -1 the
+                           scripted controller, else the task's PPO policy version); files
+                           written before 2026-12-22 lack the last three and read as unverified
 
 Every file is written atomically and the manifest last; a dataset folder is published by a
 rename, so readers never see half a dataset. ``read_dataset`` validates names, shapes, values and
@@ -31,7 +35,7 @@ import numpy as np
 from dextog_dist import __version__
 from dextog_dist.errors import AssetError
 from dextog_dist.io import atomic_directory, atomic_write_bytes, atomic_write_text, read_document
-from dextog_dist.records import Columns, GraspRecord, Provenance, from_columns
+from dextog_dist.records import Columns, GraspRecord, Provenance, from_columns, with_verdict_defaults
 
 FORMAT = "dextog-dataset"
 VERSION = 1
@@ -193,6 +197,7 @@ def _validate_values(cols: dict, limits, where: str) -> None:
 
 # ---------------------------------------------------------------------------------- reading
 def _validate_columns(cols: dict, manifest: dict, where: str) -> int:
+    cols.update(with_verdict_defaults(cols))  # files written before the verdict columns
     missing = [k for k in Columns.ALL if k not in cols]
     if missing:
         raise DatasetError(f"{where}: missing fields {missing}")
@@ -222,6 +227,14 @@ def _validate_columns(cols: dict, manifest: dict, where: str) -> int:
     s = np.asarray(cols["success"])
     if s.shape != (n,) or not np.issubdtype(s.dtype, np.integer) or not np.isin(s, (-1, 0, 1)).all():
         raise DatasetError(f"{where}: success must be {n} integers in -1, 0, 1")
+    share = np.asarray(cols[Columns.SHARE])
+    if share.shape != (n,) or not np.issubdtype(share.dtype, np.floating) \
+            or (~np.isnan(share) & ((share < 0) | (share > 1))).any():
+        raise DatasetError(f"{where}: share must be {n} floats in [0, 1] or NaN (not verified)")
+    for k, low in ((Columns.START_SEED, -1), (Columns.POLICY, Columns.NOT_VERIFIED)):
+        a = np.asarray(cols[k])
+        if a.shape != (n,) or not np.issubdtype(a.dtype, np.integer) or (a < low).any():
+            raise DatasetError(f"{where}: {k} must be {n} integers >= {low}")
     return n
 
 

@@ -49,13 +49,31 @@ class Columns:
     Q1 = "q1"  # float32 N, NaN = not measured
     PEN_CM = "pen_cm"  # float32 N, NaN = not measured
     SUCCESS = "success"  # int8 N: -1 unverified, 0 failed, 1 succeeded
+    # How the verdict was reached (datasets before 2026-12-22 lack these; readers fill the
+    # defaults): the success share over the k starts, the first of the k consecutive start
+    # seeds (each places the object and jitters the hand), and the verifier: the task's PPO
+    # policy version (frames it was trained on), SCRIPTED for the scripted controller.
+    SHARE = "share"  # float32 N, NaN = not verified
+    START_SEED = "start_seed"  # int64 N, -1 = not verified
+    POLICY = "policy"  # int64 N, NOT_VERIFIED / SCRIPTED / a PPO policy version >= 0
     UID = "uid"  # str N, the store's key (not in datasets)
 
     FLOAT = {TRANS: 2, ROT: 3, QPOS: 2, OBJECT_QPOS: 2, Q1: 1, PEN_CM: 1}  # name -> dims
     STR = (TASK, TEXT, KIND, SOURCE)
-    ALL = (*FLOAT, *STR, SUCCESS)
+    VERDICT = {SHARE: np.float32(np.nan), START_SEED: np.int64(-1), POLICY: np.int64(-2)}  # name -> default
+    ALL = (*FLOAT, *STR, SUCCESS, *VERDICT)
     KINDS = ("task_agnostic", "task_oriented")
     UNVERIFIED = -1
+    SCRIPTED = -1  # POLICY: the scripted controller
+    NOT_VERIFIED = -2  # POLICY: no verdict yet
+
+
+def with_verdict_defaults(cols: dict) -> dict:
+    """Columns written before the verdict columns existed, with their defaults (unverified)."""
+    if not cols or all(k in cols for k in Columns.VERDICT):
+        return cols
+    n = n_rows(cols)
+    return {**{k: np.full(n, v, dtype=np.asarray(v).dtype) for k, v in Columns.VERDICT.items()}, **cols}
 
 
 def kind_of(task: str) -> str:
@@ -78,7 +96,7 @@ def concat(parts: Sequence[dict]) -> dict:
 
 
 def relabel(cols: dict, *, task: str | None = None, texts: Sequence[str] | None = None, source: str | None = None,
-            success: int | np.ndarray | None = None) -> dict:
+            success: int | np.ndarray | None = None, share=None, start_seed=None, policy=None) -> dict:
     """A copy with the named fields replaced (scalars broadcast over the rows; kind follows task)."""
     out = dict(cols)
     n = n_rows(cols)
@@ -93,6 +111,10 @@ def relabel(cols: dict, *, task: str | None = None, texts: Sequence[str] | None 
         out[Columns.SOURCE] = np.array([source] * n, dtype="<U16")
     if success is not None:
         out[Columns.SUCCESS] = np.broadcast_to(np.asarray(success, dtype=np.int8), (n,)).copy()
+    for key, val in ((Columns.SHARE, share), (Columns.START_SEED, start_seed), (Columns.POLICY, policy)):
+        if val is not None:
+            dtype = np.asarray(Columns.VERDICT[key]).dtype
+            out[key] = np.broadcast_to(np.asarray(val, dtype=dtype), (n,)).copy()
     return out
 
 
@@ -163,6 +185,13 @@ def to_columns(rec: GraspRecord) -> dict[str, np.ndarray]:
         success = rec.verification[C.SUCCESS].detach().cpu().numpy().astype(np.int8)
     else:
         success = np.full(n, C.UNVERIFIED, dtype=np.int8)
+
+    def verdict(name):
+        v = C.VERDICT[name]
+        if name in rec.verification.keys():
+            return rec.verification[name].detach().cpu().numpy().astype(np.asarray(v).dtype)
+        return np.full(n, v, dtype=np.asarray(v).dtype)
+
     tasks = list(rec.task)
     return {
         C.TRANS: rec.pose.trans.detach().cpu().numpy().astype(np.float32),
@@ -173,6 +202,7 @@ def to_columns(rec: GraspRecord) -> dict[str, np.ndarray]:
         C.KIND: np.array([kind_of(t) for t in tasks], dtype=str),
         C.SOURCE: np.array(list(rec.source), dtype=str),
         C.Q1: metric(C.Q1), C.PEN_CM: metric(C.PEN_CM), C.SUCCESS: success,
+        **{k: verdict(k) for k in C.VERDICT},
     }
 
 
@@ -190,4 +220,7 @@ def from_columns(cols: dict[str, np.ndarray], hand: str, object_id: str) -> Gras
             rec = rec.with_metric(key, torch.from_numpy(np.asarray(cols[key], dtype=np.float32)))
     if (cols[C.SUCCESS] >= 0).any():
         rec.verification.set(C.SUCCESS, torch.from_numpy(np.asarray(cols[C.SUCCESS], dtype=np.int8)))
+        cols = with_verdict_defaults(cols)
+        for key, v in C.VERDICT.items():
+            rec.verification.set(key, torch.from_numpy(np.asarray(cols[key], dtype=np.asarray(v).dtype).copy()))
     return rec

@@ -28,7 +28,8 @@ def load_adapters(name: str):
     return mod
 
 
-ADAPTER_FACTORIES = ("store_actor", "synthesiser_actors", "sampler_actors", "verifier_actors", "learner_actor")
+ADAPTER_FACTORIES = ("store_actor", "synthesiser_actors", "sampler_actors", "verifier_actors", "learner_actor",
+                     "policy_learner_actor")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -36,10 +36,17 @@ def plan(cfg: Config) -> list[tuple[object, str]]:
     for t in cfg.loop.tasks:
         if not get_task(t).task_oriented:
             raise LoopError(f"loop.tasks: {t!r} is task-agnostic; its grasps come from synthesis")
+    from dextog_dist.errors import CheckpointError
+    from dextog_dist.rl.ppo import check_policy
+
     for t, folder in cfg.loop.policies.items():
         get_task(t)  # an unknown task id fails here with the list of tasks
-        if not (Path(folder) / "policy.json").is_file():
-            raise LoopError(f"loop.policies.{t}: {folder} holds no PPO policy (policy.json; see dextog rl train)")
+        if t not in cfg.loop.tasks:
+            raise LoopError(f"loop.policies.{t}: {t!r} is not one of the run's loop.tasks {cfg.loop.tasks}")
+        try:
+            check_policy(folder, t, cfg.hand.name)
+        except CheckpointError as e:
+            raise LoopError(f"loop.policies.{t}: {e}") from e
     entries = benchmark_set(tuple(cfg.loop.families), cfg.loop.per_family)
     out = []
     for e in entries:
@@ -210,8 +217,8 @@ def rule_stage(st: RunState) -> None:
 
 
 def rounds_stage(st: RunState) -> None:
-    """``loop.rounds`` rounds of (learner fit, streamed generation and verification); rounds
-    finished before a crash are not redone."""
+    """``loop.rounds`` rounds of (the learners' fits, streamed generation and verification);
+    rounds finished before a crash are not redone."""
     import ray
     from tqdm import tqdm
 
@@ -219,8 +226,12 @@ def rounds_stage(st: RunState) -> None:
     learner = st.roles.learner_actor(cfg, st.text_dim, st.run_dir / "checkpoint", st.run_name)
     samplers = st.roles.sampler_actors(cfg, st.text_dim, st.run_name)
     verifiers = st.roles.verifier_actors(cfg, st.run_name)
-    st.started.extend([learner, *samplers, *verifiers])
-    _wait_started(ray, st.ledger, {"learner": [learner], "sampler": samplers, "verifier": verifiers})
+    plearner = st.roles.policy_learner_actor(cfg, st.run_dir / "policies", st.run_name) if L.verifier == "ppo" else None
+    roles = {"learner": [learner], "sampler": samplers, "verifier": verifiers}
+    if plearner is not None:
+        roles["policy_learner"] = [plearner]
+    st.started.extend([a for group in roles.values() for a in group])
+    _wait_started(ray, st.ledger, roles)
     state_path = st.run_dir / "loop_state.json"
     first, fitted = 0, None
     if st.resume and state_path.is_file():
@@ -229,10 +240,12 @@ def rounds_stage(st: RunState) -> None:
     tb = tensorboard_writer(st.run_dir / "tensorboard")
     for r in tqdm(range(first, L.rounds), desc="rounds", unit="round", disable=not st.progress,
                   initial=first, total=L.rounds):
-        # A round cut off after its fit continues from that fit's weights (the checkpoint holds
+        # A round cut off after its fits continues from those fits' weights (the checkpoints hold
         # them): fitting again would train on a store the cut-off round had already added to.
         again = fitted if fitted and fitted.get("round") == r else None
+        policy_refs = _submit_policy_fits(st, plearner, r) if plearner is not None else {}
         row = {"round": r, **_fit(st, learner, samplers, r, again)}
+        row.update(_publish_policies(st, plearner, verifiers, policy_refs) if plearner is not None else {})
         atomic_write_text(state_path, json.dumps({"rounds_done": r, "log": st.log, "fitted": {"round": r, **row}},
                                                  indent=1) + "\n")
         t = time.perf_counter()
@@ -293,6 +306,50 @@ def _publish(st: RunState, samplers, version: int, weights: dict, out: dict, t: 
     st.ledger.put("weights", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in weights.values()))
     ray.get([s.set_weights.remote(version, wref) for s in samplers])
     st.timed("learner", t)
+    return out
+
+
+def _submit_policy_fits(st: RunState, plearner, r: int) -> dict:
+    """One PPO fit per task (``loop.ppo_frames_per_round`` frames) on the task's task-oriented
+    grasps in the store (in uid order), submitted to the policy learner so that they run while
+    DexDiffu fits. The learner skips a task whose policy it saved for this round already (a
+    resumed run)."""
+    import ray
+
+    from dextog_dist.records import take
+
+    refs = {}
+    for task in st.cfg.loop.tasks:
+        cols = ray.get(st.store.query.remote(task=task, kind="task_oriented"))
+        train = {}
+        for oid, c in sorted(cols.items()):
+            c = take(c, np.argsort(c[C.UID], kind="stable"))
+            train[oid] = {k: v for k, v in c.items() if k != C.UID}
+        if not train:
+            continue
+        ref = plearner.timed.remote("fit", task, train, st.cfg.loop.ppo_frames_per_round, r)
+        st.ledger.submit(ref, "policy_learner", "policy_learner", "fit")
+        refs[ref] = task
+    return refs
+
+
+def _publish_policies(st: RunState, plearner, verifiers, refs: dict) -> dict:
+    """Each fitted policy to every verifier (one put per policy version); -> the round's figures
+    per task: PPO frames trained this round and the version the round verifies with."""
+    import ray
+
+    out = {}
+    for ref, task in refs.items():
+        p = st.ledger.done(ref, ray.get(ref))
+        tp = time.perf_counter()
+        wref = ray.put(p["state"])
+        st.ledger.put("policy", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in p["state"].values()))
+        ray.get([v.set_policy.remote(task, p["version"], wref, p["obs_dim"], p["act_dim"], p["config"])
+                 for v in verifiers])
+        out[f"{task}.ppo_frames"] = p["trained"]
+        out[f"{task}.policy_version"] = p["version"]
+        if p["log"]:
+            out[f"{task}.ppo_success_rate"] = p["log"][-1]["success_rate"]
     return out
 
 
@@ -379,9 +436,14 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
     from dextog_dist.records import take
 
     cfg, L, store, ledger = st.cfg, st.cfg.loop, st.store, st.ledger
-    inflight: dict = {}  # ref -> ("sample", oid) | ("verify", uids)
+    inflight: dict = {}  # ref -> ("sample", oid) | ("verify", (uids, task))
     out_for_verification = 0
-    stats = {"sampled": 0, "rule_kept": 0, "verified": 0, "succeeded": 0}
+    stats = {"sampled": 0, "rule_kept": 0, "capped": 0, "verified": 0, "succeeded": 0}
+
+    def blank():
+        return {"verified": 0, "succeeded": 0, "scripted_succeeded": 0, "share": 0.0, "scripted_share": 0.0}
+
+    per_task = {t: blank() for t in L.tasks}
 
     def least_busy(pool, role):
         i = min(range(len(pool)), key=lambda k: ledger.in_flight(role, f"{role}-{k}"))
@@ -394,7 +456,7 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
             i, v = least_busy(verifiers, "verifier")
             ref = v.timed.remote("verify", oid, str(task_id), {k: x[m] for k, x in cols.items() if k != C.UID})
             ledger.submit(ref, "verifier", f"verifier-{i}", "verify")
-            inflight[ref] = ("verify", uids[m])
+            inflight[ref] = ("verify", (uids[m], str(task_id)))
             out_for_verification += int(m.sum())
 
     for oid, cols in ray.get(store.query.remote(kind="task_oriented", status=-1)).items():
@@ -411,9 +473,14 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
         (ref,), _ = ray.wait(list(inflight), num_returns=1)
         kind, info = inflight.pop(ref)
         if kind == "sample":
-            cols, st = ledger.done(ref, ray.get(ref))
-            stats["sampled"] += st["sampled"]
-            stats["rule_kept"] += st["kept"]
+            cols, got = ledger.done(ref, ray.get(ref))
+            stats["sampled"] += got["sampled"]
+            stats["rule_kept"] += got["kept"]
+            if cols and L.verify_per_job and len(cols[C.TRANS]) > L.verify_per_job:
+                # Only what verification can afford joins the store (the rest would wait
+                # unverified, and a resumed run would verify it first).
+                stats["capped"] += len(cols[C.TRANS]) - L.verify_per_job
+                cols = take(cols, slice(0, L.verify_per_job))
             if cols:
                 new = ray.get(store.insert.remote(info, cols))  # acknowledged: durable from here on
                 if len(new):
@@ -422,16 +489,35 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
                     send_verify(info, take(cols, sel), uids[sel])
             bar.update(1)
         else:
-            ok = ledger.done(ref, ray.get(ref))
-            ray.get(store.set_success.remote(info, ok))
+            uids, task_id = info
+            res = ledger.done(ref, ray.get(ref))
+            ok = res[C.SUCCESS]
+            ray.get(store.set_success.remote(uids, ok, verdict={k: res[k] for k in C.VERDICT}))
             out_for_verification -= len(ok)
             stats["verified"] += len(ok)
             stats["succeeded"] += int(ok.sum())
+            t = per_task.setdefault(task_id, blank())
+            t["verified"] += len(ok)
+            t["succeeded"] += int(ok.sum())
+            t["share"] += float(res[C.SHARE].sum())
+            scripted = res["scripted_share"]
+            if not np.isnan(scripted).any():
+                t["scripted_succeeded"] += int((scripted >= cfg.verify.threshold).sum())
+                t["scripted_share"] += float(scripted.sum())
+            else:
+                t["scripted_share"] = float("nan")
         busy = {c: ledger.in_flight(actor=c) for c in [f"sampler-{k}" for k in range(len(samplers))]
                 + [f"verifier-{k}" for k in range(len(verifiers))]}
         bar.set_postfix(verified=stats["verified"], ok=stats["succeeded"],
                         queued=",".join(f"{k.split('-')[0][0]}{k.split('-')[1]}:{v}" for k, v in busy.items()))
     bar.close()
+    for task_id, t in per_task.items():  # flat, for the CSV log and the report
+        n = t["verified"]
+        stats[f"{task_id}.verified"] = n
+        stats[f"{task_id}.succeeded"] = t["succeeded"]
+        stats[f"{task_id}.scripted_succeeded"] = t["scripted_succeeded"] if not np.isnan(t["scripted_share"]) else -1
+        stats[f"{task_id}.mean_share"] = round(t["share"] / n, 4) if n else float("nan")
+        stats[f"{task_id}.mean_scripted_share"] = round(t["scripted_share"] / n, 4) if n else float("nan")
     return stats
 
 
@@ -467,6 +553,21 @@ def _markdown(rep: dict) -> str:
     for r in rep["rounds"]:
         lines.append(f"| {r['round']} | {r.get('train_grasps', 0)} | {r['sampled']} | {r['rule_kept']} | "
                      f"{r['verified']} | {r['succeeded']} | {r['seconds']} |")
+    tasks = sorted({k.split(".")[0] for r in rep["rounds"] for k in r if k.endswith(".verified")})
+    if tasks:
+        lines += ["", "## Verification per round and task", "",
+                  "Each candidate's verdict is its success share over the same labelling starts (seeded object "
+                  "placements and jittered hand starts) for both controllers; the label is the first column's. "
+                  "Policy version = PPO frames the task's policy had trained on (-1: the scripted controller labels).",
+                  "", "| round | task | PPO frames this round | policy version | verified | successes (label) | "
+                  "scripted successes | mean share | mean scripted share |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in rep["rounds"]:
+            for t in tasks:
+                g = lambda k, d="": r.get(f"{t}.{k}", d)  # noqa: E731
+                scripted = g("scripted_succeeded", -1)
+                lines.append(f"| {r['round']} | {t} | {g('ppo_frames', 0)} | {g('policy_version', -1)} | "
+                             f"{g('verified', 0)} | {g('succeeded', 0)} | {scripted if scripted >= 0 else 'not run'} | "
+                             f"{g('mean_share')} | {g('mean_scripted_share')} |")
     lines += ["", "## Time per stage (s)", ""] + [f"- {k}: {v}" for k, v in rep["role_seconds"].items()]
     led = rep.get("ledger")
     if led:

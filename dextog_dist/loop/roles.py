@@ -6,7 +6,10 @@ implementation of its stage (``dextog_dist.stages``) and answers in columns
 * ``SynthesisRole``: analytic task-agnostic grasps (lift-tested) for an object;
 * ``SamplerRole``: DexDiffu generation for (object, task): refinement, the task's rule, the
   collision filter;
-* ``VerifierRole``: task success in DexTOG-v1 (PPO policies where configured, else scripted);
+* ``VerifierRole``: task success in DexTOG-v1 by the task's current PPO policy (and the scripted
+  controller on the same starts);
+* ``PolicyLearnerRole``: continues each task's PPO policy on the round's grasps, publishes
+  (version, weights);
 * ``LearnerRole``: fine-tunes DexDiffu on the store's grasps, publishes (version, weights).
 """
 
@@ -103,19 +106,121 @@ class SamplerRole:
 
 
 class VerifierRole:
-    def __init__(self, cfg: Config, policies: dict[str, str] | None = None):
+    """Verdicts of the loop's candidates: each grasp's success share over the run's labelling
+    starts (``verify.label_seeds``), by the task's current PPO policy (``set_policy``; the
+    learner's published weights) with ``loop.verifier`` "ppo", else the scripted controller;
+    with ``loop.scripted_column`` the scripted controller also runs on the same starts (the
+    report's column). One env per object and task is kept across calls."""
+
+    def __init__(self, cfg: Config):
+        from dextog_dist.stages.verification import EnvCache
+
         self.cfg = cfg
-        self.policies = dict(policies or {})
         self.objects = ObjectCache(cfg.loop.objects)
+        self.envs = EnvCache()
+        self.policies: dict[str, tuple[int, object, object]] = {}  # task -> (version, actor, PPOConfig)
 
-    def verify(self, object_id: str, task: str, cols: dict) -> np.ndarray:
-        """Success (int8 per grasp) of the task from each grasp: the task's PPO policy when one
-        is configured, otherwise the scripted controller."""
-        from dextog_dist.stages import verdicts, verify
+    def set_policy(self, task: str, version: int, state: dict, obs_dim: int, act_dim: int, pcfg) -> int:
+        from dextog_dist.rl.ppo import actor_from_state
 
-        share = verify(task, self.objects(object_id), cols, self.cfg.hand.name, self.cfg.ppo,
-                       policy=self.policies.get(task))
-        return verdicts(share)
+        if task not in self.policies or version > self.policies[task][0]:
+            self.policies[task] = (version, actor_from_state(state, obs_dim, act_dim, pcfg), pcfg)
+        return self.policies[task][0]
+
+    def verify(self, object_id: str, task: str, cols: dict) -> dict:
+        """-> the verdict columns (success, share, start_seed, policy) and ``scripted_share``
+        (NaN where the scripted column is off)."""
+        from dextog_dist.records import Columns as C
+        from dextog_dist.stages import verify
+        from dextog_dist.stages.verification import verdict_columns
+
+        cfg, obj = self.cfg, self.objects(object_id)
+        seeds = cfg.verify.label_seeds(cfg.seed * cfg.verify.starts)
+        kw = dict(seeds=seeds, jitter=cfg.verify.jitter, envs=self.envs)
+        use_ppo = cfg.loop.verifier == "ppo"
+        if use_ppo and task not in self.policies:
+            raise RuntimeError(f"verifier: no policy of {task!r} was published before its candidates")
+        scripted = None
+        if not use_ppo or cfg.loop.scripted_column:
+            scripted = verify(task, obj, cols, cfg.hand.name, cfg.ppo, policy=None, **kw)
+        if use_ppo:
+            version, actor, pcfg = self.policies[task]
+            share = verify(task, obj, cols, cfg.hand.name, cfg.ppo, policy=(actor, pcfg), **kw)
+        else:
+            version, share = C.SCRIPTED, scripted
+        out = verdict_columns(share, seeds, version, cfg.verify.threshold)
+        out["scripted_share"] = (scripted if scripted is not None else np.full(len(share), np.nan)).astype(np.float32)
+        return out
+
+
+class PolicyLearnerRole:
+    """The tasks' PPO policies: continued by PPO on each round's grasps of the task
+    (``loop.ppo_frames_per_round``), saved under ``out/<task>`` (policy.json version 8) and
+    published as (version = frames trained, actor weights). Starts from ``loop.policies`` where
+    a task names one, else from a fresh residual policy; a policy saved in ``out`` is continued
+    instead (a resumed run)."""
+
+    def __init__(self, cfg: Config, out: str | Path):
+        from dextog_dist.rl.ppo import PPOTrainer, load_trainer
+
+        self.cfg, self.out = cfg, Path(out)
+        self.objects = ObjectCache(cfg.loop.objects)
+        self.trainers = {}
+        for task in cfg.loop.tasks:
+            saved, given = self.out / task, cfg.loop.policies.get(task)
+            if (saved / "policy.json").is_file():
+                self.trainers[task] = load_trainer(saved, cfg.seed)
+            elif given:
+                self.trainers[task] = load_trainer(given, cfg.seed)
+                self.trainers[task].round = -1  # fitted in another run: this run's rounds start afresh
+            else:
+                self.trainers[task] = PPOTrainer(cfg.ppo, cfg.seed)
+
+    def fit(self, task: str, cols_by_object: dict[str, dict], frames: int, round_: int = 0) -> dict:
+        """``frames`` more PPO frames on these grasps (one env per object) unless the task's
+        policy was fitted for round ``round_`` already; -> the published policy (``current``),
+        the batches' log and the frames trained by this call."""
+        import functools
+
+        from dextog_dist.rl.env import ppo_env
+
+        trainer = self.trainers[task]
+        before = trainer.frames
+        oids = sorted(cols_by_object)
+        makers = [functools.partial(ppo_env, task, self.objects(oid).folder, cols_by_object[oid], self.cfg.hand.name,
+                                    trainer.cfg) for oid in oids]
+        log = []
+        if trainer.round < round_ and frames > 0 and makers:
+            log = trainer.train(makers, frames, out=self.out / task, progress=False)
+        if trainer.actor is None:  # not trained yet: the networks from one env's specs
+            if not makers:
+                raise RuntimeError(f"policy learner: no grasps of {task!r} to build its policy on")
+            self._build(trainer, makers[0])
+        if trainer.round < round_:
+            trainer.round = round_
+            trainer.save(self.out / task, task, self.cfg.hand.name, oids)
+        return {**self.current(task), "log": log, "trained": trainer.frames - before}
+
+    @staticmethod
+    def _build(trainer, make_env) -> None:
+        from dextog_dist.rl.ppo import build_policy
+
+        env = make_env()
+        try:
+            trainer.obs_dim, trainer.act_dim = env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
+        finally:
+            env.close()
+        with torch.random.fork_rng():
+            torch.manual_seed(trainer.seed)
+            trainer.actor, trainer.critic = build_policy(trainer.obs_dim, trainer.act_dim, trainer.cfg.hidden,
+                                                         trainer.cfg.init_std)
+        trainer._build_loss()
+
+    def current(self, task: str) -> dict:
+        """The task's policy as it stands: version (frames trained), actor weights, dims, config."""
+        t = self.trainers[task]
+        return {"version": t.frames, "state": {k: v.detach().clone() for k, v in t.actor.state_dict().items()},
+                "obs_dim": t.obs_dim, "act_dim": t.act_dim, "config": t.cfg}
 
 
 class LearnerRole:

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from dextog_dist.io import atomic_write_bytes
-from dextog_dist.records import Columns as C
+from dextog_dist.records import Columns as C, with_verdict_defaults
 
 COLUMNS = C.ALL  # a record as the store keeps it: the dataset columns (+ its uid)
 
@@ -78,10 +78,10 @@ class GraspStore:
     def _apply(self, path: Path) -> None:
         with np.load(path, allow_pickle=False) as z:
             a = {k: z[k] for k in z.files}
-        if path.stem.endswith("_add"):
-            self._insert(str(a["object_id"]), {k: a[k] for k in (*COLUMNS, C.UID)})
+        if path.stem.endswith("_add"):  # segments written before the verdict columns get their defaults
+            self._insert(str(a["object_id"]), with_verdict_defaults({k: a[k] for k in (*COLUMNS, C.UID) if k in a}))
         elif path.stem.endswith("_success"):
-            self._set(a[C.UID], a[C.SUCCESS], a.get(C.SOURCE))
+            self._set(a[C.UID], a[C.SUCCESS], a.get(C.SOURCE), {k: a[k] for k in C.VERDICT if k in a})
 
     def _insert(self, object_id: str, cols: dict[str, np.ndarray]) -> np.ndarray:
         keep = np.array([u not in self._uid_index for u in cols[C.UID]], dtype=bool)
@@ -100,13 +100,15 @@ class GraspStore:
             self._uid_index[str(u)] = (object_id, base + i)
         return new[C.UID]
 
-    def _set(self, uids, success, source=None) -> None:
+    def _set(self, uids, success, source=None, verdict: dict | None = None) -> None:
         for j, u in enumerate(uids):
             where = self._uid_index.get(str(u))
             if where is None:
                 continue
             oid, i = where
             self._cols[oid][C.SUCCESS][i] = success[j]
+            for k, v in (verdict or {}).items():
+                self._cols[oid][k][i] = v[j]
             if source is not None and str(source[j]):
                 self._cols[oid][C.SOURCE][i] = source[j]
 
@@ -119,6 +121,7 @@ class GraspStore:
     def insert(self, object_id: str, cols: dict[str, np.ndarray]) -> np.ndarray:
         """``add`` returning the uids of the records that were new, in input order (the driver
         sends exactly those to the verifiers)."""
+        cols = with_verdict_defaults(cols)
         missing = [k for k in COLUMNS if k not in cols]
         if missing:
             raise ValueError(f"store.add: columns {missing} missing")
@@ -134,13 +137,16 @@ class GraspStore:
         self._write_segment("add", {**cols, "object_id": np.array(object_id)})
         return self._insert(object_id, cols)
 
-    def set_success(self, uids, success, verified_source: bool = True) -> None:
-        """Record verification results (1 / 0); successful records become source ``verified``."""
+    def set_success(self, uids, success, verified_source: bool = True, verdict: dict | None = None) -> None:
+        """Record verification results (1 / 0) and, in ``verdict``, how they were reached
+        (``share``, ``start_seed``, ``policy`` per grasp); successful records become source
+        ``verified``."""
         uids = np.asarray(uids, dtype=str)
         success = np.asarray(success, dtype=np.int8)
+        verdict = {k: np.asarray(v, dtype=np.asarray(C.VERDICT[k]).dtype) for k, v in (verdict or {}).items()}
         source = np.where(success == 1, "verified", "") if verified_source else np.full(len(uids), "")
-        self._write_segment("success", {C.UID: uids, C.SUCCESS: success, C.SOURCE: source.astype(str)})
-        self._set(uids, success, source)
+        self._write_segment("success", {C.UID: uids, C.SUCCESS: success, C.SOURCE: source.astype(str), **verdict})
+        self._set(uids, success, source, verdict)
 
     def query(self, object_id: str | None = None, task: str | None = None, source: str | None = None,
               kind: str | None = None, status: int | None = None) -> dict[str, dict[str, np.ndarray]]:

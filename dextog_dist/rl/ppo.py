@@ -74,72 +74,118 @@ def training_env(make_env, workers: int = 1):
     return (ParallelEnv if workers > 1 else SerialEnv)(len(makers), makers)
 
 
-def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress: bool = True) -> list[dict]:
-    """Train on the env(s) ``make_env`` builds (see ``training_env``; ``cfg.workers``
-    processes); returns the per-batch log."""
-    from torchrl.collectors import Collector
-    from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
-    from torchrl.envs import RewardSum, TransformedEnv
-    from torchrl.objectives import ClipPPOLoss
-    from torchrl.objectives.value import GAE
-    from tqdm import tqdm
+POLICY_VERSION = 8
 
-    torch.manual_seed(seed)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    env = TransformedEnv(training_env(make_env, cfg.workers), RewardSum())
-    env.set_seed(seed)
-    obs_dim = env.observation_spec["observation"].shape[-1]
-    act_dim = env.action_spec.shape[-1]
-    actor, critic = build_policy(obs_dim, act_dim, cfg.hidden, cfg.init_std)
-    collector = Collector(env, actor, frames_per_batch=cfg.frames_per_batch, total_frames=cfg.total_frames,
-                          auto_register_policy_transforms=False)  # an MLP policy: no recurrent state to track
-    gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=critic, average_gae=True)
-    loss_fn = ClipPPOLoss(actor, critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
-                          critic_coeff=cfg.critic_coeff, normalize_advantage=True)
-    opt = torch.optim.Adam(loss_fn.parameters(), lr=cfg.lr)
-    buffer = ReplayBuffer(storage=LazyTensorStorage(cfg.frames_per_batch), sampler=SamplerWithoutReplacement(),
-                          batch_size=cfg.minibatch)
-    log, frames, t0 = [], 0, time.perf_counter()
-    bar = tqdm(total=cfg.total_frames, desc="ppo", unit="frame", disable=not progress)
-    try:
-        for batch in collector:
-            frames += batch.numel()
-            mean_reward = float(batch["next", "reward"].mean())
-            # The paper's reward gives returns of hundreds; the critic learns them scaled down
-            # (its loss and gradients would otherwise swamp the actor's).
-            batch["next", "reward"] = batch["next", "reward"] * cfg.reward_scale
-            with torch.no_grad():
-                gae(batch)
-            buffer.extend(batch.reshape(-1))
-            losses = {}
-            for _ in range(cfg.epochs):
-                for _ in range(max(1, cfg.frames_per_batch // cfg.minibatch)):
-                    mb = buffer.sample()
-                    ld = loss_fn(mb)
-                    loss = ld["loss_objective"] + ld["loss_critic"] + ld["loss_entropy"]
-                    opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    for part in (loss_fn.actor_network_params, loss_fn.critic_network_params):  # apart
-                        nn.utils.clip_grad_norm_(list(part.values(True, True)), cfg.grad_clip)
-                    opt.step()
-                    losses = {k: float(ld[k].detach()) for k in ("loss_objective", "loss_critic", "loss_entropy")}
-            collector.update_policy_weights_()
-            ret, succ, n_ep = _episode_stats(batch)
-            row = {"frames": frames, "mean_reward": mean_reward, "episodes": n_ep,
-                   "mean_return": ret, "success_rate": succ, **losses, "seconds": round(time.perf_counter() - t0, 2)}
-            log.append(row)
-            atomic_write_csv(out / "ppo_log.csv", log)
-            bar.update(batch.numel())
-            bar.set_postfix(R=f"{row['mean_reward']:.3f}", succ=f"{succ:.2f}")
-    finally:
-        bar.close()
-        collector.shutdown()
-    save_policy(out, actor, critic, cfg, obs_dim, act_dim)
+
+class PPOTrainer:
+    """One task's PPO state (actor, critic, optimiser, frames trained) that can be trained on for
+    more frames at a time, on envs that change between calls: the loop's policy learner continues
+    it on each round's grasps; ``train_ppo`` runs it once. The networks are built at the first
+    ``train`` from the env's specs unless given."""
+
+    def __init__(self, cfg: PPOConfig, seed: int = 0, actor=None, critic=None, frames: int = 0):
+        self.cfg, self.seed, self.actor, self.critic = cfg, seed, actor, critic
+        self.frames = int(frames)
+        self.round = -1  # the loop round it was last fitted for (the loop's policy learner)
+        self.obs_dim = self.act_dim = None
+        self._opt = self._loss = self._gae = None
+        if actor is not None:
+            self._build_loss()
+
+    def _build_loss(self) -> None:
+        from torchrl.objectives import ClipPPOLoss
+        from torchrl.objectives.value import GAE
+
+        cfg = self.cfg
+        self._gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic, average_gae=True)
+        self._loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip_epsilon, entropy_coeff=cfg.entropy_coeff,
+                                 critic_coeff=cfg.critic_coeff, normalize_advantage=True)
+        self._opt = torch.optim.Adam(self._loss.parameters(), lr=cfg.lr)
+
+    def train(self, make_env, frames: int, out: str | Path | None = None, progress: bool = True,
+              log: list | None = None) -> list[dict]:
+        """Collect and learn ``frames`` more frames on the env(s) ``make_env`` builds (see
+        ``training_env``); appends one row per batch to ``log`` (returned), written to
+        ``out/ppo_log.csv`` when ``out`` is given."""
+        from torchrl.collectors import Collector
+        from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
+        from torchrl.envs import RewardSum, TransformedEnv
+        from tqdm import tqdm
+
+        cfg, log = self.cfg, ([] if log is None else log)
+        torch.manual_seed(self.seed + self.frames)  # a continued run draws afresh, reproducibly
+        env = TransformedEnv(training_env(make_env, cfg.workers), RewardSum())
+        env.set_seed(self.seed + self.frames)
+        obs_dim, act_dim = env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
+        if self.actor is None:
+            self.actor, self.critic = build_policy(obs_dim, act_dim, cfg.hidden, cfg.init_std)
+            self._build_loss()
+        self.obs_dim, self.act_dim = obs_dim, act_dim
+        per_batch = min(cfg.frames_per_batch, frames)
+        collector = Collector(env, self.actor, frames_per_batch=per_batch, total_frames=frames,
+                              auto_register_policy_transforms=False)  # an MLP policy: no recurrent state to track
+        buffer = ReplayBuffer(storage=LazyTensorStorage(per_batch), sampler=SamplerWithoutReplacement(),
+                              batch_size=min(cfg.minibatch, per_batch))
+        t0 = time.perf_counter()
+        bar = tqdm(total=frames, desc="ppo", unit="frame", disable=not progress)
+        try:
+            for batch in collector:
+                self.frames += batch.numel()
+                mean_reward = float(batch["next", "reward"].mean())
+                # The paper's reward gives returns of hundreds; the critic learns them scaled down
+                # (its loss and gradients would otherwise swamp the actor's).
+                batch["next", "reward"] = batch["next", "reward"] * cfg.reward_scale
+                with torch.no_grad():
+                    self._gae(batch)
+                buffer.extend(batch.reshape(-1))
+                losses = self._update(buffer, per_batch)
+                collector.update_policy_weights_()
+                ret, succ, n_ep = _episode_stats(batch)
+                row = {"frames": self.frames, "mean_reward": mean_reward, "episodes": n_ep, "mean_return": ret,
+                       "success_rate": succ, **losses, "seconds": round(time.perf_counter() - t0, 2)}
+                log.append(row)
+                if out is not None:
+                    Path(out).mkdir(parents=True, exist_ok=True)
+                    atomic_write_csv(Path(out) / "ppo_log.csv", log)
+                bar.update(batch.numel())
+                bar.set_postfix(R=f"{row['mean_reward']:.3f}", succ=f"{succ:.2f}")
+        finally:
+            bar.close()
+            collector.shutdown()
+            env.close()
+        return log
+
+    def _update(self, buffer, per_batch: int) -> dict:
+        cfg, losses = self.cfg, {}
+        for _ in range(cfg.epochs):
+            for _ in range(max(1, per_batch // cfg.minibatch)):
+                ld = self._loss(buffer.sample())
+                loss = ld["loss_objective"] + ld["loss_critic"] + ld["loss_entropy"]
+                self._opt.zero_grad(set_to_none=True)
+                loss.backward()
+                for part in (self._loss.actor_network_params, self._loss.critic_network_params):  # apart
+                    nn.utils.clip_grad_norm_(list(part.values(True, True)), cfg.grad_clip)
+                self._opt.step()
+                losses = {k: float(ld[k].detach()) for k in ("loss_objective", "loss_critic", "loss_entropy")}
+        return losses
+
+    def save(self, out: str | Path, task: str, hand: str, objects: list[str]) -> None:
+        save_policy(Path(out), self.actor, self.critic, self.cfg, self.obs_dim, self.act_dim,
+                    task=task, hand=hand, objects=objects, frames=self.frames, loop_round=self.round)
+
+
+def train_ppo(make_env, cfg: PPOConfig, out: str | Path, seed: int = 0, progress: bool = True,
+              task: str | None = None, hand: str | None = None, objects: list[str] = ()) -> list[dict]:
+    """Train a fresh policy for ``cfg.total_frames`` on the env(s) ``make_env`` builds (see
+    ``training_env``; ``cfg.workers`` processes) and save it to ``out``; returns the per-batch log."""
+    trainer = PPOTrainer(cfg, seed)
+    log = trainer.train(make_env, cfg.total_frames, out=out, progress=progress)
+    trainer.save(out, task, hand, list(objects))
     return log
 
 
-def save_policy(out: Path, actor, critic, cfg: PPOConfig, obs_dim: int, act_dim: int) -> None:
+def save_policy(out: Path, actor, critic, cfg: PPOConfig, obs_dim: int, act_dim: int, task: str | None = None,
+                hand: str | None = None, objects: list[str] = (), frames: int = 0, loop_round: int = -1) -> None:
     from safetensors.torch import save
 
     import hashlib
@@ -149,10 +195,46 @@ def save_policy(out: Path, actor, critic, cfg: PPOConfig, obs_dim: int, act_dim:
     blob = save(tensors)
     # policy.json, written last, carries the weights' hash: a save cut off between the two
     # files leaves weights that the reader refuses instead of pairing them with another config.
+    Path(out).mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(Path(out) / "policy.safetensors", blob)
-    atomic_write_text(Path(out) / "policy.json", json.dumps({"format": "dextog-policy", "version": 7, "obs_dim": obs_dim,
-                                                             "act_dim": act_dim, "config": dataclasses.asdict(cfg),
-                                                             "weights_sha256": hashlib.sha256(blob).hexdigest()}))
+    atomic_write_text(Path(out) / "policy.json", json.dumps(
+        {"format": "dextog-policy", "version": POLICY_VERSION, "task": task, "hand": hand, "objects": list(objects),
+         "frames": int(frames), "loop_round": int(loop_round), "obs_dim": obs_dim, "act_dim": act_dim, "config": dataclasses.asdict(cfg),
+         "weights_sha256": hashlib.sha256(blob).hexdigest()}, indent=1))
+
+
+def policy_meta(folder: str | Path) -> dict:
+    """policy.json of a policy folder, checked (format, version), without loading the weights."""
+    from dextog_dist.errors import CheckpointError
+    from dextog_dist.io import read_document
+
+    folder = Path(folder)
+    if not (folder / "policy.json").is_file():
+        raise CheckpointError(f"{folder}: not a policy folder (no policy.json)")
+    meta = read_document(folder / "policy.json", CheckpointError, "dextog-policy", None, ("obs_dim", "act_dim", "config"))
+    if meta.get("version") not in range(1, POLICY_VERSION + 1):
+        raise CheckpointError(f"{folder / 'policy.json'}: version {meta.get('version')!r}; "
+                              f"this reader reads 1 to {POLICY_VERSION}")
+    return meta
+
+
+def check_policy(folder: str | Path, task: str, hand: str) -> dict:
+    """A policy folder the loop may start a task's PPO from: this format version (older ones
+    record no task or hand), this task and hand, its weights present. -> its policy.json."""
+    from dextog_dist.errors import CheckpointError
+
+    meta = policy_meta(folder)
+    where = Path(folder) / "policy.json"
+    if meta["version"] < POLICY_VERSION:
+        raise CheckpointError(f"{where}: format version {meta['version']} records no task or hand; "
+                              f"retrain it with dextog rl train (version {POLICY_VERSION})")
+    if meta.get("task") != task:
+        raise CheckpointError(f"{where}: a policy of task {meta.get('task')!r}, not {task!r}")
+    if meta.get("hand") != hand:
+        raise CheckpointError(f"{where}: a policy of hand {meta.get('hand')!r}, not {hand!r}")
+    if not (Path(folder) / "policy.safetensors").is_file():
+        raise CheckpointError(f"{folder}: policy.safetensors is missing")
+    return meta
 
 
 def load_policy(folder: str | Path):
@@ -163,11 +245,7 @@ def load_policy(folder: str | Path):
     from dextog_dist.io import read_document
 
     folder = Path(folder)
-    if not (folder / "policy.json").is_file():
-        raise CheckpointError(f"{folder}: not a policy folder (no policy.json)")
-    meta = read_document(folder / "policy.json", CheckpointError, "dextog-policy", None, ("obs_dim", "act_dim", "config"))
-    if meta.get("version") not in (1, 2, 3, 4, 5, 6, 7):
-        raise CheckpointError(f"{folder / 'policy.json'}: version {meta.get('version')!r}; this reader reads 1 to 7")
+    meta = policy_meta(folder)
     # Version 1 policies predate the action base (they acted alone) and the init_std setting;
     # version 2 ones added their residual to the scripted step (residual "delta"); versions 1-3
     # did not record the scripted phases of their base (ppo.script): they get today's
@@ -176,6 +254,8 @@ def load_policy(folder: str | Path):
     # with PhysX's unbounded depenetration speed (ppo.max_depenetration_velocity, version 6).
     # Versions 4-6 recorded a script without per-task actuating squeezes and presses
     # (ppo.script.act_squeeze / press, version 7): every task pressed with squeeze_m and press_m.
+    # Version 8 records the task, hand, objects and frames; versions 1-7 were trained with the
+    # object always at the origin (no placement).
     conf = dict(meta["config"])
     if meta["version"] <= 6 and isinstance(conf.get("script"), dict):
         conf["script"] = {**conf["script"], "act_squeeze": {}, "press": {}}
@@ -237,3 +317,20 @@ def verify(actor, env, seeds=1, max_steps: int = 100,
         env.next_grasp_index = env.next_start_jitter = None
         env.ignore_terminations, env.fresh_resets = ignore, fresh
     return {"success": success, "return": returns}
+
+
+def load_trainer(folder: str | Path, seed: int = 0) -> PPOTrainer:
+    """A saved policy as a trainer PPO can continue (its frames count on from the saved ones)."""
+    actor, critic, cfg = load_policy(folder)
+    meta = policy_meta(folder)
+    trainer = PPOTrainer(cfg, seed, actor, critic, frames=int(meta.get("frames", 0)))
+    trainer.round = int(meta.get("loop_round", -1))
+    trainer.obs_dim, trainer.act_dim = int(meta["obs_dim"]), int(meta["act_dim"])
+    return trainer
+
+
+def actor_from_state(state: dict, obs_dim: int, act_dim: int, cfg: PPOConfig):
+    """The actor network of a policy from its weights (what the loop's policy learner publishes)."""
+    actor, _ = build_policy(obs_dim, act_dim, cfg.hidden, cfg.init_std)
+    actor.load_state_dict(state)
+    return actor.eval()

@@ -53,6 +53,19 @@ def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(base_run):
     assert set(cols["kind"]) <= {"task_agnostic", "task_oriented"} and len(cols["trans"]) >= 1
     assert (tmp_path / "report.md").read_text().startswith("# DexTOG loop report")
     assert json.loads((tmp_path / "report.json").read_text())["objects"] == ["bottle_000"]
+    # The labels are the task's PPO policy's, trained this round (100 frames on top of a fresh
+    # one), over the debug preset's 2 starts; the scripted column ran on the same candidates.
+    r0 = rep["rounds"][0]
+    assert r0["cap_twist.ppo_frames"] == 100 and r0["cap_twist.policy_version"] == 100
+    assert r0["cap_twist.verified"] == r0["verified"] and r0["cap_twist.scripted_succeeded"] >= 0
+    done = cols["success"] >= 0
+    assert done.any() and (cols["policy"][done] == 100).all() and (cols["start_seed"][done] == 0).all()
+    assert set(np.round(cols["share"][done] * 2).tolist()) <= {0.0, 1.0, 2.0}  # shares of 2 starts
+    assert ((cols["share"][done] >= 0.5) == (cols["success"][done] == 1)).all()
+    policy = json.loads((tmp_path / "policies" / "cap_twist" / "policy.json").read_text())
+    assert (policy["task"], policy["frames"], policy["loop_round"]) == ("cap_twist", 100, 0)
+    md = (tmp_path / "report.md").read_text()
+    assert "## Verification per round and task" in md and "| 0 | cap_twist | 100 | 100 |" in md
     before = GraspStore(tmp_path / "store")
     uids_before = np.concatenate([c["uid"] for c in before.query().values()])
     with pytest.raises(LoopError, match="--resume"):
@@ -108,6 +121,7 @@ def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, bas
 def test_bad_input_fails_before_any_actor(broken_object, tmp_path):
     from dextog_dist.config import ConfigError
     from dextog_dist.loop.__main__ import main
+    from dextog_dist.loop.driver import LoopError, plan
 
     with pytest.raises(ConfigError, match="families"):
         _cfg(tmp_path, "loop.families=[teapot]")
@@ -117,6 +131,18 @@ def test_bad_input_fails_before_any_actor(broken_object, tmp_path):
                  "loop.tasks=[lift_and_hold]"]) == 2
     assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
                  f"loop.policies={{cap_twist: {tmp_path / 'no-policy'}}}"]) == 2  # a missing checkpoint
+    # A policy folder of another task, or of an older format, stops the run with the folder named.
+    from dextog_dist.config import PPOConfig
+    from dextog_dist.rl.ppo import build_policy, save_policy
+
+    actor, critic = build_policy(5, 3, 16, 0.1)
+    save_policy(tmp_path / "pen-policy", actor, critic, PPOConfig(hidden=16), 5, 3, task="pen_press", hand="shadow")
+    with pytest.raises(LoopError, match=r"loop.policies.cap_twist: .*pen-policy/policy.json: a policy of task 'pen_press'"):
+        plan(_cfg(tmp_path, f"loop.policies={{cap_twist: {tmp_path / 'pen-policy'}}}"))
+    meta = json.loads((tmp_path / "pen-policy" / "policy.json").read_text())
+    (tmp_path / "pen-policy" / "policy.json").write_text(json.dumps({**meta, "version": 7, "task": "cap_twist"}))
+    with pytest.raises(LoopError, match="format version 7 records no task or hand"):
+        plan(_cfg(tmp_path, f"loop.policies={{cap_twist: {tmp_path / 'pen-policy'}}}"))
     broken = broken_object(tmp_path / "src", "concave")
     assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
                  f"loop.objects=[{broken}]"]) == 2  # an object that fails import validation

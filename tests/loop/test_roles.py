@@ -70,20 +70,45 @@ def test_sampler_role_keeps_only_rule_passing_collision_free_grasps(monkeypatch)
         assert set(cols[Columns.SOURCE]) == {"amplified"} and set(cols[Columns.TASK]) == {"cap_twist"}
 
 
-def test_verifier_role_tells_a_holding_grasp_from_an_open_hand_beside_the_bottle():
-    pytest.importorskip("mani_skill")
-    from dextog_dist.loop.roles import VerifierRole
+def _wrap_and_open_hand():
+    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
     from dextog_dist.pose import GraspPose
     from dextog_dist.records import GraspRecord, Provenance, to_columns
-    from dextog_dist.grasp.examples import BOTTLE_WRAP_Q as _WRAP_Q, BOTTLE_WRAP_R as _WRAP_R, BOTTLE_WRAP_T as _WRAP_T
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     beside = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([[_WRAP_T[0] + 0.03, _WRAP_T[1], _WRAP_T[2]]]),
                                    torch.zeros(1, 22))
     rec = GraspRecord.create(torch.cat([wrap, beside]), hand="shadow", object_id="bottle_000", task="lift_and_hold",
                              text="pick up the bottle", source=Provenance.ANALYTIC)
-    ok = VerifierRole(_cfg()).verify("bottle_000", "lift_and_hold", to_columns(rec))
-    assert ok.dtype == np.int8 and ok.tolist() == [1, 0]
+    return to_columns(rec)
+
+
+def test_verifier_role_labels_by_the_published_policy_beside_the_scripted_column(tmp_path):
+    """The policy learner publishes the task's policy (a fresh residual one: about the scripted
+    controller), the verifier labels with it over the run's labelling starts and runs the script
+    on the same starts: the wrap holds, the open hand beside the bottle does not."""
+    pytest.importorskip("mani_skill")
+    from dextog_dist.loop.roles import PolicyLearnerRole, VerifierRole
+    from dextog_dist.records import Columns as C
+
+    cols = _wrap_and_open_hand()
+    cfg = _cfg("loop.tasks=[lift_and_hold]", "verify.starts=2")
+    learner = PolicyLearnerRole(cfg, tmp_path / "policies")
+    p = learner.fit("lift_and_hold", {"bottle_000": cols}, frames=0, round_=0)
+    assert p["version"] == 0 and p["trained"] == 0 and (tmp_path / "policies" / "lift_and_hold" / "policy.json").is_file()
+    verifier = VerifierRole(cfg)
+    with pytest.raises(RuntimeError, match="no policy of 'lift_and_hold'"):
+        verifier.verify("bottle_000", "lift_and_hold", cols)
+    assert verifier.set_policy("lift_and_hold", p["version"], p["state"], p["obs_dim"], p["act_dim"], p["config"]) == 0
+    out = verifier.verify("bottle_000", "lift_and_hold", cols)
+    assert out[C.SUCCESS].dtype == np.int8 and out[C.SUCCESS].tolist() == [1, 0]
+    assert out[C.SHARE].tolist() == [1.0, 0.0] and out["scripted_share"].tolist() == [1.0, 0.0]
+    assert out[C.START_SEED].tolist() == [0, 0] and out[C.POLICY].tolist() == [0, 0]
+    assert len(verifier.envs._envs) == 1  # the script and a policy of the same physics share one env, kept
+    scripted = VerifierRole(_cfg("loop.tasks=[lift_and_hold]", "verify.starts=1", "loop.verifier=scripted", "seed=3"))
+    out = scripted.verify("bottle_000", "lift_and_hold", cols)
+    assert out[C.SUCCESS].tolist() == [1, 0] and out[C.POLICY].tolist() == [C.SCRIPTED] * 2
+    assert out[C.START_SEED].tolist() == [3, 3]  # the run's seed offsets its labelling starts
 
 
 def test_synthesis_and_learner_roles_feed_the_sampler(tmp_path):

@@ -26,7 +26,8 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=3000, minibatch=100, epochs=10, hidden=64,
                     residual="delta", script=ScriptParams(squeeze_m=0.02))
     assert cfg.base == "scripted"
-    log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg), cfg, tmp_path, seed=0, progress=False)
+    log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg), cfg, tmp_path, seed=0, progress=False,
+                    task="lift_and_hold", hand="shadow", objects=["bottle_000"])
     assert [r["frames"] for r in log] == list(range(500, 3001, 500))
     first = log[0]["mean_reward"]
     last = sum(r["mean_reward"] for r in log[-2:]) / 2
@@ -45,7 +46,8 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
     import json
 
     meta = json.loads((tmp_path / "policy.json").read_text())
-    assert meta["version"] == 7 and meta["config"]["solver_iterations"] == cfg.solver_iterations != 50
+    assert meta["version"] == 8 and meta["config"]["solver_iterations"] == cfg.solver_iterations != 50
+    assert (meta["task"], meta["hand"], meta["objects"], meta["frames"]) == ("lift_and_hold", "shadow", ["bottle_000"], 3000)
     assert meta["config"]["max_depenetration_velocity"] == cfg.max_depenetration_velocity is not None
     # A version-6 policy's base pressed every task with squeeze_m and press_m, whatever today's
     # per-task defaults say.
@@ -137,3 +139,34 @@ def test_a_policy_folder_whose_weights_are_not_its_own_is_refused(tmp_path):
     (tmp_path / "a" / "policy.safetensors").unlink()
     with pytest.raises(CheckpointError, match="missing"):
         load_policy(tmp_path / "a")
+
+
+def test_the_loop_refuses_a_policy_of_another_task_hand_or_format(tmp_path):
+    from dextog_dist.config import PPOConfig
+    from dextog_dist.errors import CheckpointError
+    from dextog_dist.rl.ppo import build_policy, check_policy, load_trainer, save_policy
+
+    cfg = PPOConfig(hidden=16)
+    actor, critic = build_policy(5, 3, cfg.hidden, cfg.init_std)
+    save_policy(tmp_path / "p", actor, critic, cfg, 5, 3, task="spray_press", hand="shadow", objects=["spray_press_000"],
+                frames=1200)
+    assert check_policy(tmp_path / "p", "spray_press", "shadow")["frames"] == 1200
+    trainer = load_trainer(tmp_path / "p")
+    assert trainer.frames == 1200 and (trainer.obs_dim, trainer.act_dim) == (5, 3)
+    with pytest.raises(CheckpointError, match="task 'spray_press', not 'pen_press'"):
+        check_policy(tmp_path / "p", "pen_press", "shadow")
+    with pytest.raises(CheckpointError, match="hand 'shadow', not 'allegro'"):
+        check_policy(tmp_path / "p", "spray_press", "allegro")
+    import json
+
+    meta = json.loads((tmp_path / "p" / "policy.json").read_text())
+    (tmp_path / "p" / "policy.json").write_text(json.dumps({**meta, "version": 7}))
+    with pytest.raises(CheckpointError, match="version 7 records no task"):
+        check_policy(tmp_path / "p", "spray_press", "shadow")
+    (tmp_path / "p" / "policy.json").write_text(json.dumps(meta))
+    (tmp_path / "p" / "policy.safetensors").unlink()
+    with pytest.raises(CheckpointError, match="policy.safetensors is missing"):
+        check_policy(tmp_path / "p", "spray_press", "shadow")
+    (tmp_path / "q").mkdir()
+    with pytest.raises(CheckpointError, match="no policy.json"):
+        check_policy(tmp_path / "q", "spray_press", "shadow")
