@@ -56,14 +56,20 @@ def build_benchmark(entries: list[ObjectEntry], with_sdf: bool = True, progress:
 
 
 def resolve_object(text: str):
-    """An object id like bottle_003 (generated, cached) or an object folder path -> ObjectModel."""
+    """An object id like bottle_003 (generated, cached), an imported object's id (``dextog objects
+    import`` / ``import-partnet`` register it) or an object folder path -> ObjectModel."""
     from pathlib import Path
 
     from dextog_dist.objects.model import ObjectModel
+    from dextog_dist.objects.validate import registered_object
 
     if Path(text).is_dir():
         return ObjectModel.load(text)
+    imported = registered_object(text)
+    if imported is not None:
+        return ObjectModel.load(imported)
     family, _, seed = text.rpartition("_")
-    if not family or not seed.isdigit():
-        raise ValueError(f"object {text!r}: expected FAMILY_SEED (e.g. bottle_003) or an object folder")
+    if not family or not seed.isdigit() or family not in FAMILY_ORDER:
+        raise ValueError(f"object {text!r}: expected FAMILY_SEED (e.g. bottle_003), the id of an imported object "
+                         "(dextog objects import / import-partnet) or an object folder")
     return ObjectModel.generated(family, int(seed))

@@ -62,9 +62,11 @@ class ObjectModel:
         self.urdf, self.urdf_novisual = asset.urdf, asset.urdf_novisual
         self.pieces = {l: [trimesh.load(p, force="mesh") for p in asset.collisions[l]] for l in self.links}
         self.visuals = {l: [trimesh.load(p, force="mesh") for p in asset.visuals.get(l, [])] for l in self.links}
-        # Generated objects' visual meshes are their (overlapping) convex pieces: their cloud must
-        # skip surface buried inside another piece. Imported visuals are taken as they are.
-        self._visual_is_pieces = bool(asset.parts.get("generator_version"))
+        # Clouds come from what the simulator collides with, the convex pieces, skipping surface
+        # buried inside another piece: so the cloud, the SDF and the penetration measured on them
+        # agree. Generated objects' visual meshes are those pieces (same samples as before);
+        # an imported visual mesh may sit millimetres inside its looser hulls, so it is not used.
+        self._cloud_from_visuals = bool(asset.parts.get("generator_version"))
         self._sdf: dict[str, LinkSDF] | None = None
         self._clouds: dict[tuple[int, int], tuple] = {}  # (n, seed) -> link-frame samples
         self.seed = seed
@@ -170,7 +172,8 @@ class ObjectModel:
         key = (n, seed)
         if key in self._clouds:
             return self._clouds[key]
-        meshes = [trimesh.util.concatenate(self.visuals[l] or self.pieces[l]) for l in self.links]
+        meshes = [trimesh.util.concatenate((self._cloud_from_visuals and self.visuals[l]) or self.pieces[l])
+                  for l in self.links]
         areas = np.array([m.area for m in meshes])
         counts = np.floor(areas / areas.sum() * n).astype(int)
         counts[np.argmax(areas)] += n - counts.sum()
@@ -180,15 +183,14 @@ class ObjectModel:
         all_planes = [convex_planes(m.copy().apply_translation(rest_offset[i]))
                       for i, l in enumerate(self.links) for m in self.pieces[l]]
         for i, (m, c) in enumerate(zip(meshes, counts)):
-            # Oversample, then drop buried samples (generated objects) and keep exactly c.
+            # Oversample, then drop buried samples and keep exactly c.
             p, f = trimesh.sample.sample_surface(m, int(c) * 3 + 16, seed=seed + i)
             p, nn = np.asarray(p), np.asarray(m.face_normals)[f]
-            if self._visual_is_pieces:
-                rest = p + rest_offset[i]
-                # Exposed: a small outward step enters no piece (the sample's own piece included:
-                # stepping out of a face leaves it).
-                keep = ~inside_convex(rest + 2e-4 * nn, all_planes)
-                p, nn = p[keep], nn[keep]
+            rest = p + rest_offset[i]
+            # Exposed: a small outward step enters no piece (the sample's own piece included:
+            # stepping out of a face leaves it).
+            keep = ~inside_convex(rest + 2e-4 * nn, all_planes)
+            p, nn = p[keep], nn[keep]
             if len(p) < c:
                 raise ObjectAssetError(f"{self.id}: could not sample {c} surface points on link {self.links[i]}")
             pts.append(p[:c]), nrm.append(nn[:c]), link.append(np.full(c, i))
