@@ -306,7 +306,8 @@ def _rl_train(args) -> int:
               for e, cols in groups]
     print(f"PPO on {args.task} from {sum(len(c['trans']) for _, c in groups)} grasps of "
           f"{', '.join(e['id'] for e, _ in groups)} ({cfg.ppo.workers} env process(es))")
-    log = train_ppo(makers, cfg.ppo, args.out, seed=cfg.seed)
+    log = train_ppo(makers, cfg.ppo, args.out, seed=cfg.seed, task=args.task, hand=ds.hand["name"],
+                    objects=[e["id"] for e, _ in groups])
     last = log[-1]
     print(f"{last['frames']} frames in {last['seconds']:.0f} s; last batch: mean reward {last['mean_reward']:.3f}, "
           f"success {last['success_rate']:.2f}; wrote {args.out}")
@@ -325,16 +326,24 @@ def _verify(args) -> int:
 
     from dextog_dist.dataset import check_output
 
+    from dextog_dist.rl.ppo import policy_meta
+
     cfg = load_config(args.config, args.set)
     check_output(args.out, args.dataset)
     ds = read_dataset(args.dataset)
     hand = HandModel.from_name(ds.hand["name"])
+    if args.policy is not None:
+        policy_meta(args.policy)  # a folder that is no policy fails here, before any episode
+    # Labelling starts by default; --held-out: starts no label uses (to judge labelled grasps).
+    seeds = cfg.verify.held_out_seeds() if args.held_out else cfg.verify.label_seeds(cfg.seed * cfg.verify.starts)
     objects, grasps, total, passed = [], {}, 0, 0
     for entry, cols in _task_grasps(ds, args.task, None):
         obj = ObjectModel.load(ds.object_folder(entry["id"]))
-        ok = verdicts(verify(args.task, obj, cols, hand.spec.name, cfg.ppo, policy=args.policy, seeds=args.seeds,
-                             progress=args.policy is None))
-        cols = relabel(cols, success=ok)
+        share = verify(args.task, obj, cols, hand.spec.name, cfg.ppo, policy=args.policy, seeds=seeds,
+                       jitter=cfg.verify.jitter, progress=args.policy is None)
+        ok = verdicts(share, cfg.verify.threshold)
+        version = Columns.SCRIPTED if args.policy is None else int(policy_meta(args.policy).get("frames", 0))
+        cols = relabel(cols, success=ok, share=share, start_seed=seeds[0], policy=version)
         cols[Columns.SOURCE] = np.where(ok == 1, Provenance.VERIFIED, cols[Columns.SOURCE])
         objects.append((obj, entry["split"]))
         grasps[entry["id"]] = cols
@@ -342,7 +351,8 @@ def _verify(args) -> int:
         print(f"{entry['id']}: {int(ok.sum())} of {len(ok)} grasps complete {args.task}")
     tasks = sorted({str(t) for c in grasps.values() for t in c[Columns.TASK]})
     write_dataset(args.out, hand, objects, grasps, tasks, overwrite=args.overwrite)
-    print(f"{passed} of {total} verified ({'PPO policy' if args.policy else 'scripted'}); wrote {args.out}")
+    print(f"{passed} of {total} verified ({'PPO policy' if args.policy else 'scripted'}, share >= "
+          f"{cfg.verify.threshold} over start seeds {seeds[0]}..{seeds[-1]}); wrote {args.out}")
     return 0
 
 
@@ -533,7 +543,8 @@ def build_parser() -> argparse.ArgumentParser:
     ve.add_argument("dataset", type=Path)
     ve.add_argument("--task", required=True, choices=sorted(TASKS))
     ve.add_argument("--policy", type=Path, default=None, help="a PPO policy folder (default: the scripted verifier)")
-    ve.add_argument("--seeds", type=_positive_int, default=1)
+    ve.add_argument("--held-out", action="store_true",
+                    help="verify on held-out starts (verify.held_out_seed on) instead of the labelling ones")
     ve.add_argument("--out", type=Path, required=True)
     ve.add_argument("--overwrite", action="store_true")
     ve.add_argument("--config", type=Path, default=None)

@@ -24,13 +24,21 @@ def test_verify_and_rl_train_commands(shadow, objects, tmp_path):
                              text="pick up the bottle", source=Provenance.ANALYTIC)
     ds = write_dataset(tmp_path / "d", shadow, [(bottle, "seen")], {bottle.id: to_columns(rec)}, ["lift_and_hold"])
     out = tmp_path / "verified"
-    assert main(["verify", str(ds), "--task", "lift_and_hold", "--out", str(out)]) == 0
+    assert main(["verify", str(ds), "--task", "lift_and_hold", "--out", str(out), "--set", "verify.starts=2"]) == 0
     cols = read_dataset(out).grasps(bottle.id)
     assert cols["success"].tolist() == [1, 0] and cols["source"].tolist() == ["verified", "analytic"]
+    assert cols["share"].tolist() == [1.0, 0.0] and cols["start_seed"].tolist() == [0, 0]
+    assert cols["policy"].tolist() == [-1, -1]  # the scripted controller
+    assert main(["verify", str(ds), "--task", "lift_and_hold", "--out", str(tmp_path / "held"), "--held-out",
+                 "--set", "verify.starts=1"]) == 0
+    assert read_dataset(tmp_path / "held").grasps(bottle.id)["start_seed"].tolist() == [1_000_000] * 2
     assert main(["rl", "train", "--task", "lift_and_hold", "--dataset", str(ds), "--out", str(tmp_path / "pol"),
                  "--set", "ppo.total_frames=200", "--set", "ppo.frames_per_batch=100", "--set", "ppo.minibatch=50",
                  "--set", "ppo.hidden=32", "--set", "ppo.sim_freq=100", "--set", "ppo.epochs=1"]) == 0
     assert (tmp_path / "pol" / "policy.safetensors").is_file()
     assert main(["verify", str(ds), "--task", "lift_and_hold", "--policy", str(tmp_path / "pol"), "--out",
-                 str(tmp_path / "v2"), "--set", "ppo.sim_freq=100"]) == 0
+                 str(tmp_path / "v2"), "--set", "verify.starts=1"]) == 0
+    assert read_dataset(tmp_path / "v2").grasps(bottle.id)["policy"].tolist() == [200, 200]  # its frames
+    assert main(["verify", str(ds), "--task", "lift_and_hold", "--policy", str(tmp_path), "--out",
+                 str(tmp_path / "v4")]) == 2  # not a policy folder: one line, before any episode
     assert main(["verify", str(ds), "--task", "pen_press", "--out", str(tmp_path / "v3")]) == 2  # no pen grasps
