@@ -99,9 +99,34 @@ def _objects_show(args) -> int:
 
 
 def _objects_import(args) -> int:
-    from dextog_dist.objects.validate import import_object
+    import json
 
-    print(f"imported into {import_object(args.folder)}")
+    from dextog_dist.objects.validate import generated_id, import_object
+
+    dest = import_object(args.folder)
+    obj_id = json.loads((dest / "parts.json").read_text())["id"]
+    how = (f"known by its folder (its id {obj_id} is a generated object's)" if generated_id(obj_id)
+           else f"use it by its id {obj_id}")
+    print(f"imported into {dest}; {how}")
+    return 0
+
+
+def _objects_import_partnet(args) -> int:
+    from dextog_dist.objects.partnet import VISUAL_GAP_TOLERANCE_M, import_partnet
+
+    r = import_partnet(args.folder, args.family, size_mm=args.size_mm, joint=args.joint, labels=args.label,
+                       out=args.out, collision=args.collision, mass_kg=args.mass_kg, object_id=args.id)
+    print(f"imported {r.object_id} ({r.family}, joint {r.joint}, scale {r.scale:.4g} m per PartNet unit) into {r.folder}")
+    print(f"collision pieces ({r.collision}): base {r.pieces['base']}, moving {r.pieces['moving']}; visual meshes: "
+          f"{r.cleaned['duplicate_faces']} duplicate and {r.cleaned['internal_faces']} internal faces dropped, "
+          f"{r.cleaned['flipped_faces']} turned outward")
+    gap = (f"visual and collision surfaces agree within {1000 * VISUAL_GAP_TOLERANCE_M:g} mm" if r.visual_matches else
+           f"the visual surface lies up to {r.visual_gap_mm['p95']:.3g} mm (95th percentile; max "
+           f"{r.visual_gap_mm['max']:.3g} mm) from the collision surface")
+    print(f"{gap}; clouds, SDF and penetration use the collision pieces")
+    if r.replaced is not None:
+        print(f"the id {r.object_id} named {r.replaced} before; it names the new folder now")
+    print(f"use it by its id: --objects {r.object_id}, --object {r.object_id}, loop.objects: [{r.object_id}]")
     return 0
 
 
@@ -371,10 +396,10 @@ def _generate(args) -> int:
     cfg = load_config(args.config, args.set)
     if args.text and not args.text.strip():
         raise ValueError("--text is blank; give a task description, or leave --text out for task-agnostic grasps")
-    task = get_task(args.task).id if args.task else TASK_AGNOSTIC
     hand = HandModel.from_config(cfg.hand)
     model, meta = load_checkpoint(args.checkpoint, hand)
     obj = _object_from_arg(args.object)
+    task, why = (get_task(args.task).id, "--task") if args.task else infer_task(args.text, obj.family)
     enc = TextEncoder(meta["text_encoder"], use_cache=cfg.text.cache)
     out = generate(model, hand, obj, cfg, args.n, args.text, enc, task=task, seed=cfg.seed,
                    refine_steps=0 if args.no_refine else None, measure_q1="all")
@@ -388,9 +413,46 @@ def _generate(args) -> int:
     folder = write_dataset(args.out, hand, [(obj, split)], {obj.id: to_columns(out.records(hand, obj, Provenance.AMPLIFIED))},
                            [task], overwrite=args.overwrite)
     _grasp_sheet(hand, obj, out.pose[: min(4, args.n)], out.q1, folder / "grasps.png", args.text or "task-agnostic")
-    print(f"wrote {folder} and {folder / 'grasps.png'} (grasps stored under task {task}"
-          + (", as no --task was given)" if not args.task else ")"))
+    print(f"wrote {folder} and {folder / 'grasps.png'} (grasps stored under task {task}: {why})")
     return 0
+
+
+def infer_task(text: str, family: str) -> tuple[str, str]:
+    """The task a description asks of an object of ``family`` -> (task id, why), for ``dextog
+    generate`` without --task. A text with a word of the family's task affordances (the
+    templates' "twist the cap off", "click the pen", held-out phrasings too) names that task;
+    one without any is a plain grasp (lift_and_hold); one that reads as another family's task
+    only is refused, since its grasps would be stored under a task the object cannot do."""
+    import re
+
+    from dextog_dist.language.templates import TASK_AGNOSTIC, load_vocabulary
+    from dextog_dist.tasks import FAMILY_TASK
+
+    if not text:
+        return TASK_AGNOSTIC, "no --text: task-agnostic"
+    vocab = load_vocabulary()
+    words = set(re.findall(r"[a-z]+", text.lower()))
+
+    def keywords(task: str) -> set[str]:
+        # Affordance words that are not part names or actions ("cap" also names the part a
+        # task-agnostic "grasp the cap" holds).
+        aff = {w for s in vocab.affordances[task].values() for a in s for w in re.findall(r"[a-z]+", a)}
+        other = {w for s in (*vocab.parts[task].values(), *vocab.actions.values()) for p in s
+                 for w in re.findall(r"[a-z]+", p)}
+        return {w for w in aff - other if len(w) > 3}
+
+    def hits(task: str) -> set[str]:
+        return {k for k in keywords(task) for w in words if w == k or (len(k) > 4 and w.startswith(k))}
+
+    own = FAMILY_TASK.get(family)
+    if own is not None and hits(own):
+        return own, f"inferred from --text ({', '.join(sorted(hits(own)))}) and the object's family {family}"
+    others = [t for t in vocab.tasks if t != own and t in FAMILY_TASK.values() and hits(t)]
+    if others:
+        raise ValueError(f"--text {text!r} reads as {', '.join(others)}, not a task of a {family}; give --task "
+                         f"({own or TASK_AGNOSTIC} or {TASK_AGNOSTIC})")
+    return TASK_AGNOSTIC, (f"--text names no action of {own}; give --task {own} to store them under it"
+                           if own else "no --task")
 
 
 def _grasp_sheet(hand, obj, pose, q1, path, title):
@@ -447,6 +509,21 @@ def build_parser() -> argparse.ArgumentParser:
     oi = osub.add_parser("import", help="validate an external object folder and add it to the cache")
     oi.add_argument("folder", type=Path)
     oi.set_defaults(func=_objects_import)
+    from dextog_dist.objects.partnet import COLLISIONS, FAMILY_IMPORT
+
+    op = osub.add_parser("import-partnet", help="convert a PartNet-Mobility folder (mobility.urdf) into an object")
+    op.add_argument("folder", type=Path, help="the folder with mobility.urdf, semantics.txt, textured_objs/")
+    op.add_argument("--family", required=True, choices=sorted(FAMILY_IMPORT), help="whose task the object serves")
+    op.add_argument("--size-mm", type=float, default=None, help="largest extent at rest (default: the family's)")
+    op.add_argument("--joint", default=None, help="the URDF joint the task moves (default: from the part names)")
+    op.add_argument("--label", action="append", default=[], metavar="PART=LABEL",
+                    help="label a part (semantics.txt name or link), e.g. lid=cap_surface")
+    op.add_argument("--collision", default="coacd", choices=COLLISIONS,
+                    help="coacd: decompose (cached by mesh hash); vhacd: the folder's *_vhacd.obj hulls (fast)")
+    op.add_argument("--mass-kg", type=float, default=None, help="total mass (default: the family's)")
+    op.add_argument("--id", default=None, help="the object's id (default: pm_FAMILY_FOLDERNAME)")
+    op.add_argument("--out", type=Path, default=None, help="a new folder to write (default: the asset cache)")
+    op.set_defaults(func=_objects_import_partnet)
 
     from dextog_dist.tasks import TASKS
 
@@ -554,7 +631,8 @@ def build_parser() -> argparse.ArgumentParser:
     ge.add_argument("--checkpoint", type=Path, required=True)
     ge.add_argument("--object", required=True, help="an object id (bottle_003) or folder")
     ge.add_argument("--text", default="", help="the task description; empty: task-agnostic")
-    ge.add_argument("--task", default=None, help="task id recorded with the grasps (default: task-agnostic)")
+    ge.add_argument("--task", default=None,
+                    help="task id recorded with the grasps (default: inferred from --text and the object's family)")
     ge.add_argument("-n", type=_positive_int, default=64)
     ge.add_argument("--out", type=Path, required=True)
     ge.add_argument("--overwrite", action="store_true")

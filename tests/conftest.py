@@ -169,3 +169,21 @@ def _broken_copy(tmp_path, how: str):
                 for l in mesh.read_text().splitlines()) + "\n")
     (src / "parts.json").write_text(json.dumps(parts))
     return src
+
+
+@pytest.fixture
+def partnet_bottle(tmp_path):
+    """``partnet_bottle(**changes)`` -> a new PartNet-Mobility-format bottle folder (``axis=``,
+    ``mobility_axis=``, ``semantics=False`` break it one way); tests/objects/partnet_folders.py."""
+    from tests.objects.partnet_folders import partnet_bottle_folder
+
+    count = iter(range(1000))
+    return lambda **kw: partnet_bottle_folder(tmp_path / f"bottle{next(count)}", **kw)
+
+
+@pytest.fixture
+def partnet_stapler(tmp_path):
+    """``partnet_stapler()`` -> a PartNet-Mobility-format hinged stapler folder."""
+    from tests.objects.partnet_folders import partnet_stapler_folder
+
+    return lambda: partnet_stapler_folder(tmp_path / "stapler")

@@ -64,3 +64,42 @@ def test_a_bare_key_error_is_named_and_a_bug_is_one_line(capsys, monkeypatch):
     monkeypatch.setattr(cli, "_config_show", missing)
     rc, err = _run(capsys, "config", "show")
     assert rc == 2 and err == "dextog config show: missing field 'name'"
+
+
+@pytest.mark.parametrize("text,family,task", [
+    ("twist the cap", "bottle", "cap_twist"),
+    ("unscrew the lid", "bottle", "cap_twist"),
+    ("grasp the cap", "bottle", "lift_and_hold"),  # names the cap, asks no twist
+    ("", "bottle", "lift_and_hold"),
+    ("click the pen", "pen", "pen_press"),
+    ("staple the papers", "stapler", "stapler_click"),
+    ("pull the trigger", "spray_trigger", "spray_trigger"),
+])
+def test_generate_infers_the_task_from_the_text_and_family(text, family, task):
+    from dextog_dist.cli import infer_task
+
+    got, why = infer_task(text, family)
+    assert got == task and why  # and says why
+
+
+def test_generate_refuses_a_text_of_another_family(capsys, tmp_path, monkeypatch):
+    import dextog_dist.diffusion.train as train
+
+    # The checkpoint is read first: stand in for it, the text is what is under test.
+    monkeypatch.setattr(train, "load_checkpoint", lambda *a, **k: (None, {"text_encoder": "x"}))
+    rc, err = _run(capsys, "generate", "--checkpoint", str(tmp_path), "--object", "bottle_000", "--text",
+                   "click the pen", "--out", str(tmp_path / "g"))
+    assert rc == 2 and err.startswith("dextog generate: --text 'click the pen' reads as") and "\n" not in err
+
+
+def test_import_partnet_is_one_line_either_way(capsys, partnet_stapler):
+    src = partnet_stapler()
+    rc, err = _run(capsys, "objects", "import", str(src))
+    assert rc == 2 and "dextog objects import-partnet" in err and "\n" not in err
+    rc, err = _run(capsys, "objects", "import-partnet", str(src), "--family", "stapler", "--mass-kg", "-1")
+    assert rc == 2 and err == "dextog objects import-partnet: --mass-kg -1: the mass must be a positive number of kilograms"
+    from dextog_dist.cli import main
+
+    assert main(["objects", "import-partnet", str(src), "--family", "stapler", "--id", "cli_stapler"]) == 0
+    out = capsys.readouterr().out
+    assert "imported cli_stapler (stapler, joint joint_0" in out and "--objects cli_stapler" in out
