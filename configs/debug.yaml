@@ -37,3 +37,5 @@ loop:
   samples_per_task: 4
   train_epochs: 2
   train_min_steps: 10
+eval:
+  ppo_frames: 100

@@ -780,7 +780,8 @@ class EvalConfig:
     train_min_steps: int = 500  # ... and at least this many optimiser steps (small data sets)
     analytic_per_object: int = 32  # analytic grasps synthesised for objects the dataset lacks
     verify_max: int = 32  # grasps per (object, task, method) sent to the verifier
-    ppo_frames: int = 0  # Table IV: PPO frames per (task, data); 0 = the scripted verifier
+    # Table IV: PPO frames per (task, object, data) for the policy each data trains (0: no PPO rows)
+    ppo_frames: int = 2000
     sheet_grasps: int = 2  # grasps per task and split in the report's picture sheet
 
     def __post_init__(self):

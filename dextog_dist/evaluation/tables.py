@@ -158,24 +158,50 @@ def _split_cells(per_seed: dict[int, list[torch.Tensor]], reduce) -> dict:
 
 # -------------------------------------------------------------------------------- verification
 class _Verify:
-    """Success of grasps (columns) of one task on one object, counting episodes."""
+    """Success of grasps (columns) of one task on one object on held-out starts
+    (``verify.held_out_seeds``: seeds no label used), by the scripted controller and by a PPO
+    policy: the one named, else the run's own policy of the task (``RUN_DIR/policies/<task>``,
+    trained by the loop on the run's data). Counts episodes."""
 
-    def __init__(self, cfg: Config, hand, out: Path, progress: bool):
+    def __init__(self, cfg: Config, hand, out: Path, progress: bool, run_policies: Path | None = None):
+        from dextog_dist.stages.verification import EnvCache
+
         self.cfg, self.hand, self.out, self.progress = cfg, hand, out, progress
+        self.run_policies = run_policies
+        self.seeds = cfg.verify.held_out_seeds()
+        self.envs = EnvCache()
         self.episodes = 0
 
-    def __call__(self, obj, task_id: str, cols: dict, policy: str | None = None) -> np.ndarray:
+    def run_policy(self, task_id: str) -> str | None:
+        folder = None if self.run_policies is None else self.run_policies / task_id
+        return str(folder) if folder is not None and (folder / "policy.json").is_file() else None
+
+    def __call__(self, obj, task_id: str, cols: dict, policy: str | None = None, ppo: bool = True,
+                 scripted: bool = True) -> dict[str, np.ndarray]:
+        """-> {"scripted": int8 verdicts, "ppo": int8 verdicts}; a column not asked for, or
+        "ppo" without a policy, is empty."""
         from dextog_dist.records import take
         from dextog_dist.stages import verdicts, verify
 
         m = min(len(cols[C.TRANS]), self.cfg.eval.verify_max)
+        empty = np.zeros(0, dtype=np.int8)
         if m == 0:
-            return np.zeros(0, dtype=np.int8)
-        self.episodes += m
-        return verdicts(verify(task_id, obj, take(cols, slice(0, m)), self.hand.spec.name, self.cfg.ppo, policy=policy))
+            return {"scripted": empty, "ppo": empty}
+        cols, v = take(cols, slice(0, m)), self.cfg.verify
+        kw = dict(seeds=self.seeds, jitter=v.jitter, envs=self.envs)
+        out = {"scripted": empty, "ppo": empty}
+        if scripted:
+            out["scripted"] = verdicts(verify(task_id, obj, cols, self.hand.spec.name, self.cfg.ppo, **kw), v.threshold)
+            self.episodes += m * len(self.seeds)
+        policy = (policy or self.run_policy(task_id)) if ppo else None
+        if policy is not None:
+            out["ppo"] = verdicts(verify(task_id, obj, cols, self.hand.spec.name, self.cfg.ppo, policy=policy, **kw),
+                                  v.threshold)
+            self.episodes += m * len(self.seeds)
+        return out
 
     def train_policy(self, obj, task_id: str, cols: dict, name: str) -> str | None:
-        """A PPO policy trained from these grasps (Table IV), or None for the scripted verifier."""
+        """A PPO policy trained from these grasps (Table IV), or None when eval.ppo_frames is 0."""
         if self.cfg.eval.ppo_frames <= 0 or not len(cols[C.TRANS]):
             return None
         import dataclasses
@@ -188,8 +214,13 @@ class _Verify:
                                    minibatch=min(self.cfg.ppo.minibatch, self.cfg.eval.ppo_frames))
         folder = self.out / "policies" / f"{name}_{task_id}_{obj.id}"
         train_ppo(lambda: ppo_env(task_id, obj.folder, cols, self.hand.spec.name, pcfg), pcfg, folder,
-                  seed=self.cfg.seed, progress=False)
+                  seed=self.cfg.seed, progress=False, task=task_id, hand=self.hand.spec.name, objects=[obj.id])
         return str(folder)
+
+
+def _cells(parts: list[dict], key: str):
+    ok = np.concatenate([p[key] for p in parts]) if parts else np.zeros(0)
+    return cell(float(ok.mean()) if len(ok) else float("nan"), len(ok))
 
 
 # ------------------------------------------------------------------------------------- tables
@@ -274,15 +305,15 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
             m = (cols[C.TASK] == task_id) & (cols[C.KIND] == "task_oriented") & (cols[C.SUCCESS] != 0)
             if m.any():
                 ok_ds.append(verify(obj, task_id, {k: v[m] for k, v in cols.items()}))
-        ok = np.concatenate(ok_ds) if ok_ds else np.zeros(0)
-        rows["dataset (seen)"][task_id] = cell(ok.mean() if len(ok) else float("nan"), len(ok))
+        rows["dataset (seen)"][task_id] = _cells(ok_ds, "ppo")
+        rows.setdefault("dataset (seen), scripted", {})[task_id] = _cells(ok_ds, "scripted")
         for split in ("seen", "unseen"):
             objs = [o for o, s in objects if s == split and o.family == fam]
             lang = {"task": task_id, "split": split}
             for label, name in (("CVAE", "cvae"), ("DexDiffu", "dexdiffu")):
                 phrasings = ("train", "heldout") if name == "dexdiffu" else ("train",)
                 for phr in phrasings:
-                    rates, rules, n_ver, n_rule = [], [], 0, 0
+                    rates, rates_s, rules, n_ver, n_ver_s, n_rule = [], [], [], 0, 0, 0
                     for seed in cfg.eval.seeds:
                         succ, passed = [], []
                         for obj in objs:
@@ -302,15 +333,19 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
                             if free.any():
                                 rec = dr.records(hand, obj, "amplified", free, task=task_id)
                                 succ.append(verify(obj, task_id, to_columns(rec)))
-                        s = np.concatenate(succ) if succ else np.zeros(0)
+                        s = np.concatenate([x["ppo"] for x in succ]) if succ else np.zeros(0)
+                        s_s = np.concatenate([x["scripted"] for x in succ]) if succ else np.zeros(0)
                         p = torch.cat(passed) if passed else torch.zeros(0)
                         if len(s):
                             rates.append(s.mean())
+                        if len(s_s):
+                            rates_s.append(s_s.mean())
                         if len(p):
                             rules.append(float(p.float().mean()))
-                        n_ver, n_rule = n_ver + len(s), n_rule + len(p)
+                        n_ver, n_ver_s, n_rule = n_ver + len(s), n_ver_s + len(s_s), n_rule + len(p)
                     if phr == "train":
                         rows[f"{label} ({split})"][task_id] = cell(rates, n_ver)
+                        rows.setdefault(f"{label} ({split}), scripted", {})[task_id] = cell(rates_s, n_ver_s)
                     if name == "dexdiffu":
                         lang[f"rule_pass_{phr}"], lang[f"success_{phr}"] = cell(rules, n_rule), cell(rates, n_ver)
             # The reference: analytic (task-agnostic) grasps of the family passing this task's rule.
@@ -348,18 +383,33 @@ def _table_loop_effect(cfg, hand, objects, ds_cols, verify, tasks, progress) -> 
                 ok, _ = rule_filter(hand, obj, take(cols, ana), task_id, cfg.rules)
                 stage["rule"] = np.zeros(len(ana), bool)
                 stage["rule"][np.flatnonzero(ana)[ok]] = True
-            stage["loop"] = (cols[C.TASK] == task_id) & (cols[C.KIND] == "task_oriented") & (cols[C.SUCCESS] != 0)
+            loop = (cols[C.TASK] == task_id) & (cols[C.KIND] == "task_oriented") & (cols[C.SUCCESS] != 0)
+            # One common held-out grasp set per object: every other loop grasp. The loop's policy
+            # trains on the others; every data's policy is tested on this set, on held-out starts.
+            idx = np.flatnonzero(loop)
+            test = np.zeros(len(loop), bool)
+            test[idx[1::2]] = True
+            stage["loop"] = loop & ~test if len(idx) > 1 else loop
+            test_cols = None
+            if test.any():
+                test_cols = {k: v[test] for k, v in cols.items()}
             for name, m in stage.items():
-                if m.any():
-                    sel = {k: v[m] for k, v in cols.items()}
-                    sel[C.TASK] = np.array([task_id] * int(m.sum()))
-                    policy = verify.train_policy(obj, task_id, sel, name)
-                    res[name].append(verify(obj, task_id, sel, policy))
+                if not m.any():
+                    continue
+                sel = {k: v[m] for k, v in cols.items()}
+                sel[C.TASK] = np.array([task_id] * int(m.sum()))
+                # The data's own grasps under the scripted controller (their quality as data) ...
+                res[name].append(verify(obj, task_id, sel, ppo=False))
+                # ... and the policy trained on them, on the common held-out set.
+                policy = verify.train_policy(obj, task_id, sel, name)
+                if policy is not None and test_cols is not None:
+                    res[name].append(verify(obj, task_id, test_cols, policy, scripted=False))
         for name, parts in res.items():
-            ok = np.concatenate(parts) if parts else np.zeros(0)
-            rows[name][task_id] = cell(ok.mean() if len(ok) else float("nan"), len(ok))
-    how = f"PPO, {cfg.eval.ppo_frames} frames per task and data" if cfg.eval.ppo_frames else "scripted verifier"
-    return {"title": f"Success by the data the verifier starts from ({how})", "rows": rows}
+            rows[name][task_id] = _cells(parts, "ppo")
+            rows.setdefault(f"{name}, scripted on its own grasps", {})[task_id] = _cells(parts, "scripted")
+    how = (f"PPO trained on each data for {cfg.eval.ppo_frames} frames, tested on held-out loop grasps"
+           if cfg.eval.ppo_frames else "no PPO (eval.ppo_frames = 0)")
+    return {"title": f"Success by the data the verifier learns from ({how}; held-out starts)", "rows": rows}
 
 
 def _diversity(run_dir: Path) -> dict:
@@ -398,7 +448,7 @@ def evaluate_run(run_dir: str | Path, cfg: Config, progress: bool = True) -> dic
     models = {"dexdiffu": load_checkpoint(run_dir / "checkpoint", hand)[0],
               **_train_models(cfg, run_dir / "dataset", out / "models", hand, encoder, progress)}
     draws = _Draws(hand, cfg, encoder)
-    verify = _Verify(cfg, hand, out, progress)
+    verify = _Verify(cfg, hand, out, progress, run_policies=run_dir / "policies")
     tasks = _tasks_with_objects(cfg.loop.tasks, objects)
     samples: dict = {}
     tables = {"task_agnostic": _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, samples, progress),

@@ -53,6 +53,10 @@ def tiny_run(tmp_path_factory):
     train(build_model("dexdiffu", hand, d, enc.dim), data, d, run / "checkpoint", kind="dexdiffu",
           text_encoder=cfg.text.encoder, progress=False, epochs=2)
     (run / "loop_log.csv").write_text("round,valid,mean_variance,mean_range\n0,3,0.001,0.05\n1,5,0.002,0.08\n")
+    # The run's cap-twist policy, as the loop leaves it (a fresh residual one: no frames trained).
+    from dextog_dist.loop.roles import PolicyLearnerRole
+
+    PolicyLearnerRole(cfg, run / "policies").fit("cap_twist", {bottle.id: to_columns(rule)}, frames=0, round_=0)
     return run
 
 
@@ -71,9 +75,11 @@ def test_eval_produces_every_table_and_the_report_renders(tiny_run):
     assert rep == read_tables(tiny_run) or json.loads(json.dumps(rep)) == read_tables(tiny_run)
     t = rep["tables"]
     assert set(t["task_agnostic"]["rows"]) == {"analytic", "CVAE", "DexDiffu"}
-    assert set(t["task_success"]["rows"]) == set(paper.TASK_SUCCESS)
+    # Every paper row, and the scripted controller's beside each (the same grasps and starts).
+    assert set(t["task_success"]["rows"]) == set(paper.TASK_SUCCESS) | {f"{r}, scripted" for r in paper.TASK_SUCCESS}
     assert set(t["ablation"]["rows"]) == set(paper.ABLATION)
-    assert set(t["loop_effect"]["rows"]) == set(paper.LOOP_EFFECT)
+    assert set(t["loop_effect"]["rows"]) == set(paper.LOOP_EFFECT) | {f"{r}, scripted on its own grasps"
+                                                                      for r in paper.LOOP_EFFECT}
     assert rep["tasks"] == ["cap_twist"] and {o["split"] for o in rep["objects"]} == {"seen", "unseen"}
     for split in ("seen", "unseen"):
         for name in ("CVAE", "DexDiffu"):
@@ -84,9 +90,14 @@ def test_eval_produces_every_table_and_the_report_renders(tiny_run):
             assert 0 <= t["ablation"]["rows"][name][split]["eta_f"]["mean"] <= 1
     # The analytic row of the seen object is the dataset's 4 grasps; they are near-contact wraps.
     assert t["task_agnostic"]["rows"]["analytic"]["seen"]["q1"]["n"] == 4
-    # Dataset and loop rows verify the 3 task-oriented grasps (verify_max 2 of them).
-    assert t["task_success"]["rows"]["dataset (seen)"]["cap_twist"]["n"] == 2
-    assert t["loop_effect"]["rows"]["raw"]["cap_twist"]["n"] == 2
+    # The dataset row verifies the 3 task-oriented grasps (verify_max 2 of them) by the run's
+    # policy and by the script; Table IV's policies (one per data) are tested on the one
+    # held-out loop grasp (every other of the 3), the data's own grasps by the script.
+    rows = t["task_success"]["rows"]
+    assert rows["dataset (seen)"]["cap_twist"]["n"] == rows["dataset (seen), scripted"]["cap_twist"]["n"] == 2
+    assert t["loop_effect"]["rows"]["raw"]["cap_twist"]["n"] == 1
+    assert t["loop_effect"]["rows"]["raw, scripted on its own grasps"]["cap_twist"]["n"] == 2
+    assert (tiny_run / "eval" / "policies" / "raw_cap_twist_bottle_000" / "policy.json").is_file()
     for name in t:
         for c in _finite_cells(t[name]):
             assert c["n"] == 0 or (math.isfinite(c["mean"]) and 0 <= c["mean"] <= max(1.0, c["mean"]))
@@ -102,6 +113,36 @@ def test_eval_produces_every_table_and_the_report_renders(tiny_run):
     for png in ("training.png", "success.png", "penetration.png", "grasps.png"):
         assert (tiny_run / "report" / png).stat().st_size > 1000
         assert f"![{png}]({png})" in md
+
+
+def test_no_figure_reuses_the_starts_that_labelled_its_grasps(tiny_run, monkeypatch, tmp_path):
+    """A run whose grasps succeed from their labelling starts only (a verifier that passes every
+    grasp on seeds below verify.held_out_seed and fails it on any other): the benchmark must not
+    report them as successes, in any row, by either controller."""
+    import shutil
+
+    import dextog_dist.stages as stages
+    from dextog_dist.evaluation.tables import evaluate_run
+
+    cfg = _cfg()
+    calls = []
+
+    def labelled_only(task, obj, cols, hand, ppo, policy=None, seeds=1, **kw):
+        seeds = list(range(seeds)) if isinstance(seeds, int) else list(seeds)
+        calls.append(seeds)
+        passes = all(s < cfg.verify.held_out_seed for s in seeds)
+        return np.full(len(cols["trans"]), 1.0 if passes else 0.0, dtype=np.float32)
+
+    monkeypatch.setattr(stages, "verify", labelled_only)
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run, ignore=shutil.ignore_patterns("eval", "report"))
+    rep = evaluate_run(run, cfg, progress=False)
+    assert calls and all(min(s) >= cfg.verify.held_out_seed for s in calls)
+    for table in ("task_success", "loop_effect"):
+        for name, row in rep["tables"][table]["rows"].items():
+            for task, c in row.items():
+                assert c["n"] == 0 or c["mean"] == 0.0, (table, name, task, c)
+    assert rep["tables"]["task_success"]["rows"]["dataset (seen)"]["cap_twist"]["n"] == 2
 
 
 def test_sampled_metrics_are_reproducible_per_seed(tiny_run):
