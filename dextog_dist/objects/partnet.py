@@ -450,7 +450,13 @@ def clean_visual(elements: list) -> tuple[list, list, dict]:
     for k, m in enumerate(shells):
         c, n = np.asarray(m.triangles_center), np.asarray(m.face_normals)
         eps = 1e-4 * max(float(np.ptp(np.asarray(m.vertices), axis=0).max()), 1e-9)
-        front, back = _inside(m, c + eps * n), _inside(m, c - eps * n)
+        if m.is_watertight:  # one closed shell: its winding fixed by the face graph (no rays)
+            fixed = m.copy()
+            trimesh.repair.fix_normals(fixed)
+            front = np.einsum("ij,ij->i", np.asarray(fixed.face_normals), n) < 0
+            back = np.zeros(len(c), bool)
+        else:
+            front, back = _inside(m, c + eps * n), _inside(m, c - eps * n)
         internal = front & back
         for o, other in enumerate(shells):  # buried in another part: inside it on both sides
             if o != k and _overlap(m, other):
