@@ -13,7 +13,11 @@ loop:
   samplers: {count: 8, num_cpus: 4, num_gpus: 1}
   verifiers: {count: 32, num_cpus: 2, num_gpus: 0}
   learner: {count: 1, num_cpus: 8, num_gpus: 1}
+  policy_learner: {count: 1, num_cpus: 8, num_gpus: 0}
+  ppo_frames_per_round: 200000  # per task and round, over ppo.workers env processes
   store: {count: 1, num_cpus: 1, num_gpus: 0}
+ppo:
+  workers: 8  # env processes of the policy learner's collection
 diffusion:
   object_points: 2048
   epochs: 200

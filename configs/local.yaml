@@ -7,3 +7,8 @@ loop:
   # Task-guided seeds (32 attempts per object and task): on two cores the paper's rule filter
   # alone (~0.1% of analytic grasps) leaves the bootstrapping nothing to start from.
   guided_per_task: 32
+  # Each candidate costs 3 starts x 2 controllers (PPO labels, the scripted column beside it):
+  # on two cores the loop verifies the first 8 kept samples of each (object, task) per round.
+  verify_per_job: 8
+  ppo_frames_per_round: 1000  # per task: PPO runs on the core the DexDiffu fit leaves free
+  verifiers: {count: 2, num_cpus: 0.5}  # both cores verify while the learners wait

@@ -195,26 +195,11 @@ class PolicyLearnerRole:
         if trainer.actor is None:  # not trained yet: the networks from one env's specs
             if not makers:
                 raise RuntimeError(f"policy learner: no grasps of {task!r} to build its policy on")
-            self._build(trainer, makers[0])
+            trainer.build(makers[0])
         if trainer.round < round_:
             trainer.round = round_
             trainer.save(self.out / task, task, self.cfg.hand.name, oids)
         return {**self.current(task), "log": log, "trained": trainer.frames - before}
-
-    @staticmethod
-    def _build(trainer, make_env) -> None:
-        from dextog_dist.rl.ppo import build_policy
-
-        env = make_env()
-        try:
-            trainer.obs_dim, trainer.act_dim = env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
-        finally:
-            env.close()
-        with torch.random.fork_rng():
-            torch.manual_seed(trainer.seed)
-            trainer.actor, trainer.critic = build_policy(trainer.obs_dim, trainer.act_dim, trainer.cfg.hidden,
-                                                         trainer.cfg.init_std)
-        trainer._build_loss()
 
     def current(self, task: str) -> dict:
         """The task's policy as it stands: version (frames trained), actor weights, dims, config."""

@@ -2,10 +2,12 @@
 buffer for the minibatches. The policy is goal-conditioned by construction: the observation
 carries the starting grasp (``goal``), so one policy per task serves many grasps.
 
-``train_ppo`` logs one CSV row per collected batch (frames, mean reward, mean return of the
-episodes that ended, success rate of those episodes, losses) and checkpoints the actor and the
-critic (safetensors) with the config. ``verify`` runs the deterministic policy from each grasp
-of the env's table for a few seeds: the verifier the closed loop calls.
+``PPOTrainer`` holds one task's policy, critic and optimiser and trains them for more frames at a
+time (the loop's policy learner continues it every round); ``train_ppo`` runs a fresh one once.
+Both log one CSV row per collected batch (frames, mean reward, mean return of the episodes that
+ended, success rate of those episodes, losses) and save the actor and the critic (safetensors)
+with the config, task, hand, objects and frames (policy.json version 8). ``verify`` runs the
+deterministic policy from each grasp of the env's table, one episode per start seed.
 """
 
 from __future__ import annotations
@@ -102,6 +104,21 @@ class PPOTrainer:
                                  critic_coeff=cfg.critic_coeff, normalize_advantage=True)
         self._opt = torch.optim.Adam(self._loss.parameters(), lr=cfg.lr)
 
+    def build(self, make_env) -> None:
+        """The networks, seeded, from the specs of one env ``make_env`` builds (before any
+        training: a fresh policy, whose mean action is ~0, can verify as it is)."""
+        if self.actor is not None:
+            return
+        env = make_env()
+        try:
+            self.obs_dim, self.act_dim = env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
+        finally:
+            env.close()
+        with torch.random.fork_rng():
+            torch.manual_seed(self.seed)
+            self.actor, self.critic = build_policy(self.obs_dim, self.act_dim, self.cfg.hidden, self.cfg.init_std)
+        self._build_loss()
+
     def train(self, make_env, frames: int, out: str | Path | None = None, progress: bool = True,
               log: list | None = None) -> list[dict]:
         """Collect and learn ``frames`` more frames on the env(s) ``make_env`` builds (see
@@ -117,8 +134,10 @@ class PPOTrainer:
         env = TransformedEnv(training_env(make_env, cfg.workers), RewardSum())
         env.set_seed(self.seed + self.frames)
         obs_dim, act_dim = env.observation_spec["observation"].shape[-1], env.action_spec.shape[-1]
-        if self.actor is None:
-            self.actor, self.critic = build_policy(obs_dim, act_dim, cfg.hidden, cfg.init_std)
+        if self.actor is None:  # as ``build`` makes them: the same seed, the same first policy
+            with torch.random.fork_rng():
+                torch.manual_seed(self.seed)
+                self.actor, self.critic = build_policy(obs_dim, act_dim, cfg.hidden, cfg.init_std)
             self._build_loss()
         self.obs_dim, self.act_dim = obs_dim, act_dim
         per_batch = min(cfg.frames_per_batch, frames)
@@ -242,7 +261,6 @@ def load_policy(folder: str | Path):
 
     from dextog_dist.config import _build
     from dextog_dist.errors import CheckpointError
-    from dextog_dist.io import read_document
 
     folder = Path(folder)
     meta = policy_meta(folder)
