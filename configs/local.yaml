@@ -11,4 +11,5 @@ loop:
   # on two cores the loop verifies the first 8 kept samples of each (object, task) per round.
   verify_per_job: 8
   ppo_frames_per_round: 1000  # per task: PPO runs on the core the DexDiffu fit leaves free
-  verifiers: {count: 2, num_cpus: 0.5}  # both cores verify while the learners wait
+  # Both cores verify while the learners wait (the four roles' CPUs add up to loop.local_cpus).
+  verifiers: {count: 2, num_cpus: 0.25}

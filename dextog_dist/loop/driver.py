@@ -133,6 +133,17 @@ def run(cfg: Config, roles, resume: bool = False, progress: bool = True) -> dict
                   text_dim=TextEncoder.from_config(cfg.text).dim, run_dir=run_dir, run_name=run_id(cfg),
                   resume=resume, progress=progress)
     L = cfg.loop
+    if L.ray_address == "local":
+        # Every role of the rounds holds its CPUs at once: asking a private cluster for more
+        # than it has would leave an actor unscheduled and the run waiting for it forever.
+        roles = {"samplers": L.samplers, "verifiers": L.verifiers, "learner": L.learner}
+        if L.verifier == "ppo":
+            roles["policy_learner"] = L.policy_learner
+        need = sum(r.count * r.num_cpus for r in roles.values())
+        if need > L.local_cpus + 1e-9:
+            raise LoopError(f"the rounds' roles ask for {need:g} CPUs (" + ", ".join(
+                f"loop.{k}: {r.count} x {r.num_cpus:g}" for k, r in roles.items()) +
+                f"), the local cluster has loop.local_cpus = {L.local_cpus}")
     with local_ray(L.local_cpus) if L.ray_address == "local" else _join(L.ray_address):
         try:
             if resume:
