@@ -30,6 +30,7 @@ verify:
   starts: 2
 loop:
   ppo_frames_per_round: 100
+  shipped_policies: false  # the tiny test policy above, fresh
   families: [bottle]
   tasks: [cap_twist]
   analytic_per_object: 8

@@ -709,9 +709,12 @@ class LoopConfig:
     # grasps, ~0.1% pass); a few dozen give the bootstrapping its first seeds on a laptop.
     guided_per_task: int = 0
     # The policies the loop's PPO starts from, task id -> policy folder (dextog rl train); a
-    # task without one starts from a fresh residual policy (its mean action is ~0: the scripted
-    # controller's verdicts until PPO has trained it).
+    # task without one starts from the shipped one or a fresh residual policy (its mean action
+    # is ~0: the scripted controller's verdicts until PPO has trained it).
     policies: dict[str, str] = field(default_factory=dict)
+    # A task that names no policy starts from the one shipped with the package
+    # (dextog_dist/models/policies/<task>) when there is one; false: from a fresh policy.
+    shipped_policies: bool = True
     # Who labels the candidates: "ppo" (the task's current policy) or "scripted".
     verifier: str = "ppo"
     # PPO frames per task and round, trained by the policy learner on the task's grasps while

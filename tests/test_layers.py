@@ -73,7 +73,7 @@ def test_the_entry_point_loads_the_adapters_by_name():
         load_config(None, ["loop.adapters=../x"])
 
 
-ORDER = ("pose", "errors", "io", "urdf", "visual", "language", "tasks", "hand", "objects", "records", "dataset",
+ORDER = ("pose", "errors", "io", "models", "urdf", "visual", "language", "tasks", "hand", "objects", "records", "dataset",
          "config", "grasp", "diffusion", "sim", "rl", "stages", "loop", "evaluation", "cli")
 
 

@@ -39,14 +39,20 @@ def plan(cfg: Config) -> list[tuple[object, str]]:
     from dextog_dist.errors import CheckpointError
     from dextog_dist.rl.ppo import check_policy
 
-    for t, folder in cfg.loop.policies.items():
+    from dextog_dist.loop.roles import starting_policy
+
+    for t in cfg.loop.policies:
         get_task(t)  # an unknown task id fails here with the list of tasks
         if t not in cfg.loop.tasks:
             raise LoopError(f"loop.policies.{t}: {t!r} is not one of the run's loop.tasks {cfg.loop.tasks}")
+    for t in cfg.loop.tasks if cfg.loop.verifier == "ppo" else ():
+        folder = starting_policy(cfg, t)
         try:
-            check_policy(folder, t, cfg.hand.name)
+            if folder is not None:
+                check_policy(folder, t, cfg.hand.name)
         except CheckpointError as e:
-            raise LoopError(f"loop.policies.{t}: {e}") from e
+            where = f"loop.policies.{t}" if t in cfg.loop.policies else f"the shipped policy of {t}"
+            raise LoopError(f"{where}: {e}") from e
     entries = benchmark_set(tuple(cfg.loop.families), cfg.loop.per_family)
     out = []
     for e in entries:
@@ -136,13 +142,13 @@ def run(cfg: Config, roles, resume: bool = False, progress: bool = True) -> dict
     if L.ray_address == "local":
         # Every role of the rounds holds its CPUs at once: asking a private cluster for more
         # than it has would leave an actor unscheduled and the run waiting for it forever.
-        roles = {"samplers": L.samplers, "verifiers": L.verifiers, "learner": L.learner}
+        asks = {"samplers": L.samplers, "verifiers": L.verifiers, "learner": L.learner}
         if L.verifier == "ppo":
-            roles["policy_learner"] = L.policy_learner
-        need = sum(r.count * r.num_cpus for r in roles.values())
+            asks["policy_learner"] = L.policy_learner
+        need = sum(r.count * r.num_cpus for r in asks.values())
         if need > L.local_cpus + 1e-9:
             raise LoopError(f"the rounds' roles ask for {need:g} CPUs (" + ", ".join(
-                f"loop.{k}: {r.count} x {r.num_cpus:g}" for k, r in roles.items()) +
+                f"loop.{k}: {r.count} x {r.num_cpus:g}" for k, r in asks.items()) +
                 f"), the local cluster has loop.local_cpus = {L.local_cpus}")
     with local_ray(L.local_cpus) if L.ray_address == "local" else _join(L.ray_address):
         try:

@@ -153,12 +153,22 @@ class VerifierRole:
         return out
 
 
+def starting_policy(cfg: Config, task: str) -> str | None:
+    """The policy folder a run's PPO of ``task`` starts from: ``loop.policies`` where it names
+    one, else the shipped one (``loop.shipped_policies``), else None (a fresh policy)."""
+    from dextog_dist.models import shipped_policy
+
+    given = cfg.loop.policies.get(task)
+    if given is None and cfg.loop.shipped_policies:
+        given = shipped_policy(task, cfg.hand.name)
+    return None if given is None else str(given)
+
+
 class PolicyLearnerRole:
     """The tasks' PPO policies: continued by PPO on each round's grasps of the task
     (``loop.ppo_frames_per_round``), saved under ``out/<task>`` (policy.json version 8) and
-    published as (version = frames trained, actor weights). Starts from ``loop.policies`` where
-    a task names one, else from a fresh residual policy; a policy saved in ``out`` is continued
-    instead (a resumed run)."""
+    published as (version = frames trained, actor weights). Starts from ``starting_policy``; a
+    policy saved in ``out`` is continued instead (a resumed run)."""
 
     def __init__(self, cfg: Config, out: str | Path):
         from dextog_dist.rl.ppo import PPOTrainer, load_trainer
@@ -167,7 +177,7 @@ class PolicyLearnerRole:
         self.objects = ObjectCache(cfg.loop.objects)
         self.trainers = {}
         for task in cfg.loop.tasks:
-            saved, given = self.out / task, cfg.loop.policies.get(task)
+            saved, given = self.out / task, starting_policy(cfg, task)
             if (saved / "policy.json").is_file():
                 self.trainers[task] = load_trainer(saved, cfg.seed)
             elif given:

@@ -143,6 +143,12 @@ def test_bad_input_fails_before_any_actor(broken_object, tmp_path):
     (tmp_path / "pen-policy" / "policy.json").write_text(json.dumps({**meta, "version": 7, "task": "cap_twist"}))
     with pytest.raises(LoopError, match="format version 7 records no task or hand"):
         plan(_cfg(tmp_path, f"loop.policies={{cap_twist: {tmp_path / 'pen-policy'}}}"))
+    # Roles asking a private cluster for more CPUs than it has would wait forever for a slot.
+    from dextog_dist.loop.driver import run
+
+    with pytest.raises(LoopError, match=r"ask for 2.25 CPUs .*loop.verifiers: 3 x 0.5.*loop.local_cpus = 2"):
+        run(_cfg(tmp_path, "loop.verifiers.count=3", "loop.learner.num_cpus=0.25", "loop.samplers.num_cpus=0.25",
+                 "loop.policy_learner.num_cpus=0.25"), actors, progress=False)
     broken = broken_object(tmp_path / "src", "concave")
     assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",
                  f"loop.objects=[{broken}]"]) == 2  # an object that fails import validation
