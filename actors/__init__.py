@@ -10,17 +10,20 @@ import time
 
 
 class _Timed:
-    """``timed(method, ...)`` returns (result, start, end) of the work inside the actor, so the
-    driver's ledger (``dextog_dist.loop.ledger``) can tell work from Ray's messaging."""
+    """``timed(method, ...)`` returns (result, start, end, node id) of the work inside the actor,
+    so the driver's ledger (``dextog_dist.loop.ledger``) can tell work from Ray's messaging and
+    say where each call ran (an actor restarted after a node failure runs on another node)."""
 
     def ping(self) -> bool:
         """Answers once the actor's constructor ran: the driver times start-up apart from calls."""
         return True
 
     def timed(self, method: str, *args, **kwargs):
+        import ray
+
         start = time.time()
         out = getattr(self, method)(*args, **kwargs)
-        return out, start, time.time()
+        return out, start, time.time(), ray.get_runtime_context().get_node_id()
 
 
 def _remote(cls, role, restarts: int, name: str):
@@ -30,8 +33,8 @@ def _remote(cls, role, restarts: int, name: str):
     import ray
 
     timed_cls = type(cls.__name__, (cls, _Timed), {"__module__": cls.__module__})
-    return ray.remote(num_cpus=role.num_cpus, num_gpus=role.num_gpus, max_restarts=restarts,
-                      max_task_retries=restarts)(timed_cls).options(name=name)
+    return ray.remote(num_cpus=role.num_cpus, num_gpus=role.num_gpus, resources=dict(role.resources) or None,
+                      max_restarts=restarts, max_task_retries=restarts)(timed_cls).options(name=name)
 
 
 def store_actor(cfg, root, run: str):

@@ -1,43 +1,116 @@
 #!/usr/bin/env bash
-# A local multi-node Ray cluster on loopback (a head and N worker nodes on this machine), for
-# trying `ray job submit` and multi-node placement without a cloud. Everything stays on
-# 127.0.0.0/8 (shared/RAY.md): the cluster variable, a private HOME with a local provider, a
-# usage-stats URL on loopback. Usage:
-#   cluster/local_cluster.sh start [WORKERS]   # default 0 workers: the head alone
-# Worker nodes: with RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 (needed to keep Ray off the external
-# interface) Ray 2.60 refuses to let a second node join ("multi-node clusters are not
-# supported"); setting it to 1 lets them join but brings back the external-address probes. So
-# WORKERS > 0 also needs DEXTOG_ALLOW_EXTERNAL_PROBES=1 and is not for tests or CI.
-#   cluster/local_cluster.sh submit -- python -m dextog_dist.loop --config configs/debug.yaml
+# A local Ray cluster on loopback (a head and N worker nodes on this machine), for trying
+# `ray job submit` and multi-node placement without a cloud. Everything stays on 127.0.0.0/8
+# (shared/RAY.md). Usage:
+#   cluster/local_cluster.sh start                # the head alone (RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0)
+#   cluster/local_cluster.sh start N [RES...]     # a head and N workers in a fresh network namespace;
+#                                                 # RES: each node's custom resources as JSON, head first,
+#                                                 # e.g. '{"learner":2}' '{"sampler":1}' '{"verifier":1}'
+#   cluster/local_cluster.sh submit [--no-wait] -- python -m dextog_dist.loop --config configs/debug.yaml
+#   cluster/local_cluster.sh exec -- CMD...       # CMD where the cluster's clients can reach it
 #   cluster/local_cluster.sh stop
+# Why a namespace for workers: Ray 2.6x refuses a second node while the variable above is 0, and
+# with it at 1 it probes the external interface. A namespace that holds only loopback has no route
+# out, so the probes fail and every node binds 127.0.0.1 (the shared/RAY.md recipe). Needs root or
+# unprivileged user namespaces (`unshare -r`); without either, `start N` fails saying so.
+# Stop with `stop`: it ends the namespace and with it every process of the cluster.
 set -euo pipefail
 STATE="${DEXTOG_RAY_STATE:-/tmp/dextog-ray-local}"
 export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_USAGE_STATS_REPORT_URL=http://127.0.0.1:9/
 export HOME="$STATE/home" RAY_AUTH_MODE=token TMPDIR="$STATE/tmp"
 RAY="${RAY:-ray}"
+NSPID="$STATE/ns.pid"  # the namespace's first process (its PID 1), as the host sees it
+NONE='{}'
+
+in_ns() {  # run "$@" inside the cluster's namespace when there is one
+  if [ -e "$STATE/ready" ] && [ ! -s "$NSPID" ]; then
+    echo "local_cluster.sh: the namespace of $STATE is gone; run stop, then start" >&2; exit 2
+  elif [ -s "$NSPID" ]; then
+    # Inside, the cluster variable is 1: nothing there can reach past loopback.
+    nsenter -t "$(cat "$NSPID")" -n -p -m --wd="$PWD" --preserve-credentials -- env RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1 "$@"
+  else
+    "$@"
+  fi
+}
+
 case "${1:-}" in
   start)
-    if [ "${2:-0}" -gt 0 ] && [ "${DEXTOG_ALLOW_EXTERNAL_PROBES:-0}" != 1 ]; then
-      echo "worker nodes need DEXTOG_ALLOW_EXTERNAL_PROBES=1 (see the comment at the top)" >&2; exit 2
+    workers="${2:-0}"
+    case "$workers" in ''|*[!0-9]*) echo "start: WORKERS must be a count, got '$workers'" >&2; exit 2 ;; esac
+    if [ -e "$STATE/running" ]; then
+      echo "start: a cluster of $STATE is running; stop it first" >&2; exit 2
     fi
     mkdir -p "$HOME" "$TMPDIR" "$STATE/t"
+    touch "$STATE/running"
+    rm -f "$NSPID" "$STATE/ready" "$STATE/failed"
     echo 'provider: {type: local}' > "$HOME/ray_bootstrap_config.yaml"
-    "$RAY" get-auth-token --generate >/dev/null
-    "$RAY" start --head --num-cpus=2 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats \
-      --port=6390 >/dev/null
-    for _ in $(seq 1 "${2:-0}"); do
-      RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1 "$RAY" start --address=127.0.0.1:6390 --num-cpus=1 >/dev/null
+    if [ "$workers" -eq 0 ]; then
+      "$RAY" get-auth-token --generate >/dev/null
+      "$RAY" start --head --num-cpus=2 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats \
+        --port=6390 --resources="${3:-$NONE}" >/dev/null
+      echo "export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_AUTH_MODE=token HOME=$HOME TMPDIR=$TMPDIR"
+      exit 0
+    fi
+    if unshare -n -p -f --mount-proc true 2>/dev/null; then ns=(unshare -n -p -f --mount-proc)
+    elif unshare -r -n -p -f --mount-proc true 2>/dev/null; then ns=(unshare -r -n -p -f --mount-proc)
+    else
+      echo "start: worker nodes need a network namespace (root, or unprivileged user namespaces for" \
+           "'unshare -r'); neither is allowed here" >&2; exit 2
+    fi
+    shift 2
+    # The namespace lives as long as its first process: detached, it holds the cluster until `stop`.
+    setsid "${ns[@]}" bash "$0" _in_namespace "$workers" "$@" >"$STATE/cluster.log" 2>&1 < /dev/null &
+    holder=$!
+    for _ in $(seq 1 600); do  # up to 2 minutes: four `ray start` on two busy cores take ~30 s
+      [ -e "$STATE/ready" ] && break
+      if [ -e "$STATE/failed" ] || ! kill -0 "$holder" 2>/dev/null; then
+        echo "start: the cluster did not come up:" >&2; tail -20 "$STATE/cluster.log" >&2
+        rm -f "$STATE/running"; exit 1
+      fi
+      sleep 0.2
     done
-    echo "export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_AUTH_MODE=token HOME=$HOME TMPDIR=$TMPDIR"
+    [ -e "$STATE/ready" ] || { echo "start: the cluster did not come up in 2 minutes" >&2; exit 1; }
+    # The namespace's PID 1 is unshare's child (setsid may have forked once more above it).
+    p="$holder"
+    until tr '\0' ' ' < "/proc/$p/cmdline" | grep -q "^bash .*_in_namespace"; do
+      p="$(cat "/proc/$p/task/$p/children")"; p="${p%% *}"
+    done
+    echo "$p" > "$NSPID"
+    echo "cluster up: $((workers + 1)) nodes; run clients with: $0 exec -- CMD"
+    ;;
+  _in_namespace)  # the namespace's PID 1 (started by `start N`)
+    workers="$2"; shift 2
+    res() { local i="$1"; shift; local a=("$@"); echo "${a[$i]:-$NONE}"; }
+    ip link set lo up
+    export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1
+    trap 'touch "$STATE/failed"' ERR
+    "$RAY" get-auth-token --generate >/dev/null
+    # A small object store per node: the defaults (30% of memory each) would overcommit /dev/shm.
+    common=(--node-ip-address=127.0.0.1 --num-cpus=2 --object-store-memory=200000000 --disable-usage-stats)
+    "$RAY" start --head --port=6390 --dashboard-host=127.0.0.1 --temp-dir="$STATE/t" \
+      --resources="$(res 0 "$@")" "${common[@]}" >/dev/null
+    # One after another: started together on two busy cores, workers missed their registration
+    # deadline ("The current node timed out during startup").
+    for i in $(seq 1 "$workers"); do
+      "$RAY" start --address=127.0.0.1:6390 --resources="$(res "$i" "$@")" "${common[@]}" >/dev/null
+    done
+    touch "$STATE/ready"
+    trap - ERR
+    sleep infinity &
+    wait
     ;;
   submit)
-    shift; [ "${1:-}" = "--" ] && shift
+    shift
+    nowait=()
+    [ "${1:-}" = "--no-wait" ] && { nowait=(--no-wait); shift; }
+    [ "${1:-}" = "--" ] && shift
     # Right after `start` the head's job agent may not have registered yet (Ray answers 500 "No
     # available agent to submit job"; seen on a loaded machine): try again for up to a minute.
     err="$STATE/submit.err"
     for try in $(seq 1 20); do
       set +e
-      "$RAY" job submit --address http://127.0.0.1:8265 --working-dir . -- "$@" 2> >(tee "$err" >&2)
+      in_ns "$RAY" job submit "${nowait[@]}" --address http://127.0.0.1:8265 --working-dir . -- "$@" \
+        2> >(tee "$err" >&2)
       rc=$?
       set -e
       wait  # the tee
@@ -47,9 +120,20 @@ case "${1:-}" in
     done
     exit "$rc"
     ;;
-  stop)
-    "$RAY" stop >/dev/null 2>&1 || true
-    rm -f "$STATE/t/ray_current_cluster"
+  exec)
+    shift; [ "${1:-}" = "--" ] && shift
+    in_ns "$@"
     ;;
-  *) echo "usage: $0 start [WORKERS] | submit -- CMD... | stop" >&2; exit 2 ;;
+  stop)
+    if [ -s "$NSPID" ]; then
+      in_ns "$RAY" stop >/dev/null 2>&1 || true
+      kill -9 "$(cat "$NSPID")" 2>/dev/null || true  # the namespace's PID 1: the kernel ends the rest
+      rm -f "$NSPID"
+    else
+      RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 "$RAY" stop >/dev/null 2>&1 || true
+    fi
+    rm -f "$STATE/t/ray_current_cluster" "$STATE/ready" "$STATE/failed" "$STATE/running"
+    ;;
+  *) echo "usage: $0 start [WORKERS [RESOURCES_JSON...]] | submit [--no-wait] -- CMD... | exec -- CMD... | stop" >&2
+     exit 2 ;;
 esac

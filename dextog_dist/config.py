@@ -686,10 +686,17 @@ class RoleConfig:
     count: int = 1
     num_cpus: float = 1.0
     num_gpus: float = 0.0
+    # Custom Ray resources each actor of the role asks for, e.g. {sampler: 1}: they place roles
+    # on the node types that declare them (cluster/ray-cluster.yaml, `ray start --resources`).
+    resources: dict[str, float] = field(default_factory=dict)
 
     def __post_init__(self):
         if self.count < 1 or self.num_cpus < 0 or self.num_gpus < 0:
             raise ConfigError(f"a role needs count >= 1 and non-negative resources, got {self}")
+        bad = sorted(k for k, v in self.resources.items() if k in ("CPU", "GPU", "memory") or v <= 0)
+        if bad:
+            raise ConfigError(f"a role's resources name custom resources with positive amounts (CPU and GPU "
+                              f"are num_cpus / num_gpus), got {bad} in {self.resources}")
 
 
 @dataclass

@@ -11,6 +11,9 @@ times that splits a call's round trip into
   messaging, the driver's own lag in collecting it).
 Clocks: the actor's ``time.time()`` against the driver's; one machine shares a clock, across
 nodes NTP skew of a few ms would show up in dispatch/return (each is clamped at 0).
+Where: ``timed`` also returns the Ray node id the call ran on; the summary lists per role the
+nodes its calls ran on (with the actors, first start and last end there), so a placement by
+resources and an actor restarted on another node after a node failure both show in the report.
 
 Busy share of a role = its actors' summed work / (actors x the loop's wall time): the share of
 the role's reserved slots doing work. Pure bookkeeping, no Ray import: tested directly.
@@ -31,6 +34,7 @@ class Call:
     start: float = float("nan")
     end: float = float("nan")
     received: float = float("nan")
+    node: str = ""  # the Ray node id the work ran on ("" where the actor did not say)
 
 
 @dataclass
@@ -45,10 +49,12 @@ class Ledger:
         self._open[key] = Call(role, actor, method, time.time() if now is None else now)
 
     def done(self, key, value, now: float | None = None):
-        """Close the call of ``key`` with the actor's (result, start, end); returns the result."""
-        out, start, end = value
+        """Close the call of ``key`` with the actor's (result, start, end[, node id]); returns the
+        result."""
+        out, start, end, *node = value
         c = self._open.pop(key)
         c.start, c.end, c.received = float(start), float(end), time.time() if now is None else now
+        c.node = str(node[0]) if node else ""
         self.calls.append(c)
         return out
 
@@ -75,6 +81,13 @@ class Ledger:
             r["dispatch_s"] += max(0.0, c.start - ready)
             r["return_s"] += max(0.0, c.received - c.end)
             prev_end[c.actor] = c.end
+            if c.node:
+                n = r.setdefault("nodes", {}).setdefault(c.node, {"calls": 0, "actors": [], "first_start": c.start,
+                                                                   "last_end": c.end})
+                n["calls"] += 1
+                n["last_end"] = max(n["last_end"], c.end)
+                if c.actor not in n["actors"]:
+                    n["actors"].append(c.actor)
         for name, r in roles.items():
             n = max(1, actors_per_role.get(name, 1))
             r["busy_share"] = r["work_s"] / (n * wall_s) if wall_s > 0 else float("nan")

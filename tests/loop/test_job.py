@@ -34,6 +34,6 @@ def test_job_submission_to_a_local_head(tmp_path):
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
         assert "succeeded" in r.stdout + r.stderr
         assert (tmp_path / "run" / "dataset" / "manifest.json").is_file()
-        assert sh("start", "1").returncode == 2  # worker nodes are refused without the explicit opt-in
+        assert sh("start", "1").returncode == 2  # a second cluster of the same state folder is refused
     finally:
         sh("stop", timeout=60)

@@ -36,3 +36,14 @@ def test_ledger_clamps_clock_skew():
     led.done(1, (None, 9.9, 12.0), now=11.9)  # an actor clock a little behind the driver's
     r = led.summary(3.0, {})["roles"]["learner"]
     assert r["dispatch_s"] == 0.0 and r["return_s"] == 0.0 and r["work_s"] == pytest.approx(2.1)
+
+
+def test_ledger_says_where_each_call_ran():
+    led = Ledger()
+    led.submit("a", "verifier", "verifier-0", "verify", now=0.0)
+    led.submit("b", "verifier", "verifier-0", "verify", now=0.0)
+    led.done("a", ("A", 0.1, 1.0, "node-1"), now=1.0)
+    assert led.done("b", ("B", 5.0, 6.0, "node-2"), now=6.0) == "B"  # restarted on another node
+    nodes = led.summary(6.0, {})["roles"]["verifier"]["nodes"]
+    assert nodes == {"node-1": {"calls": 1, "actors": ["verifier-0"], "first_start": 0.1, "last_end": 1.0},
+                     "node-2": {"calls": 1, "actors": ["verifier-0"], "first_start": 5.0, "last_end": 6.0}}
