@@ -43,16 +43,23 @@ class Ledger:
     puts: list[tuple[str, float, int]] = field(default_factory=list)  # (what, seconds, bytes)
     startups: dict[str, float] = field(default_factory=dict)  # role -> seconds until its actors answered
     _open: dict = field(default_factory=dict)
+    # Open calls per (role, actor): the driver asks for every actor's count on every event, so a
+    # scan of the open calls (O(calls) per question) made its bookkeeping quadratic in the actors.
+    _counts: dict = field(default_factory=dict)
 
     def submit(self, key, role: str, actor: str, method: str, now: float | None = None) -> None:
         """Record a call just submitted; ``key`` is what ``done`` will be given (the ObjectRef)."""
         self._open[key] = Call(role, actor, method, time.time() if now is None else now)
+        for k in ((None, None), (role, None), (None, actor), (role, actor)):
+            self._counts[k] = self._counts.get(k, 0) + 1
 
     def done(self, key, value, now: float | None = None):
         """Close the call of ``key`` with the actor's (result, start, end[, node id]); returns the
         result."""
         out, start, end, *node = value
         c = self._open.pop(key)
+        for k in ((None, None), (c.role, None), (None, c.actor), (c.role, c.actor)):
+            self._counts[k] -= 1
         c.start, c.end, c.received = float(start), float(end), time.time() if now is None else now
         c.node = str(node[0]) if node else ""
         self.calls.append(c)
@@ -66,8 +73,7 @@ class Ledger:
         self.puts.append((what, float(seconds), int(nbytes)))
 
     def in_flight(self, role: str | None = None, actor: str | None = None) -> int:
-        return sum(1 for c in self._open.values() if (role is None or c.role == role)
-                   and (actor is None or c.actor == actor))
+        return self._counts.get((role, actor), 0)
 
     def summary(self, wall_s: float, actors_per_role: dict[str, int]) -> dict:
         """Per role: calls, work_s, busy_share, dispatch_s, return_s; overall Ray overhead."""
