@@ -265,7 +265,7 @@ def main() -> None:
     print(f"driver ceiling at {top['verifiers']} verifiers: ~{cap:.0f} verified grasps/s "
           f"({1e3 * per_event:.2f} ms per event: bookkeeping, Ray messaging, the store call it waits for)")
     # The headline (the README's figures table shows a file's first row) goes first.
-    res.rows.insert(0, {"figure": "driver ceiling, simulated (verified grasps/s)", "value": float(cap),
+    res.rows.insert(0, {"figure": "simulated driver ceiling (verified)", "value": float(cap),
                         "unit": "grasps/s", "target": ""})
     res.rows += store_rows.rows
     res.save()
