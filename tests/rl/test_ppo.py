@@ -170,3 +170,24 @@ def test_the_loop_refuses_a_policy_of_another_task_hand_or_format(tmp_path):
     (tmp_path / "q").mkdir()
     with pytest.raises(CheckpointError, match="no policy.json"):
         check_policy(tmp_path / "q", "spray_press", "shadow")
+
+
+def test_the_shipped_policies_load_and_are_where_the_loop_starts():
+    from dextog_dist.config import load_config
+    from dextog_dist.loop.roles import starting_policy
+    from dextog_dist.models import shipped_policy
+    from dextog_dist.rl.ppo import check_policy, load_policy
+    from dextog_dist.tasks import TASKS
+
+    for task in (t for t, spec in TASKS.items() if spec.task_oriented):
+        folder = shipped_policy(task, "shadow")
+        assert folder is not None, f"no shipped policy of {task}"
+        meta = check_policy(folder, task, "shadow")  # this task, this hand, version 8, weights present
+        assert meta["frames"] > 0 and meta["objects"]
+        actor, critic, cfg = load_policy(folder)  # the weights are the ones policy.json describes
+        assert cfg.base == "scripted" and sum(p.numel() for p in actor.parameters()) > 0
+    assert shipped_policy("cap_twist", "allegro") is None  # trained for the Shadow hand only
+    cfg = load_config(None, [])
+    assert starting_policy(cfg, "pen_press") == str(shipped_policy("pen_press", "shadow"))
+    assert starting_policy(load_config(None, ["loop.policies={pen_press: /x}"]), "pen_press") == "/x"
+    assert starting_policy(load_config(None, ["loop.shipped_policies=false"]), "pen_press") is None
