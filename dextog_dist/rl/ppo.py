@@ -170,8 +170,8 @@ class PPOTrainer:
                 bar.set_postfix(R=f"{row['mean_reward']:.3f}", succ=f"{succ:.2f}")
         finally:
             bar.close()
-            collector.shutdown()
-            env.close()
+            collector.shutdown()  # closes a batched env's workers itself
+            env.close(raise_if_closed=False)
         return log
 
     def _update(self, buffer, per_batch: int) -> dict:
