@@ -61,21 +61,27 @@ case "${1:-}" in
     # The namespace lives as long as its first process: detached, it holds the cluster until `stop`.
     setsid "${ns[@]}" bash "$0" _in_namespace "$workers" "$@" >"$STATE/cluster.log" 2>&1 < /dev/null &
     holder=$!
-    for _ in $(seq 1 600); do  # up to 2 minutes: four `ray start` on two busy cores take ~30 s
-      [ -e "$STATE/ready" ] && break
-      if [ -e "$STATE/failed" ] || ! kill -0 "$holder" 2>/dev/null; then
-        echo "start: the cluster did not come up:" >&2; tail -20 "$STATE/cluster.log" >&2
-        rm -f "$STATE/running"; exit 1
-      fi
-      sleep 0.2
-    done
-    [ -e "$STATE/ready" ] || { echo "start: the cluster did not come up in 2 minutes" >&2; exit 1; }
+    touch "$STATE/namespace"  # from here on `stop` ends the namespace, never a `ray stop` outside it
     # The namespace's PID 1 is unshare's child (setsid may have forked once more above it).
     p="$holder"
-    until tr '\0' ' ' < "/proc/$p/cmdline" | grep -q "^bash .*_in_namespace"; do
-      p="$(cat "/proc/$p/task/$p/children")"; p="${p%% *}"
+    for _ in $(seq 1 100); do
+      tr '\0' ' ' < "/proc/$p/cmdline" 2>/dev/null | grep -q "^bash .*_in_namespace" && break
+      c="$(cat "/proc/$p/task/$p/children" 2>/dev/null || true)"; [ -n "$c" ] && p="${c%% *}"
+      sleep 0.05
     done
-    echo "$p" > "$NSPID"
+    echo "$p" > "$STATE/ns.starting"
+    fail() {
+      echo "start: the cluster did not come up: $1" >&2; tail -20 "$STATE/cluster.log" >&2
+      kill -9 "$p" 2>/dev/null || true  # ends the namespace and whatever started in it
+      rm -f "$STATE/running" "$STATE/namespace" "$STATE/ns.starting"; exit 1
+    }
+    for _ in $(seq 1 900); do  # up to 3 minutes: four `ray start` on two busy cores take ~30-40 s
+      [ -e "$STATE/ready" ] && break
+      if [ -e "$STATE/failed" ] || ! kill -0 "$holder" 2>/dev/null; then fail "a node failed to start"; fi
+      sleep 0.2
+    done
+    [ -e "$STATE/ready" ] || fail "not up in 3 minutes"
+    mv "$STATE/ns.starting" "$NSPID"
     echo "cluster up: $((workers + 1)) nodes; run clients with: $0 exec -- CMD"
     ;;
   _in_namespace)  # the namespace's PID 1 (started by `start N`)
@@ -89,8 +95,8 @@ case "${1:-}" in
     common=(--node-ip-address=127.0.0.1 --num-cpus=2 --object-store-memory=200000000 --disable-usage-stats)
     "$RAY" start --head --port=6390 --dashboard-host=127.0.0.1 --temp-dir="$STATE/t" \
       --resources="$(res 0 "$@")" "${common[@]}" >/dev/null
-    # One after another: started together on two busy cores, workers missed their registration
-    # deadline ("The current node timed out during startup").
+    # One after another: started side by side on two busy cores, workers missed their
+    # registration deadline ("The current node timed out during startup") or never came up.
     for i in $(seq 1 "$workers"); do
       "$RAY" start --address=127.0.0.1:6390 --resources="$(res "$i" "$@")" "${common[@]}" >/dev/null
     done
@@ -128,7 +134,10 @@ case "${1:-}" in
     if [ -s "$NSPID" ]; then
       in_ns "$RAY" stop >/dev/null 2>&1 || true
       kill -9 "$(cat "$NSPID")" 2>/dev/null || true  # the namespace's PID 1: the kernel ends the rest
-      rm -f "$NSPID"
+      rm -f "$NSPID" "$STATE/namespace"
+    elif [ -e "$STATE/namespace" ]; then  # a namespace start cut short: end it, touch nothing else
+      [ -s "$STATE/ns.starting" ] && kill -9 "$(cat "$STATE/ns.starting")" 2>/dev/null || true
+      rm -f "$STATE/namespace" "$STATE/ns.starting"
     else
       RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 "$RAY" stop >/dev/null 2>&1 || true
     fi

@@ -32,7 +32,7 @@ NODES = ['{"learner": 1, "store": 1}', '{"sampler": 1}', '{"verifier": 1}', '{"v
 # The debug preset, shrunk further (scripted labels over one start, four analytic grasps) so the
 # job takes under a minute on two idle cores, and placed by the resources above.
 OVERRIDES = ["loop.ray_address=auto", "loop.verifier=scripted", "verify.starts=1", "loop.analytic_per_object=4",
-             "loop.verify_per_job=2", "loop.samplers={num_cpus: 0.5, resources: {sampler: 1}}",
+             "loop.verify_per_job=2", "loop.train_min_steps=2", "loop.samplers={num_cpus: 0.5, resources: {sampler: 1}}",
              "loop.verifiers={num_cpus: 0.5, resources: {verifier: 1}}",
              "loop.learner={num_cpus: 0.5, resources: {learner: 1}}", "loop.store={num_cpus: 0, resources: {store: 1}}"]
 # GCS declares a node dead after period x threshold without an answer (Ray's default 3 s x 5):
