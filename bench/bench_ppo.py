@@ -18,7 +18,7 @@ scripted controller once on the same starts. Success of a grasp = share >= ``ver
 ``--speed``: training frames per second (collect + update) with 1 and 2 env processes.
 
 Figures: bench/results/ppo.json (rows of tasks not run stay, with their date); the learning
-curves: bench/results/ppo_curves.json. Paper (DexTOG-80K, RL success): stapler 85%, spray press
+curves: bench/results/curves/ppo.json. Paper (DexTOG-80K, RL success): stapler 85%, spray press
 57%, trigger 70%, bottle 81%, pen 26%.
 """
 
@@ -118,7 +118,7 @@ def main() -> None:
     seeds = v.held_out_seeds()
     res = Results("ppo")
     mine = tuple(f"{t}:" for t in args.tasks)
-    curves_path = RESULTS / "ppo_curves.json"
+    curves_path = RESULTS / "curves/ppo.json"
     curves = json.loads(curves_path.read_text()) if curves_path.is_file() else {}
     print(f"PPO: {args.frames} frames per task, lr {cfg.lr}, batch {cfg.frames_per_batch}, base {cfg.base} "
           f"(residual {cfg.residual} x{cfg.residual_scale}); tests on {v.starts} held-out starts (seeds {seeds})")
@@ -162,8 +162,8 @@ def main() -> None:
         if args.ship is not None:
             trainer.save(args.ship / task, task, hand.spec.name, [seen.id])
         res.add(f"{task}: scripted success, unseen {unseen.id}, held-out starts ({m_test} grasps)", scripted, "share")
-        res.add(f"{task}: PPO success after {trainer.frames} frames, unseen {unseen.id}, held-out starts",
-                curve[-1]["ppo_success"], "share", f">= scripted {scripted:.2f}; paper {PAPER[task]:.2f}")
+        res.add(f"{task}: PPO success, {trainer.frames} frames, unseen", curve[-1]["ppo_success"], "share",
+                f">= scripted {scripted:.2f}")
         res.add(f"{task}: PPO training speed (collect + update)", fps, "frames/s")
         curves[task] = {"train_object": seen.id, "test_object": unseen.id, "train_grasps": m_train,
                         "test_grasps": m_test, "starts": v.starts, "seeds": seeds, "curve": curve,
