@@ -106,6 +106,7 @@ class RunState:
     synth_counts: dict = field(default_factory=dict)
     rule_counts: dict = field(default_factory=dict)
     n_synth: int = 0
+    published: dict = field(default_factory=dict)  # "weights", "policy/<task>" -> the object-store ref of the latest
     t0: float = field(default_factory=time.perf_counter)
 
     @property
@@ -261,8 +262,8 @@ def rounds_stage(st: RunState) -> None:
         # them): fitting again would train on a store the cut-off round had already added to.
         again = fitted if fitted and fitted.get("round") == r else None
         policy_refs = _submit_policy_fits(st, plearner, r) if plearner is not None else {}
-        row = {"round": r, **_fit(st, learner, samplers, r, again)}
-        row.update(_publish_policies(st, plearner, verifiers, policy_refs) if plearner is not None else {})
+        row = {"round": r, **_fit(st, learner, r, again)}
+        row.update(_publish_policies(st, policy_refs) if plearner is not None else {})
         atomic_write_text(state_path, json.dumps({"rounds_done": r, "log": st.log, "fitted": {"round": r, **row}},
                                                  indent=1) + "\n")
         t = time.perf_counter()
@@ -282,7 +283,7 @@ def rounds_stage(st: RunState) -> None:
         tb.close()
 
 
-def _fit(st: RunState, learner, samplers, r: int, done: dict | None = None) -> dict:
+def _fit(st: RunState, learner, r: int, done: dict | None = None) -> dict:
     """The learner's fit on every grasp not failed so far (in uid order: the same set trains the
     same way however its records arrived); its weights go to every sampler through the object
     store (one put per version). ``done``: the figures of this round's fit, already made before a
@@ -296,7 +297,7 @@ def _fit(st: RunState, learner, samplers, r: int, done: dict | None = None) -> d
     if done is not None and "version" in done:
         version, weights = ray.get(learner.current.remote())
         if version == done["version"]:
-            return _publish(st, samplers, version, weights, {k: done[k] for k in ("version", "train_grasps", "loss")}, t)
+            return _publish(st, version, weights, {k: done[k] for k in ("version", "train_grasps", "loss")}, t)
     cols = ray.get(st.store.query.remote())
     train = {}
     for oid in sorted(cols):
@@ -309,19 +310,20 @@ def _fit(st: RunState, learner, samplers, r: int, done: dict | None = None) -> d
         st.ledger.submit(ref, "learner", "learner", "fit")
         version, weights, stats = st.ledger.done(ref, ray.get(ref))
         out = {"version": version, "train_grasps": stats["grasps"], "loss": stats.get("loss", float("nan"))}
-        return _publish(st, samplers, version, weights, out, t)
+        return _publish(st, version, weights, out, t)
     st.timed("learner", t)
     return out
 
 
-def _publish(st: RunState, samplers, version: int, weights: dict, out: dict, t: float) -> dict:
-    """Weights to every sampler: one put per version, which every sampler reads."""
+def _publish(st: RunState, version: int, weights: dict, out: dict, t: float) -> dict:
+    """The weights into the object store, one put per version: every generate call carries
+    the ref, so a sampler Ray restarted takes them from its next call."""
     import ray
 
     tp = time.perf_counter()
-    wref = ray.put(weights)
+    wref = ray.put((version, weights))
     st.ledger.put("weights", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in weights.values()))
-    ray.get([s.set_weights.remote(version, wref) for s in samplers])
+    st.published["weights"] = wref
     st.timed("learner", t)
     return out
 
@@ -350,19 +352,22 @@ def _submit_policy_fits(st: RunState, plearner, r: int) -> dict:
     return refs
 
 
-def _publish_policies(st: RunState, plearner, verifiers, refs: dict) -> dict:
-    """Each fitted policy to every verifier (one put per policy version); -> the round's figures
-    per task: PPO frames trained this round and the version the round verifies with."""
+def _publish_policies(st: RunState, refs: dict) -> dict:
+    """Each fitted policy into the object store (one put per policy version; the verify calls
+    carry it); -> the round's figures per task: PPO frames trained this round and the version
+    the round verifies with."""
     import ray
 
     out = {}
     for ref, task in refs.items():
         p = st.ledger.done(ref, ray.get(ref))
         tp = time.perf_counter()
-        wref = ray.put(p["state"])
+        policy = {k: p[k] for k in ("version", "state", "obs_dim", "act_dim", "config")}
+        wref = ray.put(policy)
         st.ledger.put("policy", time.perf_counter() - tp, sum(v.numel() * v.element_size() for v in p["state"].values()))
-        ray.get([v.set_policy.remote(task, p["version"], wref, p["obs_dim"], p["act_dim"], p["config"])
-                 for v in verifiers])
+        # Every verify call of the task carries the ref (a verifier Ray restarted has no policy
+        # until it gets one); the verifier loads a version once.
+        st.published[f"policy/{task}"] = wref
         out[f"{task}.ppo_frames"] = p["trained"]
         out[f"{task}.policy_version"] = p["version"]
         if p["log"]:
@@ -471,7 +476,8 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
         for task_id in np.unique(cols[C.TASK]):
             m = cols[C.TASK] == task_id
             i, v = least_busy(verifiers, "verifier")
-            ref = v.timed.remote("verify", oid, str(task_id), {k: x[m] for k, x in cols.items() if k != C.UID})
+            ref = v.timed.remote("verify", oid, str(task_id), {k: x[m] for k, x in cols.items() if k != C.UID},
+                                 st.published.get(f"policy/{task_id}"))
             ledger.submit(ref, "verifier", f"verifier-{i}", "verify")
             inflight[ref] = ("verify", (uids[m], str(task_id)))
             out_for_verification += int(m.sum())
@@ -484,7 +490,8 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
         while queue and out_for_verification <= L.max_pending:
             oid, task_id, seed = queue.pop(0)
             i, s = least_busy(samplers, "sampler")
-            ref = s.timed.remote("generate", oid, task_id, L.samples_per_task, seed)
+            ref = s.timed.remote("generate", oid, task_id, L.samples_per_task, seed, None, False,
+                                 st.published.get("weights"))
             ledger.submit(ref, "sampler", f"sampler-{i}", "generate")
             inflight[ref] = ("sample", oid)
         (ref,), _ = ray.wait(list(inflight), num_returns=1)

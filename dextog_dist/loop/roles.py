@@ -78,21 +78,26 @@ class SamplerRole:
         self.objects = ObjectCache(cfg.loop.objects)
         self.version = -1
 
-    def set_weights(self, version: int, state: dict) -> int:
+    def set_weights(self, published: tuple[int, dict]) -> int:
+        """Load (version, weights) unless this version or a later one is loaded already."""
+        version, state = published
         if version > self.version:
             self.model.load_state_dict(state)
             self.version = version
         return self.version
 
     def generate(self, object_id: str, task: str, n: int, seed: int = 0, text: str | None = None,
-                 measure_q1: bool = False) -> tuple[dict, dict]:
+                 measure_q1: bool = False, weights: tuple[int, dict] | None = None) -> tuple[dict, dict]:
         """n samples conditioned on ``text`` (default: a training phrasing of the task drawn
         with ``seed``), refined; returns the ones that pass the task's rule, are collision-free
         and, with ``loop.min_q1`` > 0, reach that Q1 (source amplified, unverified). Q1 is
-        measured on them with ``measure_q1`` or ``loop.min_q1`` > 0."""
+        measured on them with ``measure_q1`` or ``loop.min_q1`` > 0. ``weights``: the latest
+        published (version, weights), loaded first if newer."""
         from dextog_dist.language.templates import sample_descriptions
         from dextog_dist.stages import generate
 
+        if weights is not None:
+            self.set_weights(weights)
         obj = self.objects(object_id)
         text = text or sample_descriptions(task, 1, seed=seed)[0]
         min_q1 = self.cfg.loop.min_q1
@@ -107,8 +112,8 @@ class SamplerRole:
 
 class VerifierRole:
     """Verdicts of the loop's candidates: each grasp's success share over the run's labelling
-    starts (``verify.label_seeds``), by the task's current PPO policy (``set_policy``; the
-    learner's published weights) with ``loop.verifier`` "ppo", else the scripted controller;
+    starts (``verify.label_seeds``), by the task's current PPO policy (the policy learner's
+    published weights, which every call carries) with ``loop.verifier`` "ppo", else the scripted controller;
     with ``loop.scripted_column`` the scripted controller also runs on the same starts (the
     report's column). One env per object and task is kept across calls."""
 
@@ -120,16 +125,23 @@ class VerifierRole:
         self.envs = EnvCache()
         self.policies: dict[str, tuple[int, object, object]] = {}  # task -> (version, actor, PPOConfig)
 
-    def set_policy(self, task: str, version: int, state: dict, obs_dim: int, act_dim: int, pcfg) -> int:
+    def set_policy(self, task: str, policy: dict) -> int:
+        """Load a task's published policy (``PolicyLearnerRole.current``) unless this version or
+        a later one is loaded already."""
         from dextog_dist.rl.ppo import actor_from_state
 
+        version = policy["version"]
         if task not in self.policies or version > self.policies[task][0]:
-            self.policies[task] = (version, actor_from_state(state, obs_dim, act_dim, pcfg), pcfg)
+            actor = actor_from_state(policy["state"], policy["obs_dim"], policy["act_dim"], policy["config"])
+            self.policies[task] = (version, actor, policy["config"])
         return self.policies[task][0]
 
-    def verify(self, object_id: str, task: str, cols: dict) -> dict:
+    def verify(self, object_id: str, task: str, cols: dict, policy: dict | None = None) -> dict:
         """-> the verdict columns (success, share, start_seed, policy) and ``scripted_share``
-        (NaN where the scripted column is off)."""
+        (NaN where the scripted column is off). ``policy``: the task's latest published one,
+        loaded first if newer."""
+        if policy is not None:
+            self.set_policy(task, policy)
         from dextog_dist.records import Columns as C
         from dextog_dist.stages import verify
         from dextog_dist.stages.verification import verdict_columns

@@ -25,7 +25,7 @@ def local_round(learner, sampler, train: dict[str, dict], jobs: list[Job], epoch
     ``sampler`` and run ``jobs``. Returns the round's figures {version, train_grasps, loss,
     sampled, rule_kept} and the kept columns of each job, per object."""
     version, weights, stats = learner.fit(train, epochs, seed)
-    sampler.set_weights(version, weights)
+    sampler.set_weights((version, weights))
     row = {"version": version, "train_grasps": stats["grasps"], "loss": stats.get("loss", float("nan")),
            "sampled": 0, "rule_kept": 0}
     found: dict[str, list[dict]] = {}

@@ -147,7 +147,7 @@ def test_bad_input_fails_before_any_actor(broken_object, tmp_path):
     from dextog_dist.loop.driver import run
 
     with pytest.raises(LoopError, match=r"ask for 2.25 CPUs .*loop.verifiers: 3 x 0.5.*loop.local_cpus = 2"):
-        run(_cfg(tmp_path, "loop.verifiers.count=3", "loop.learner.num_cpus=0.25", "loop.samplers.num_cpus=0.25",
+        run(_cfg(tmp_path, "loop.verifiers.count=3", "loop.verifiers.num_cpus=0.5", "loop.learner.num_cpus=0.25", "loop.samplers.num_cpus=0.25",
                  "loop.policy_learner.num_cpus=0.25"), actors, progress=False)
     broken = broken_object(tmp_path / "src", "concave")
     assert main(["--config", "configs/debug.yaml", "--set", f"run_dir={tmp_path}", "--set",

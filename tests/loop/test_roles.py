@@ -99,8 +99,8 @@ def test_verifier_role_labels_by_the_published_policy_beside_the_scripted_column
     verifier = VerifierRole(cfg)
     with pytest.raises(RuntimeError, match="no policy of 'lift_and_hold'"):
         verifier.verify("bottle_000", "lift_and_hold", cols)
-    assert verifier.set_policy("lift_and_hold", p["version"], p["state"], p["obs_dim"], p["act_dim"], p["config"]) == 0
-    out = verifier.verify("bottle_000", "lift_and_hold", cols)
+    out = verifier.verify("bottle_000", "lift_and_hold", cols, policy=p)  # the call carries the published policy
+    assert verifier.policies["lift_and_hold"][0] == 0
     assert out[C.SUCCESS].dtype == np.int8 and out[C.SUCCESS].tolist() == [1, 0]
     assert out[C.SHARE].tolist() == [1.0, 0.0] and out["scripted_share"].tolist() == [1.0, 0.0]
     assert out[C.START_SEED].tolist() == [0, 0] and out[C.POLICY].tolist() == [0, 0]
@@ -122,7 +122,10 @@ def test_synthesis_and_learner_roles_feed_the_sampler(tmp_path):
     version, weights, stats = learner.fit({"bottle_000": cols}, epochs=1, seed=0)
     assert version >= 1 and stats["grasps"] == len(cols[Columns.TRANS]) and (tmp_path / "ckpt" / "meta.json").is_file()
     sampler = SamplerRole(_cfg(), text_dim=384)
-    assert sampler.set_weights(version, weights) == version
-    assert sampler.set_weights(version - 1, weights) == version  # an older version is ignored
+    assert sampler.set_weights((version, weights)) == version
+    assert sampler.set_weights((version - 1, weights)) == version  # an older version is ignored
+    restarted = SamplerRole(_cfg(), text_dim=384)  # as Ray restarts it: no weights until a call brings them
+    restarted.generate("bottle_000", "cap_twist", 2, seed=0, weights=(version, weights))
+    assert restarted.version == version
     v2, _, _ = LearnerRole(_cfg(), text_dim=384, out=tmp_path / "ckpt").fit({"bottle_000": cols}, epochs=1)
     assert v2 > version  # a restarted learner continues from its checkpoint's version
