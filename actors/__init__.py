@@ -47,7 +47,12 @@ def store_actor(cfg, root, run: str):
 def synthesiser_actors(cfg, run: str, count: int):
     from dextog_dist.loop.roles import SynthesisRole
 
-    return [_remote(SynthesisRole, cfg.loop.samplers, 2, f"{run}/synthesiser-{i}").remote(cfg) for i in range(count)]
+    # Synthesis runs before any sampler or verifier exists and takes their slots: the first
+    # ones with the samplers' resources, the rest with the verifiers' (so a cluster of GPU
+    # samplers and CPU verifiers places them all at once).
+    L = cfg.loop
+    return [_remote(SynthesisRole, L.samplers if i < L.samplers.count else L.verifiers, 2,
+                    f"{run}/synthesiser-{i}").remote(cfg) for i in range(count)]
 
 
 def sampler_actors(cfg, text_dim: int, run: str):

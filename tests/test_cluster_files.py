@@ -104,11 +104,11 @@ def test_every_role_fits_its_node_type_and_all_fit_at_once(cfg, file):
 
 
 @pytest.mark.parametrize("file", NODE_FILES)
-@pytest.mark.xfail(strict=True, reason="the driver starts samplers.count + verifiers.count synthesisers, all "
-                   "with the samplers' resources (one GPU each: 40 GPUs for 9), and waits for all of them")
 def test_synthesis_actors_fit_at_once(cfg, file):
+    # Synthesis takes the samplers' and the verifiers' slots, each with that role's resources.
     L = cfg.loop
-    synth = [("synthesiser", _demand(L.samplers))] * (L.samplers.count + L.verifiers.count)
+    synth = [("synthesiser", _demand(L.samplers))] * L.samplers.count + \
+        [("synthesiser", _demand(L.verifiers))] * L.verifiers.count
     assert _unplaced(NODE_FILES[file](), synth + [("store", _demand(L.store))]) == []
 
 
