@@ -107,6 +107,8 @@ class RunState:
     rule_counts: dict = field(default_factory=dict)
     n_synth: int = 0
     published: dict = field(default_factory=dict)  # "weights", "policy/<task>" -> the object-store ref of the latest
+    background: list = field(default_factory=list)  # refs of calls running beside the learner's fit
+    arrived: dict = field(default_factory=dict)  # ref -> when the driver saw it done
     t0: float = field(default_factory=time.perf_counter)
 
     @property
@@ -262,6 +264,7 @@ def rounds_stage(st: RunState) -> None:
         # them): fitting again would train on a store the cut-off round had already added to.
         again = fitted if fitted and fitted.get("round") == r else None
         policy_refs = _submit_policy_fits(st, plearner, r) if plearner is not None else {}
+        st.background[:] = list(policy_refs)
         row = {"round": r, **_fit(st, learner, r, again)}
         row.update(_publish_policies(st, policy_refs) if plearner is not None else {})
         atomic_write_text(state_path, json.dumps({"rounds_done": r, "log": st.log, "fitted": {"round": r, **row}},
@@ -308,11 +311,27 @@ def _fit(st: RunState, learner, r: int, done: dict | None = None) -> dict:
     if train:
         ref = learner.timed.remote("fit", train, st.cfg.loop.train_epochs, st.cfg.seed + r)
         st.ledger.submit(ref, "learner", "learner", "fit")
-        version, weights, stats = st.ledger.done(ref, ray.get(ref))
+        _wait_for(st, ref)
+        version, weights, stats = st.ledger.done(ref, ray.get(ref), now=st.arrived.pop(ref, None))
         out = {"version": version, "train_grasps": stats["grasps"], "loss": stats.get("loss", float("nan"))}
         return _publish(st, version, weights, out, t)
     st.timed("learner", t)
     return out
+
+
+def _wait_for(st: RunState, ref) -> None:
+    """Wait for ``ref``, noting when each call in ``st.background`` (the policy fits running
+    beside it) arrives: the ledger then counts their wait for the driver as waiting, not as
+    Ray's messaging."""
+    import ray
+
+    if ref in st.arrived:
+        return
+    pending = [ref, *(b for b in st.background if b not in st.arrived and b != ref)]
+    while ref in pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        for x in ready:
+            st.arrived[x] = time.time()
 
 
 def _publish(st: RunState, version: int, weights: dict, out: dict, t: float) -> dict:
@@ -360,7 +379,8 @@ def _publish_policies(st: RunState, refs: dict) -> dict:
 
     out = {}
     for ref, task in refs.items():
-        p = st.ledger.done(ref, ray.get(ref))
+        _wait_for(st, ref)
+        p = st.ledger.done(ref, ray.get(ref), now=st.arrived.pop(ref, None))
         tp = time.perf_counter()
         policy = {k: p[k] for k in ("version", "state", "obs_dim", "act_dim", "config")}
         wref = ray.put(policy)
