@@ -2,7 +2,8 @@
 # A local Ray cluster on loopback (a head and N worker nodes on this machine), for trying
 # `ray job submit` and multi-node placement without a cloud. Everything stays on 127.0.0.0/8
 # (shared/RAY.md). Usage:
-#   cluster/local_cluster.sh start                # the head alone (RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0)
+#   cluster/local_cluster.sh start                # the head alone (RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0), in a
+#                                                 # PID namespace where allowed, so `stop` ends its processes only
 #   cluster/local_cluster.sh start N [RES...]     # a head and N workers in a fresh network namespace;
 #                                                 # RES: each node's custom resources as JSON, head first,
 #                                                 # e.g. '{"learner":2}' '{"sampler":1}' '{"verifier":1}'
@@ -26,8 +27,11 @@ in_ns() {  # run "$@" inside the cluster's namespace when there is one
   if [ -e "$STATE/ready" ] && [ ! -s "$NSPID" ]; then
     echo "local_cluster.sh: the namespace of $STATE is gone; run stop, then start" >&2; exit 2
   elif [ -s "$NSPID" ]; then
-    # Inside, the cluster variable is 1: nothing there can reach past loopback.
-    nsenter -t "$(cat "$NSPID")" -n -p -m --wd="$PWD" --preserve-credentials -- env RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1 "$@"
+    if [ "$(cat "$STATE/ns.mode" 2>/dev/null)" = pid ]; then  # the host's network: its loopback rules
+      nsenter -t "$(cat "$NSPID")" -p -m --wd="$PWD" --preserve-credentials -- env RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 "$@"
+    else  # inside a network namespace the cluster variable is 1: nothing there can reach past loopback
+      nsenter -t "$(cat "$NSPID")" -n -p -m --wd="$PWD" --preserve-credentials -- env RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1 "$@"
+    fi
   else
     "$@"
   fi
@@ -44,22 +48,26 @@ case "${1:-}" in
     touch "$STATE/running"
     rm -f "$NSPID" "$STATE/ready" "$STATE/failed"
     echo 'provider: {type: local}' > "$HOME/ray_bootstrap_config.yaml"
-    if [ "$workers" -eq 0 ]; then
+    # The head alone: in a PID namespace of its own where one is allowed (`ray stop` inside sees
+    # only this cluster, never another Ray of the machine), else as a plain `ray start`.
+    mode=net; [ "$workers" -eq 0 ] && mode=pid
+    flags=(-p -f --mount-proc); [ "$mode" = net ] && flags=(-n "${flags[@]}")
+    if unshare "${flags[@]}" true 2>/dev/null; then ns=(unshare "${flags[@]}")
+    elif unshare -r "${flags[@]}" true 2>/dev/null; then ns=(unshare -r "${flags[@]}")
+    elif [ "$mode" = pid ]; then
       "$RAY" get-auth-token --generate >/dev/null
       "$RAY" start --head --num-cpus=2 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats \
         --port=6390 --resources="${3:-$NONE}" >/dev/null
       echo "export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_AUTH_MODE=token HOME=$HOME TMPDIR=$TMPDIR"
       exit 0
-    fi
-    if unshare -n -p -f --mount-proc true 2>/dev/null; then ns=(unshare -n -p -f --mount-proc)
-    elif unshare -r -n -p -f --mount-proc true 2>/dev/null; then ns=(unshare -r -n -p -f --mount-proc)
     else
       echo "start: worker nodes need a network namespace (root, or unprivileged user namespaces for" \
            "'unshare -r'); neither is allowed here" >&2; exit 2
     fi
-    shift 2
+    shift; [ $# -gt 0 ] && shift
+    echo "$mode" > "$STATE/ns.mode"
     # The namespace lives as long as its first process: detached, it holds the cluster until `stop`.
-    setsid "${ns[@]}" bash "$0" _in_namespace "$workers" "$@" >"$STATE/cluster.log" 2>&1 < /dev/null &
+    setsid "${ns[@]}" bash "$0" _in_namespace "$workers" "$mode" "$@" >"$STATE/cluster.log" 2>&1 < /dev/null &
     holder=$!
     touch "$STATE/namespace"  # from here on `stop` ends the namespace, never a `ray stop` outside it
     # The namespace's PID 1 is unshare's child (setsid may have forked once more above it).
@@ -73,7 +81,7 @@ case "${1:-}" in
     fail() {
       echo "start: the cluster did not come up: $1" >&2; tail -20 "$STATE/cluster.log" >&2
       kill -9 "$p" 2>/dev/null || true  # ends the namespace and whatever started in it
-      rm -f "$STATE/running" "$STATE/namespace" "$STATE/ns.starting"; exit 1
+      rm -f "$STATE/running" "$STATE/namespace" "$STATE/ns.starting" "$STATE/ns.mode"; exit 1
     }
     for _ in $(seq 1 900); do  # up to 3 minutes: four `ray start` on two busy cores take ~30-40 s
       [ -e "$STATE/ready" ] && break
@@ -85,12 +93,20 @@ case "${1:-}" in
     echo "cluster up: $((workers + 1)) nodes; run clients with: $0 exec -- CMD"
     ;;
   _in_namespace)  # the namespace's PID 1 (started by `start N`)
-    workers="$2"; shift 2
+    workers="$2"; mode="$3"; shift 3
     res() { local i="$1"; shift; local a=("$@"); echo "${a[$i]:-$NONE}"; }
-    ip link set lo up
-    export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1
     trap 'touch "$STATE/failed"' ERR
     "$RAY" get-auth-token --generate >/dev/null
+    if [ "$mode" = pid ]; then  # the host's network, as a plain `ray start --head`
+      "$RAY" start --head --num-cpus=2 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats \
+        --port=6390 --resources="$(res 0 "$@")" >/dev/null
+      touch "$STATE/ready"
+      trap - ERR
+      sleep infinity &
+      wait
+    fi
+    ip link set lo up
+    export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1
     # A small object store per node: the defaults (30% of memory each) would overcommit /dev/shm.
     common=(--node-ip-address=127.0.0.1 --num-cpus=2 --object-store-memory=200000000 --disable-usage-stats)
     "$RAY" start --head --port=6390 --dashboard-host=127.0.0.1 --temp-dir="$STATE/t" \
@@ -134,10 +150,10 @@ case "${1:-}" in
     if [ -s "$NSPID" ]; then
       in_ns "$RAY" stop >/dev/null 2>&1 || true
       kill -9 "$(cat "$NSPID")" 2>/dev/null || true  # the namespace's PID 1: the kernel ends the rest
-      rm -f "$NSPID" "$STATE/namespace"
+      rm -f "$NSPID" "$STATE/namespace" "$STATE/ns.mode"
     elif [ -e "$STATE/namespace" ]; then  # a namespace start cut short: end it, touch nothing else
       [ -s "$STATE/ns.starting" ] && kill -9 "$(cat "$STATE/ns.starting")" 2>/dev/null || true
-      rm -f "$STATE/namespace" "$STATE/ns.starting"
+      rm -f "$STATE/namespace" "$STATE/ns.starting" "$STATE/ns.mode"
     else
       RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 "$RAY" stop >/dev/null 2>&1 || true
     fi

@@ -161,10 +161,11 @@ class RLTaskEnv(EnvBase):
         super().close(raise_if_closed=raise_if_closed)
 
 
-def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo) -> RLTaskEnv:
+def ppo_env(task_id: str, object_folder, grasps, hand: str, ppo, **env_kw) -> RLTaskEnv:
     """The env a PPO policy trained with config ``ppo`` (a PPOConfig) acts in: its physics rate,
     action base and the scripted phases of that base (``ppo.script``). Verification must use the
-    policy's own config, not the current one."""
+    policy's own config, not the current one. ``env_kw`` go to the task env (e.g.
+    ``random_placement``)."""
     return RLTaskEnv(task_id, object_folder, grasps, hand=hand, sim_freq=ppo.sim_freq,
                      solver_iterations=ppo.solver_iterations, max_depenetration_velocity=ppo.max_depenetration_velocity,
-                     base=ppo.base, residual=ppo.residual, residual_scale=ppo.residual_scale, script=ppo.script)
+                     base=ppo.base, residual=ppo.residual, residual_scale=ppo.residual_scale, script=ppo.script, **env_kw)

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray")
-# One xdist worker runs every Ray test, one after another: `ray stop` (the job test) stops every
-# Ray process it can see, and this test classifies the machine's Ray processes by name.
-pytestmark = pytest.mark.xdist_group("ray")
+# A group of its own: the longest test of the suite runs on one xdist worker beside the other Ray
+# tests on the other (it judges only the Ray processes its own drivers started).
+pytestmark = pytest.mark.xdist_group("ray-kill")
 psutil = pytest.importorskip("psutil")
 ROOT = Path(__file__).resolve().parents[2]
 AGENTS = {"ray::DashboardAgent", "ray::RuntimeEnvAgent"}
@@ -27,7 +27,7 @@ AGENTS = {"ray::DashboardAgent", "ray::RuntimeEnvAgent"}
 
 def _loop(run_dir: Path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "dextog_dist.loop", "--config", "configs/debug.yaml", "--set", f"run_dir={run_dir}",
-            "--set", "loop.rounds=2", *extra]
+            "--set", "loop.rounds=2", "--set", "verify.starts=1", "--set", "loop.scripted_column=false", *extra]
 
 
 def _answers(run_dir: Path) -> dict[str, int]:

@@ -10,12 +10,21 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray")
-# One xdist worker runs every Ray test, one after another: `ray stop` (the job test) stops every
-# Ray process it can see, and the kill test classifies the machine's Ray processes by name.
+# The Ray tests but the driver-kill test run on one xdist worker, one after another: two loops
+# side by side on two cores would each take twice as long.
 pytestmark = pytest.mark.xdist_group("ray")
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _pid_namespaces() -> bool:
+    import shutil
+
+    return shutil.which("unshare") is not None and any(subprocess.run(["unshare", *r, "-p", "-f", "--mount-proc", "true"], capture_output=True).returncode == 0
+               for r in ([], ["-r"]))
+
+
+@pytest.mark.skipif(not _pid_namespaces(), reason="no PID namespace here: the head would run outside one and its "
+                    "`ray stop` would stop the other tests' Ray clusters too")
 def test_job_submission_to_a_local_head(tmp_path):
     import tempfile
 
@@ -29,6 +38,7 @@ def test_job_submission_to_a_local_head(tmp_path):
 
     try:
         assert sh("start").returncode == 0
+        assert (Path(state) / "ns.mode").read_text().strip() == "pid"  # its `ray stop` sees this head alone
         r = sh("submit", "--", "python", "-m", "dextog_dist.loop", "--config", "configs/debug.yaml", "--set",
                "loop.ray_address=auto", "--set", f"run_dir={tmp_path / 'run'}")
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]

@@ -10,8 +10,8 @@ import pytest
 
 pytest.importorskip("ray")
 import actors  # noqa: E402  (the actor factories the entry point hands the driver)
-# One xdist worker runs every Ray test, one after another: `ray stop` (the job test) stops every
-# Ray process it can see, and the kill test classifies the machine's Ray processes by name.
+# The Ray tests but the driver-kill test run on one xdist worker, one after another: two loops
+# side by side on two cores would each take twice as long.
 pytestmark = pytest.mark.xdist_group("ray")
 
 
@@ -77,6 +77,26 @@ def test_loop_runs_exports_and_resumes_without_loss_or_duplicates(base_run):
     assert len(uids_after) == len(set(uids_after))  # and nothing duplicated
     # analytic synthesis was not redone: the same analytic records
     assert after.counts()["by_source"]["analytic"] == before.counts()["by_source"]["analytic"]
+
+
+def test_the_loop_runs_on_an_imported_partnet_bottle_named_in_loop_objects(ray_cluster, partnet_bottle, tmp_path):
+    """A PartNet-Mobility bottle, imported once, runs the whole loop by its id alone (no
+    generated object beside it): the actors find it through the registry the driver wrote."""
+    from dextog_dist.dataset import read_dataset
+    from dextog_dist.loop.driver import run
+    from dextog_dist.objects.partnet import import_partnet
+
+    oid = import_partnet(partnet_bottle(), "bottle", collision="vhacd", object_id="pm_loop_bottle").object_id
+    rep = run(_cfg(tmp_path, "loop.families=[]", f"loop.objects=[{oid}]"), actors, progress=False)
+    assert rep["objects"] == [oid]
+    assert rep["store"]["by_source"]["analytic"]["lift_and_hold"] >= 1
+    assert rep["rounds"][0]["cap_twist.verified"] >= 1
+    ds = read_dataset(tmp_path / "dataset")
+    assert ds.objects[0]["family"] == "bottle" and [o["id"] for o in ds.objects] == [oid]
+    cols = ds.grasps(oid)
+    done = cols["success"] >= 0
+    assert done.any() and set(cols["task"][done]) == {"cap_twist"} and (cols["policy"][done] == 100).all()
+    assert np.isfinite(cols["pen_cm"]).all()
 
 
 def test_killing_a_sampler_and_a_verifier_mid_run_loses_nothing(ray_cluster, base_run, tmp_path):

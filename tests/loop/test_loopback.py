@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray")
-pytestmark = pytest.mark.xdist_group("ray")  # `ray stop` in the job test would stop this Ray too
+pytestmark = pytest.mark.xdist_group("ray")  # one private cluster at a time beside the driver-kill test
 
 ROOT = Path(__file__).resolve().parents[2]
 PROBE = textwrap.dedent("""

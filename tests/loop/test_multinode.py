@@ -20,8 +20,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray")
-# One xdist worker runs every Ray test, one after another: `ray stop` in the job test stops every
-# Ray process it can see, this cluster's included.
+# With the other Ray tests on one xdist worker: one cluster at a time beside the driver-kill test.
 pytestmark = pytest.mark.xdist_group("ray")
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "cluster" / "local_cluster.sh"

@@ -18,15 +18,18 @@ def test_short_ppo_run_raises_the_mean_reward(objects, tmp_path):
 
     wrap = GraspPose.from_matrix(torch.tensor([_WRAP_R]), torch.tensor([_WRAP_T]), torch.tensor([_WRAP_Q]))
     folder = objects("bottle", 0).folder
-    # A residual on the scripted base, added to its steps ("delta"), with the verifier's former
-    # 2 cm squeeze: exploration noise makes some early episodes drop the bottle;
-    # training learns to keep the grasp through the lift. (With the default "offset" residual or
-    # the 3 cm squeeze the noise leaves this grasp held from the first batch, so a short run has
-    # nothing to raise; at init_std 0.2 or more the offset residual drops it every episode.)
+    # A residual on the scripted base, added to its steps ("delta"), with a 2 cm squeeze and wide
+    # exploration (init_std 0.2): the noise drops the bottle in many early episodes and training
+    # learns to keep it through the lift. Measured 2026-12-22 (seed 0, 500-frame batches): mean
+    # reward 16.0, 8.4, 9.6, 14.2, 19.3, 16.6. At init_std 0.1 the grasp holds from the first batch
+    # (29.6), so a short run has nothing to raise; with a 0-1 cm squeeze it never holds (-1.1).
     cfg = PPOConfig(lr=1e-3, frames_per_batch=500, total_frames=3000, minibatch=100, epochs=10, hidden=64,
-                    residual="delta", script=ScriptParams(squeeze_m=0.02))
+                    residual="delta", init_std=0.2, script=ScriptParams(squeeze_m=0.02))
     assert cfg.base == "scripted"
-    log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg), cfg, tmp_path, seed=0, progress=False,
+    # At the origin: placed at a random yaw, this grasp holds from the first batch and a short run
+    # has nothing to raise (the loop's and bench_ppo's runs train on placed starts).
+    log = train_ppo(lambda: ppo_env("lift_and_hold", folder, wrap, "shadow", cfg, random_placement=False), cfg, tmp_path,
+                    seed=0, progress=False,
                     task="lift_and_hold", hand="shadow", objects=["bottle_000"])
     assert [r["frames"] for r in log] == list(range(500, 3001, 500))
     first = log[0]["mean_reward"]
