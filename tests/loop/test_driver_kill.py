@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray")
-# A group of its own: the longest test of the suite runs on one xdist worker beside the other Ray
-# tests on the other (it judges only the Ray processes its own drivers started).
-pytestmark = pytest.mark.xdist_group("ray-kill")
+# With the other Ray tests on one xdist worker, one after another: beside another loop on two
+# cores each takes twice as long, and the multi-node test's nodes missed their health checks.
+pytestmark = pytest.mark.xdist_group("ray")
 psutil = pytest.importorskip("psutil")
 ROOT = Path(__file__).resolve().parents[2]
 AGENTS = {"ray::DashboardAgent", "ray::RuntimeEnvAgent"}

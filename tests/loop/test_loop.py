@@ -10,8 +10,8 @@ import pytest
 
 pytest.importorskip("ray")
 import actors  # noqa: E402  (the actor factories the entry point hands the driver)
-# The Ray tests but the driver-kill test run on one xdist worker, one after another: two loops
-# side by side on two cores would each take twice as long.
+# Every Ray test runs on one xdist worker, one after another: two loops side by side on two
+# cores each take twice as long.
 pytestmark = pytest.mark.xdist_group("ray")
 
 

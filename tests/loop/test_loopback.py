@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("ray")
-pytestmark = pytest.mark.xdist_group("ray")  # one private cluster at a time beside the driver-kill test
+pytestmark = pytest.mark.xdist_group("ray")  # one Ray cluster at a time
 
 ROOT = Path(__file__).resolve().parents[2]
 PROBE = textwrap.dedent("""

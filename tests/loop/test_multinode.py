@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("ray")
-# With the other Ray tests on one xdist worker: one cluster at a time beside the driver-kill test.
+# With the other Ray tests on one xdist worker: one Ray cluster at a time.
 pytestmark = pytest.mark.xdist_group("ray")
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "cluster" / "local_cluster.sh"
