@@ -22,6 +22,7 @@ export HOME="$STATE/home" RAY_AUTH_MODE=token TMPDIR="$STATE/tmp"
 RAY="${RAY:-ray}"
 NSPID="$STATE/ns.pid"  # the namespace's first process (its PID 1), as the host sees it
 NONE='{}'
+HEAD=(start --head --port=6390 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats)
 
 in_ns() {  # run "$@" inside the cluster's namespace when there is one
   if [ -e "$STATE/ready" ] && [ ! -s "$NSPID" ]; then
@@ -56,8 +57,7 @@ case "${1:-}" in
     elif unshare -r "${flags[@]}" true 2>/dev/null; then ns=(unshare -r "${flags[@]}")
     elif [ "$mode" = pid ]; then
       "$RAY" get-auth-token --generate >/dev/null
-      "$RAY" start --head --num-cpus=2 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats \
-        --port=6390 --resources="${3:-$NONE}" >/dev/null
+      "$RAY" "${HEAD[@]}" --num-cpus=2 --resources="${3:-$NONE}" >/dev/null
       echo "export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0 RAY_AUTH_MODE=token HOME=$HOME TMPDIR=$TMPDIR"
       exit 0
     else
@@ -98,24 +98,19 @@ case "${1:-}" in
     trap 'touch "$STATE/failed"' ERR
     "$RAY" get-auth-token --generate >/dev/null
     if [ "$mode" = pid ]; then  # the host's network, as a plain `ray start --head`
-      "$RAY" start --head --num-cpus=2 --temp-dir="$STATE/t" --dashboard-host=127.0.0.1 --disable-usage-stats \
-        --port=6390 --resources="$(res 0 "$@")" >/dev/null
-      touch "$STATE/ready"
-      trap - ERR
-      sleep infinity &
-      wait
+      "$RAY" "${HEAD[@]}" --num-cpus=2 --resources="$(res 0 "$@")" >/dev/null
+    else
+      ip link set lo up
+      export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1
+      # A small object store per node: the defaults (30% of memory each) would overcommit /dev/shm.
+      common=(--node-ip-address=127.0.0.1 --num-cpus=2 --object-store-memory=200000000 --disable-usage-stats)
+      "$RAY" "${HEAD[@]}" --resources="$(res 0 "$@")" "${common[@]}" >/dev/null
+      # One after another: started side by side on two busy cores, workers missed their
+      # registration deadline ("The current node timed out during startup") or never came up.
+      for i in $(seq 1 "$workers"); do
+        "$RAY" start --address=127.0.0.1:6390 --resources="$(res "$i" "$@")" "${common[@]}" >/dev/null
+      done
     fi
-    ip link set lo up
-    export RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=1
-    # A small object store per node: the defaults (30% of memory each) would overcommit /dev/shm.
-    common=(--node-ip-address=127.0.0.1 --num-cpus=2 --object-store-memory=200000000 --disable-usage-stats)
-    "$RAY" start --head --port=6390 --dashboard-host=127.0.0.1 --temp-dir="$STATE/t" \
-      --resources="$(res 0 "$@")" "${common[@]}" >/dev/null
-    # One after another: started side by side on two busy cores, workers missed their
-    # registration deadline ("The current node timed out during startup") or never came up.
-    for i in $(seq 1 "$workers"); do
-      "$RAY" start --address=127.0.0.1:6390 --resources="$(res "$i" "$@")" "${common[@]}" >/dev/null
-    done
     touch "$STATE/ready"
     trap - ERR
     sleep infinity &
