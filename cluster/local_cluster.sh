@@ -111,6 +111,18 @@ case "${1:-}" in
         "$RAY" start --address=127.0.0.1:6390 --resources="$(res "$i" "$@")" "${common[@]}" >/dev/null
       done
     fi
+    # `ray start` returns before its node has registered: ready means every node alive in the
+    # head's state API (which the job submissions go through as well).
+    alive=0
+    for _ in $(seq 1 120); do
+      alive="$("$RAY" list nodes --format json --filter state=ALIVE 2>/dev/null \
+        | python3 -c 'import json, sys; print(len(json.load(sys.stdin)))' 2>/dev/null || echo 0)"
+      [ "$alive" -eq $((workers + 1)) ] && break
+      sleep 1
+    done
+    if [ "$alive" -ne $((workers + 1)) ]; then
+      echo "$alive of $((workers + 1)) nodes alive after 2 minutes" >&2; touch "$STATE/failed"; exit 1
+    fi
     touch "$STATE/ready"
     trap - ERR
     sleep infinity &

@@ -745,6 +745,9 @@ class LoopConfig:
     # The module of actor factories the entry point hands the driver (store_actor, ...): the Ray
     # adapters by default; another executor's adapters can stand in without touching the library.
     adapters: str = "actors"
+    # On a joined cluster, how long the driver waits for a node that can hold each role's actor
+    # (an autoscaler may still be adding it) before it stops, naming the role and what it asks.
+    placement_wait_s: float = 300.0
     samplers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
     verifiers: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
     learner: RoleConfig = field(default_factory=lambda: RoleConfig(count=1, num_cpus=0.5))
@@ -772,6 +775,8 @@ class LoopConfig:
         for k in ("ppo_frames_per_round", "verify_per_job"):
             if getattr(self, k) < 0:
                 raise ConfigError(f"loop.{k} must be >= 0, got {getattr(self, k)}")
+        if not self.placement_wait_s >= 0:
+            raise ConfigError(f"loop.placement_wait_s must be >= 0, got {self.placement_wait_s}")
         if not 0 <= self.min_q1 < 1:
             raise ConfigError(f"loop.min_q1 must be in [0, 1), got {self.min_q1}")
         if not self.adapters or not all(p.isidentifier() for p in self.adapters.split(".")):

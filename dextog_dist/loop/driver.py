@@ -155,6 +155,8 @@ def run(cfg: Config, roles, resume: bool = False, progress: bool = True) -> dict
                 f"), the local cluster has loop.local_cpus = {L.local_cpus}")
     with local_ray(L.local_cpus) if L.ray_address == "local" else _join(L.ray_address):
         try:
+            if L.ray_address != "local":
+                _wait_placeable(ray, _role_asks(L), L.placement_wait_s, st.progress)
             if resume:
                 _remove_stale_actors(ray, st.run_name)
             st.store = roles.store_actor(cfg, run_dir / "store", st.run_name)
@@ -421,6 +423,40 @@ def export_stage(st: RunState) -> dict:
     return report
 
 
+def _role_asks(L) -> dict[str, dict[str, float]]:
+    """What one actor of each role of the rounds asks of its node."""
+    roles = {"store": L.store, "samplers": L.samplers, "verifiers": L.verifiers, "learner": L.learner}
+    if L.verifier == "ppo":
+        roles["policy_learner"] = L.policy_learner
+    return {k: {"CPU": r.num_cpus, "GPU": r.num_gpus, **r.resources} for k, r in roles.items()}
+
+
+def unplaceable(asks: dict[str, dict[str, float]], nodes: list[dict[str, float]]) -> list[str]:
+    """The roles whose actor no single node can hold (``nodes``: each alive node's total resources)."""
+    fits = lambda ask, node: all(node.get(k, 0.0) + 1e-9 >= v for k, v in ask.items() if v > 0)  # noqa: E731
+    return [role for role, ask in asks.items() if not any(fits(ask, n) for n in nodes)]
+
+
+def _wait_placeable(ray, asks: dict, wait_s: float, progress: bool) -> None:
+    """Wait (up to ``wait_s``) until every role's actor fits on some alive node: an actor no node
+    can hold stays pending for ever, and the run with it."""
+    deadline, said = time.time() + wait_s, False
+    while True:
+        nodes = [n["Resources"] for n in ray.nodes() if n.get("Alive")]
+        bad = unplaceable(asks, nodes)
+        if not bad:
+            return
+        if time.time() >= deadline:
+            raise LoopError("no node of the cluster can hold " + "; ".join(
+                f"loop.{r} (one actor asks {asks[r]})" for r in bad) + f" after {wait_s:g} s; the nodes offer " +
+                "; ".join(str({k: v for k, v in n.items() if not k.startswith("node:")}) for n in nodes) +
+                " (declare the resources with `ray start --resources` or in the cluster file)")
+        if progress and not said:
+            print(f"waiting up to {wait_s:g} s for nodes that can hold {bad}", flush=True)
+            said = True
+        time.sleep(1.0)
+
+
 def _wait_started(ray, ledger, roles: dict[str, list]) -> None:
     """Wait until new actors answer (they start in parallel); each role's start-up is the time
     until the last of its actors answered."""
@@ -491,15 +527,24 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
         i = min(range(len(pool)), key=lambda k: ledger.in_flight(role, f"{role}-{k}"))
         return i, pool[i]
 
+    def submit_verify(oid, task_id, sub, uids):
+        i, v = least_busy(verifiers, "verifier")
+        ref = v.timed.remote("verify", oid, task_id, sub, st.published.get(f"policy/{task_id}"))
+        ledger.submit(ref, "verifier", f"verifier-{i}", "verify")
+        inflight[ref] = ("verify", (uids, task_id), (oid, task_id, sub, uids))
+
+    def submit_sample(oid, task_id, seed):
+        i, s = least_busy(samplers, "sampler")
+        ref = s.timed.remote("generate", oid, task_id, L.samples_per_task, seed, None, False,
+                             st.published.get("weights"))
+        ledger.submit(ref, "sampler", f"sampler-{i}", "generate")
+        inflight[ref] = ("sample", oid, (oid, task_id, seed))
+
     def send_verify(oid, cols, uids):
         nonlocal out_for_verification
         for task_id in np.unique(cols[C.TASK]):
             m = cols[C.TASK] == task_id
-            i, v = least_busy(verifiers, "verifier")
-            ref = v.timed.remote("verify", oid, str(task_id), {k: x[m] for k, x in cols.items() if k != C.UID},
-                                 st.published.get(f"policy/{task_id}"))
-            ledger.submit(ref, "verifier", f"verifier-{i}", "verify")
-            inflight[ref] = ("verify", (uids[m], str(task_id)))
+            submit_verify(oid, str(task_id), {k: x[m] for k, x in cols.items() if k != C.UID}, uids[m])
             out_for_verification += int(m.sum())
 
     for oid, cols in ray.get(store.query.remote(kind="task_oriented", status=-1)).items():
@@ -508,16 +553,20 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
     bar = tqdm(total=len(queue), desc=f"round {r}", unit="job", disable=not st.progress, leave=False)
     while queue or inflight:
         while queue and out_for_verification <= L.max_pending:
-            oid, task_id, seed = queue.pop(0)
-            i, s = least_busy(samplers, "sampler")
-            ref = s.timed.remote("generate", oid, task_id, L.samples_per_task, seed, None, False,
-                                 st.published.get("weights"))
-            ledger.submit(ref, "sampler", f"sampler-{i}", "generate")
-            inflight[ref] = ("sample", oid)
+            submit_sample(*queue.pop(0))
         (ref,), _ = ray.wait(list(inflight), num_returns=1)
-        kind, info = inflight.pop(ref)
+        kind, info, call = inflight.pop(ref)
+        try:
+            value = ray.get(ref)
+        except ray.exceptions.ActorUnavailableError:
+            # The actor's node stopped answering and Ray has not yet declared it dead (and
+            # restarted the actor): the call is sent again, to whichever actor is least busy.
+            ledger.abandon(ref)
+            time.sleep(0.5)
+            (submit_sample if kind == "sample" else submit_verify)(*call)
+            continue
         if kind == "sample":
-            cols, got = ledger.done(ref, ray.get(ref))
+            cols, got = ledger.done(ref, value)
             stats["sampled"] += got["sampled"]
             stats["rule_kept"] += got["kept"]
             if cols and L.verify_per_job and len(cols[C.TRANS]) > L.verify_per_job:
@@ -534,7 +583,7 @@ def _stream_round(st: RunState, samplers, verifiers, r: int) -> dict:
             bar.update(1)
         else:
             uids, task_id = info
-            res = ledger.done(ref, ray.get(ref))
+            res = ledger.done(ref, value)
             ok = res[C.SUCCESS]
             ray.get(store.set_success.remote(uids, ok, verdict={k: res[k] for k in C.VERDICT}))
             out_for_verification -= len(ok)

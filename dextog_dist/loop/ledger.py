@@ -42,6 +42,7 @@ class Ledger:
     calls: list[Call] = field(default_factory=list)
     puts: list[tuple[str, float, int]] = field(default_factory=list)  # (what, seconds, bytes)
     startups: dict[str, float] = field(default_factory=dict)  # role -> seconds until its actors answered
+    resent: dict[str, int] = field(default_factory=dict)  # role -> calls sent again (actor unreachable)
     _open: dict = field(default_factory=dict)
     # Open calls per (role, actor): the driver asks for every actor's count on every event, so a
     # scan of the open calls (O(calls) per question) made its bookkeeping quadratic in the actors.
@@ -64,6 +65,13 @@ class Ledger:
         c.node = str(node[0]) if node else ""
         self.calls.append(c)
         return out
+
+    def abandon(self, key) -> None:
+        """Drop the open call of ``key`` (its actor was unreachable; the driver sends it again)."""
+        c = self._open.pop(key)
+        for k in ((None, None), (c.role, None), (None, c.actor), (c.role, c.actor)):
+            self._counts[k] -= 1
+        self.resent[c.role] = self.resent.get(c.role, 0) + 1
 
     def startup(self, role: str, seconds: float) -> None:
         """Actor start-up (process, imports, models) is neither work nor messaging: kept apart."""
@@ -103,6 +111,9 @@ class Ledger:
         work = sum(r["work_s"] for r in roles.values())
         msg = sum(r["dispatch_s"] + r["return_s"] for r in roles.values())
         put_s = sum(p[1] for p in self.puts)
+        for name, n in self.resent.items():
+            roles.setdefault(name, {"calls": 0, "work_s": 0.0, "dispatch_s": 0.0, "return_s": 0.0, "busy_share": 0.0,
+                                    "actors": actors_per_role.get(name, 1)})["resent"] = n
         for name, secs in self.startups.items():
             roles.setdefault(name, {"calls": 0, "work_s": 0.0, "dispatch_s": 0.0, "return_s": 0.0,
                                     "busy_share": 0.0, "actors": actors_per_role.get(name, 1)})["startup_s"] = round(secs, 3)

@@ -47,3 +47,14 @@ def test_ledger_says_where_each_call_ran():
     nodes = led.summary(6.0, {})["roles"]["verifier"]["nodes"]
     assert nodes == {"node-1": {"calls": 1, "actors": ["verifier-0"], "first_start": 0.1, "last_end": 1.0},
                      "node-2": {"calls": 1, "actors": ["verifier-0"], "first_start": 5.0, "last_end": 6.0}}
+
+
+def test_an_abandoned_call_frees_its_actor_and_is_counted():
+    led = Ledger()
+    led.submit("a", "verifier", "verifier-0", "verify", now=0.0)
+    led.abandon("a")  # its actor was unreachable: sent again as "b"
+    assert led.in_flight("verifier") == 0 and led.in_flight(actor="verifier-0") == 0
+    led.submit("b", "verifier", "verifier-1", "verify", now=1.0)
+    led.done("b", ("B", 1.0, 2.0), now=2.0)
+    v = led.summary(wall_s=2.0, actors_per_role={"verifier": 2})["roles"]["verifier"]
+    assert v["calls"] == 1 and v["resent"] == 1 and v["work_s"] == pytest.approx(1.0)

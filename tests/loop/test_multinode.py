@@ -31,12 +31,14 @@ NODES = ['{"learner": 1, "store": 1}', '{"sampler": 1}', '{"verifier": 1}', '{"v
 # The debug preset, shrunk further (scripted labels over one start, four analytic grasps) so the
 # job takes under a minute on two idle cores, and placed by the resources above.
 OVERRIDES = ["loop.ray_address=auto", "loop.verifier=scripted", "verify.starts=1", "loop.analytic_per_object=4",
-             "loop.verify_per_job=2", "loop.train_min_steps=2", "loop.samplers={num_cpus: 0.5, resources: {sampler: 1}}",
+             "loop.verify_per_job=2", "loop.train_min_steps=2", "loop.placement_wait_s=60",
+             "loop.samplers={num_cpus: 0.5, resources: {sampler: 1}}",
              "loop.verifiers={num_cpus: 0.5, resources: {verifier: 1}}",
              "loop.learner={num_cpus: 0.5, resources: {learner: 1}}", "loop.store={num_cpus: 0, resources: {store: 1}}"]
 # GCS declares a node dead after period x threshold without an answer (Ray's default 3 s x 5):
-# shortened so the test waits ~1.5 s rather than 15 s for the restart.
-FAST_FAILURE = {"RAY_health_check_period_ms": "500", "RAY_health_check_timeout_ms": "1000",
+# shortened so the test waits ~3-6 s rather than 15 s for the restart, with each check given 2 s
+# so that a loaded machine's slow answer is not taken for a dead node.
+FAST_FAILURE = {"RAY_health_check_period_ms": "1000", "RAY_health_check_timeout_ms": "2000",
                 "RAY_health_check_failure_threshold": "3"}
 
 # Runs inside the namespace: once the round has started (the fit is recorded and the rule
@@ -97,7 +99,7 @@ def test_a_worker_node_killed_mid_job_loses_nothing(tmp_path):
     state = tempfile.mkdtemp(prefix="dxn-")  # short: Ray's socket paths have a length limit
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
                DEXTOG_RAY_STATE=state, **FAST_FAILURE)
-    run, fault = tmp_path / "run", tmp_path / "fault.json"
+    run, fault, job_log = tmp_path / "run", tmp_path / "fault.json", tmp_path / "job.log"
 
     def sh(*args, timeout=300, **kw):
         return subprocess.run([str(SCRIPT), *args], cwd=ROOT, env=env, capture_output=True, text=True,
@@ -111,14 +113,29 @@ def test_a_worker_node_killed_mid_job_loses_nothing(tmp_path):
         job = subprocess.Popen([str(SCRIPT), "submit", "--", "python", "-m", "dextog_dist.loop", "--config",
                                 "configs/debug.yaml", "--set", f"run_dir={run}", *[a for o in OVERRIDES for a in
                                                                                    ("--set", o)]],
-                               cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                               cwd=ROOT, env=env, stdout=job_log.open("w"), stderr=subprocess.STDOUT, text=True)
+        hit = None
         try:
-            r = sh("exec", "--", "python", "-c", FAULT, str(run), str(fault), timeout=600)
-            assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
-            log, _ = job.communicate(timeout=600)
+            # The fault script waits for the round; a job that ends first is the failure to show
+            # (its log), not a wait to the fault script's deadline.
+            hit = subprocess.Popen([str(SCRIPT), "exec", "--", "python", "-c", FAULT, str(run), str(fault)], cwd=ROOT,
+                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            while hit.poll() is None and job.poll() is None:
+                time.sleep(0.2)
+            if hit.poll() is None:
+                time.sleep(5.0)  # the round may have begun just before the job ended
+            if hit.poll() is None:
+                hit.kill()
+                pytest.fail(f"the job ended before its round began (rc {job.returncode}):\n"
+                            f"{job_log.read_text()[-4000:]}")
+            out, _ = hit.communicate()
+            assert hit.returncode == 0, out[-3000:]
+            job.wait(timeout=600)
         finally:
-            if job.poll() is None:
-                job.kill()
+            for p in (job, hit):
+                if p is not None and p.poll() is None:
+                    p.kill()
+        log = job_log.read_text()
         assert job.returncode == 0 and "succeeded" in log, log[-4000:]
     finally:
         sh("stop", timeout=120)
@@ -151,7 +168,7 @@ def test_a_worker_node_killed_mid_job_loses_nothing(tmp_path):
     first = roles["verifier"]["nodes"][spare]["first_start"]
     figures = {"acknowledged_before_fault": len(f["acked"]), "records_after": int(len(uids)),
                "duplicates": int(len(uids) - len(set(uids))), "pending_after": store.pending(),
-               "verified": rep["rounds"][0]["verified"],
+               "verified": rep["rounds"][0]["verified"], "calls_resent": roles["verifier"].get("resent", 0),
                # from the kill to the restarted verifier's first work: detection, restart, retry
                "restart_delay_s": round(first - f["t_kill"], 2),
                # the call in flight when its node died, redone: from its start to the kill
