@@ -553,7 +553,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train DexDiffu on datasets -> a checkpoint folder")
     tr.add_argument("datasets", nargs="+", type=Path)
     tr.add_argument("--out", type=Path, required=True, help="checkpoint folder")
-    tr.add_argument("--kind", default="dexdiffu", choices=["dexdiffu", "cvae"], help="cvae: the GraspTTA-TOG baseline")
+    tr.add_argument("--kind", default="dexdiffu", choices=["dexdiffu", "cvae", "grasptta", "unidexgrasp"],
+                    help="cvae: a text-conditioned CVAE; grasptta / unidexgrasp: the paper's GraspTTA-TOG and "
+                         "UniDexGrasp-TOG baselines")
     tr.add_argument("--tasks", nargs="+", default=None, help="only grasps of these tasks")
     tr.add_argument("--sources", nargs="+", default=None, help="only grasps of these sources (analytic, rule, ...)")
     tr.add_argument("--epochs", type=_positive_int, default=None, help="default: diffusion.epochs")

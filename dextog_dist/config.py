@@ -420,15 +420,24 @@ class DiffusionConfig:
     # Task-conditioned refinement (diffusion.refine with a task): the task's soft rule
     # (grasp.rules.rule_energy, m) joins the energy with this weight; 0 = off.
     refine_task_weight: float = 1.0
-    # The CVAE baseline (GraspTTA-TOG) trained through the same commands (--kind cvae).
+    # The CVAE baseline (GraspTTA-TOG's generator) and GraspTTA-TOG's CVAE (--kind cvae / grasptta).
     cvae_latent: int = 64
     cvae_kl_weight: float = 1e-2
+    # The GraspTTA-TOG and UniDexGrasp-TOG baselines (--kind grasptta / unidexgrasp;
+    # diffusion.baselines). Contact map 2 - 2 sigmoid(contact_scale x distance): 0.5 at ~1 cm.
+    contact_scale: float = 100.0
+    contact_train_noise: float = 0.1  # ContactNet's inputs: data grasps perturbed by this (network units)
+    tta_steps: int = 20  # contact-consistency adaptation steps after sampling (0: none)
+    tta_lr: float = 0.01
+    flow_steps: int = 8  # GraspGlow's actnorm-linear-coupling steps
+    flow_temperature: float = 0.8  # the flow's latent scale when sampling (Glow's reduced temperature)
 
     # The fields that fix a model's networks and its pose space: a checkpoint's values of these
     # go with its weights; everything else (training, sampling, refinement) is the run's.
     NETWORK_FIELDS = ("steps", "schedule", "beta_start", "beta_end", "object_points", "hand_points", "point_feature",
                       "point_activation", "text_feature", "time_feature", "hidden", "units", "hand_encoder",
-                      "trans_scale", "trans_origin", "trans_clip", "rot_scale", "cvae_latent")
+                      "trans_scale", "trans_origin", "trans_clip", "rot_scale", "cvae_latent", "contact_scale",
+                      "flow_steps")
 
     def with_network_of(self, other: DiffusionConfig) -> DiffusionConfig:
         """This run's settings with ``other``'s (a checkpoint's) network and pose-space fields."""
@@ -466,6 +475,15 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.refine_task_weight must be >= 0, got {self.refine_task_weight}")
         if self.refine_patience < 0:
             raise ConfigError(f"diffusion.refine_patience must be >= 0, got {self.refine_patience}")
+        for k in ("tta_steps", "flow_steps"):
+            if getattr(self, k) < 0 or (k == "flow_steps" and self.flow_steps == 0):
+                raise ConfigError(f"diffusion.{k} must be {'positive' if k == 'flow_steps' else '>= 0'}, "
+                                  f"got {getattr(self, k)}")
+        for k in ("contact_scale", "tta_lr", "flow_temperature"):
+            if not getattr(self, k) > 0:
+                raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
+        if not self.contact_train_noise >= 0:
+            raise ConfigError(f"diffusion.contact_train_noise must be >= 0, got {self.contact_train_noise}")
         if self.refine_contact_steps < 0:
             raise ConfigError(f"diffusion.refine_contact_steps must be >= 0, got {self.refine_contact_steps}")
         if self.refine_contact_weight < 0:

@@ -1,6 +1,7 @@
-"""The CVAE baseline (the paper's GraspTTA-TOG): a conditional VAE over the same normalised
-pose, conditioned on the same object PointNet feature and the same text MLP (the text embedding
-in place of GraspTTA's grasp-type code), trained and sampled through the same commands.
+"""A conditional VAE baseline (GraspTTA-TOG's generator without its ContactNet and test-time
+adaptation: ``baselines.GraspTTA``) over the same normalised pose, conditioned on the same
+object PointNet feature and the same text MLP (the text embedding in place of GraspTTA's
+grasp-type code), trained and sampled through the same commands.
 
 Encoder q(z | x0, c) and decoder p(x0 | z, c) are residual MLPs (the Diffu Units, which
 re-read the condition at every block). Loss = pose MSE + lambda_R * hand-cloud reconstruction

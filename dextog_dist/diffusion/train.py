@@ -39,6 +39,9 @@ CHECKPOINT_FORMAT = "dextog-checkpoint"
 CHECKPOINT_VERSION = 1
 
 
+MODEL_KINDS = ("dexdiffu", "cvae", "grasptta", "unidexgrasp")
+
+
 def build_model(kind: str, hand, cfg: DiffusionConfig, text_dim: int):
     if kind == "dexdiffu":
         from dextog_dist.diffusion.model import DexDiffu
@@ -48,7 +51,11 @@ def build_model(kind: str, hand, cfg: DiffusionConfig, text_dim: int):
         from dextog_dist.diffusion.cvae import GraspCVAE
 
         return GraspCVAE(hand, cfg, text_dim)
-    raise ValueError(f"unknown model kind {kind!r}: use 'dexdiffu' or 'cvae'")
+    if kind in ("grasptta", "unidexgrasp"):
+        from dextog_dist.diffusion.baselines import GraspTTA, UniDexGrasp
+
+        return (GraspTTA if kind == "grasptta" else UniDexGrasp)(hand, cfg, text_dim)
+    raise ValueError(f"unknown model kind {kind!r}: use one of {MODEL_KINDS}")
 
 
 def init_model(folder: str | Path, hand, cfg: DiffusionConfig, kind: str, text_encoder: str, text_dim: int):
