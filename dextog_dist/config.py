@@ -801,6 +801,10 @@ class LoopConfig:
             raise ConfigError(f"loop.adapters must be a module name, got {self.adapters!r}")
 
 
+# The benchmark's baseline generators (model kinds) and the names their rows carry.
+BASELINE_LABELS = {"cvae": "CVAE", "grasptta": "GraspTTA-TOG", "unidexgrasp": "UniDexGrasp-TOG"}
+
+
 @dataclass
 class EvalConfig:
     """The benchmark (``dextog eval RUN_DIR``): the paper's tables measured on a run's outputs."""
@@ -816,11 +820,18 @@ class EvalConfig:
     # Table IV: PPO frames per (task, object, data) for the policy each data trains (0: no PPO rows)
     ppo_frames: int = 2000
     sheet_grasps: int = 2  # grasps per task and split in the report's picture sheet
+    # The generators compared with DexDiffu in Tables I and II, each trained on the run's dataset
+    # with the same budget: the paper's "grasptta" and "unidexgrasp", and "cvae" (GraspTTA-TOG's
+    # generator without its adaptation: what the adaptation adds).
+    baselines: list[str] = field(default_factory=lambda: ["grasptta", "unidexgrasp"])
 
     def __post_init__(self):
         for k in ("n", "train_epochs", "analytic_per_object", "verify_max", "train_min_steps"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"eval.{k} must be positive, got {getattr(self, k)}")
+        bad = [b for b in self.baselines if b not in BASELINE_LABELS]
+        if bad or len(set(self.baselines)) != len(self.baselines):
+            raise ConfigError(f"eval.baselines: {self.baselines} must name each of {list(BASELINE_LABELS)} at most once")
         for k in ("seen_per_family", "unseen_per_family", "ppo_frames", "sheet_grasps"):
             if getattr(self, k) < 0:
                 raise ConfigError(f"eval.{k} must be >= 0, got {getattr(self, k)}")

@@ -112,3 +112,12 @@ def test_task_weights_apply_to_that_task_only():
     default = Config().synthesis
     assert (default.for_task("cap_twist").w_spen, default.for_task("cap_twist").w_task) == (100.0, 300.0)
     assert default.for_task("cap_twist").accept_spen_mm == default.accept_spen_mm  # thresholds stay
+
+
+def test_eval_baselines_must_be_known_kinds_once_each():
+    from dextog_dist.config import ConfigError, EvalConfig
+
+    assert EvalConfig(baselines=["cvae", "unidexgrasp"]).baselines == ["cvae", "unidexgrasp"]
+    for bad in (["graspnet"], ["grasptta", "grasptta"]):
+        with pytest.raises(ConfigError, match="eval.baselines"):
+            EvalConfig(baselines=bad)

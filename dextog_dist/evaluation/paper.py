@@ -8,17 +8,17 @@ TASKS = ("stapler_click", "spray_press", "spray_trigger", "cap_twist", "pen_pres
 
 # Table I, task-agnostic grasps: (Q1, penetration cm) on seen and unseen objects.
 TASK_AGNOSTIC = {
-    "GraspTTA": {"seen": (0.0391, 0.832), "unseen": (0.0178, 0.923)},
-    "UniDexGrasp": {"seen": (0.0734, 0.201), "unseen": (0.0698, 0.255)},
+    "GraspTTA-TOG": {"seen": (0.0391, 0.832), "unseen": (0.0178, 0.923)},
+    "UniDexGrasp-TOG": {"seen": (0.0734, 0.201), "unseen": (0.0698, 0.255)},
     "DexDiffu": {"seen": (0.1067, 0.410), "unseen": (0.0930, 0.385)},
 }
 
 # Table II, task-oriented success with the RL policy (share of grasps), per task.
 TASK_SUCCESS = {
     "dataset (seen)": dict(zip(TASKS, (0.85, 0.57, 0.70, 0.81, 0.26))),
-    "CVAE (seen)": dict(zip(TASKS, (0.10, 0.12, 0.00, 0.00, 0.12))),
+    "GraspTTA-TOG (seen)": dict(zip(TASKS, (0.10, 0.12, 0.00, 0.00, 0.12))),
     "DexDiffu (seen)": dict(zip(TASKS, (0.67, 0.28, 0.54, 0.73, 0.19))),
-    "CVAE (unseen)": dict(zip(TASKS, (0.04, 0.09, 0.00, 0.00, 0.03))),
+    "GraspTTA-TOG (unseen)": dict(zip(TASKS, (0.04, 0.09, 0.00, 0.00, 0.03))),
     "DexDiffu (unseen)": dict(zip(TASKS, (0.46, 0.14, 0.27, 0.41, 0.15))),
 }
 

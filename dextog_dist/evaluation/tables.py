@@ -3,14 +3,15 @@
 Inputs: the run's dataset (``RUN_DIR/dataset``, format v1: analytic, rule and loop grasps of
 the seen objects) and its DexDiffu checkpoint (``RUN_DIR/checkpoint``, the loop's learner).
 The evaluation trains what the tables compare against on the same dataset with the same budget
-(``eval.train_epochs``), into ``RUN_DIR/eval/models``: the CVAE baseline (GraspTTA with the text
-embedding, as the paper modifies it) and, for the Emb_H ablation, DexDiffu with and without the
-hand encoder. Unseen objects are benchmark objects no training set holds.
+(``eval.train_epochs``), into ``RUN_DIR/eval/models``: the baselines of ``eval.baselines``
+(GraspTTA-TOG and UniDexGrasp-TOG with the text embedding, as the paper modifies them, and
+GraspTTA-TOG's CVAE without its adaptation) and, for the Emb_H ablation, DexDiffu with and
+without the hand encoder. Unseen objects are benchmark objects no training set holds.
 
 Protocol (every cell carries its sample count; sampled cells are a mean over ``eval.seeds`` with
 the standard deviation of the per-seed figures):
 * Table I, task-agnostic: n grasps per object without text, refined (test-time collision
-  handling, E_pen descent; applied to the CVAE as well, standing in for GraspTTA's own TTA);
+  handling, E_pen descent; applied to every baseline too, after its own adaptation);
   Q1 (``grasp.metrics`` protocol) and penetration (cm). Analytic row: the dataset's analytic
   grasps on seen objects, freshly synthesised ones (no lift filter) on unseen objects.
 * Table II, task success: per task, n grasps per object of its family conditioned on a
@@ -101,8 +102,8 @@ def _train_models(cfg: Config, ds_root: Path, out: Path, hand, encoder, progress
     d = cfg.diffusion
     data = load_training_set([ds_root], hand, encoder, d.object_points, d.object_clouds)
     epochs = epochs_for(len(data), d.batch, cfg.eval.train_epochs, cfg.eval.train_min_steps)
-    for name, kind, hand_encoder in (("cvae", "cvae", True), ("dexdiffu_hand", "dexdiffu", True),
-                                     ("dexdiffu_nohand", "dexdiffu", False)):
+    for name, kind, hand_encoder in ([(b, b, True) for b in cfg.eval.baselines] +
+                                     [("dexdiffu_hand", "dexdiffu", True), ("dexdiffu_nohand", "dexdiffu", False)]):
         folder = out / name
         if (folder / "meta.json").is_file() and int(read_meta(folder)["epoch"]) >= epochs:
             models[name] = load_checkpoint(folder, hand)[0]
@@ -230,7 +231,7 @@ def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples
     from dextog_dist.records import from_columns
     from dextog_dist.stages import synthesize
 
-    rows = {"analytic": {}, "CVAE": {}, "DexDiffu": {}}
+    rows = {"analytic": {}, **{label: {} for label, _ in _generators(cfg)}}
     for split in ("seen", "unseen"):
         objs = [o for o, s in objects if s == split]
         if not objs:
@@ -251,7 +252,7 @@ def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples
             q, p = torch.cat(q_a), torch.cat(p_a)
             rows["analytic"][split] = {"q1": cell(float(q.mean()), len(q)), "pen_cm": cell(float(p.mean()), len(p))}
             out_samples[f"pen_analytic_{split}"] = p.tolist()
-        for label, name in (("CVAE", "cvae"), ("DexDiffu", "dexdiffu")):
+        for label, name in _generators(cfg):
             qs, ps = {}, {}
             for seed in cfg.eval.seeds:
                 for obj in objs:
@@ -261,6 +262,13 @@ def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples
                                   "pen_cm": _split_cells(ps, lambda x: float(x.mean()))}
             out_samples[f"pen_{name}_{split}"] = torch.cat([torch.cat(v) for v in ps.values()]).tolist()
     return {"title": "Task-agnostic grasps: Q1 and penetration (cm)", "rows": rows}
+
+
+def _generators(cfg) -> list[tuple[str, str]]:
+    """(row label, model name) of the baselines, then DexDiffu."""
+    from dextog_dist.config import BASELINE_LABELS
+
+    return [(BASELINE_LABELS[b], b) for b in cfg.eval.baselines] + [("DexDiffu", "dexdiffu")]
 
 
 def _table_ablation(cfg, objects, models, draws) -> dict:
@@ -292,8 +300,8 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
     from dextog_dist.stages import rule_filter
     from dextog_dist.tasks import TASKS
 
-    rows: dict = {"dataset (seen)": {}, "CVAE (seen)": {}, "DexDiffu (seen)": {}, "CVAE (unseen)": {},
-                  "DexDiffu (unseen)": {}}
+    rows: dict = {"dataset (seen)": {}, **{f"{label} ({split})": {} for split in ("seen", "unseen")
+                                           for label, _ in _generators(cfg)}}
     language = []
     for task_id in tqdm(tasks, desc="table II tasks", disable=not progress, leave=False):
         fam = TASKS[task_id].family
@@ -310,7 +318,7 @@ def _table_success(cfg, hand, objects, ds_cols, models, draws, verify, tasks, pr
         for split in ("seen", "unseen"):
             objs = [o for o, s in objects if s == split and o.family == fam]
             lang = {"task": task_id, "split": split}
-            for label, name in (("CVAE", "cvae"), ("DexDiffu", "dexdiffu")):
+            for label, name in _generators(cfg):
                 phrasings = ("train", "heldout") if name == "dexdiffu" else ("train",)
                 for phr in phrasings:
                     rates, rates_s, rules, n_ver, n_ver_s, n_rule = [], [], [], 0, 0, 0

@@ -74,15 +74,18 @@ def test_eval_produces_every_table_and_the_report_renders(tiny_run):
     rep = evaluate_run(tiny_run, _cfg(), progress=False)
     assert rep == read_tables(tiny_run) or json.loads(json.dumps(rep)) == read_tables(tiny_run)
     t = rep["tables"]
-    assert set(t["task_agnostic"]["rows"]) == {"analytic", "CVAE", "DexDiffu"}
-    # Every paper row, and the scripted controller's beside each (the same grasps and starts).
-    assert set(t["task_success"]["rows"]) == set(paper.TASK_SUCCESS) | {f"{r}, scripted" for r in paper.TASK_SUCCESS}
+    assert set(t["task_agnostic"]["rows"]) == {"analytic", "GraspTTA-TOG", "UniDexGrasp-TOG", "DexDiffu"}
+    assert set(paper.TASK_AGNOSTIC) <= set(t["task_agnostic"]["rows"])
+    # Every paper row (and UniDexGrasp-TOG's, which the paper's Table II lacks), and the scripted
+    # controller's beside each (the same grasps and starts).
+    ours = set(paper.TASK_SUCCESS) | {"UniDexGrasp-TOG (seen)", "UniDexGrasp-TOG (unseen)"}
+    assert set(t["task_success"]["rows"]) == ours | {f"{r}, scripted" for r in ours}
     assert set(t["ablation"]["rows"]) == set(paper.ABLATION)
     assert set(t["loop_effect"]["rows"]) == set(paper.LOOP_EFFECT) | {f"{r}, scripted on its own grasps"
                                                                       for r in paper.LOOP_EFFECT}
     assert rep["tasks"] == ["cap_twist"] and {o["split"] for o in rep["objects"]} == {"seen", "unseen"}
     for split in ("seen", "unseen"):
-        for name in ("CVAE", "DexDiffu"):
+        for name in ("GraspTTA-TOG", "UniDexGrasp-TOG", "DexDiffu"):
             row = t["task_agnostic"]["rows"][name][split]
             assert row["q1"]["n"] == 3 * 2 and math.isfinite(row["q1"]["mean"]) and row["q1"]["sd"] is not None
             assert math.isfinite(row["pen_cm"]["mean"]) and row["pen_cm"]["mean"] >= 0
