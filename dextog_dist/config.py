@@ -427,6 +427,7 @@ class DiffusionConfig:
     # diffusion.baselines). Contact map 2 - 2 sigmoid(contact_scale x distance): 0.5 at ~1 cm.
     contact_scale: float = 100.0
     contact_train_noise: float = 0.1  # ContactNet's inputs: data grasps perturbed by this (network units)
+    contact_points: int = 256  # object points of the contact maps (a random subset of the cloud)
     tta_steps: int = 20  # contact-consistency adaptation steps after sampling (0: none)
     tta_lr: float = 0.01
     flow_steps: int = 8  # GraspGlow's actnorm-linear-coupling steps
@@ -452,7 +453,7 @@ class DiffusionConfig:
     def __post_init__(self):
         for k in ("steps", "object_points", "hand_points", "point_feature", "text_feature", "time_feature",
                   "hidden", "units", "batch", "epochs", "object_clouds", "sample_steps", "refine_object_points",
-                  "cvae_latent"):
+                  "cvae_latent", "contact_points"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
         if self.schedule not in ("cosine", "linear"):

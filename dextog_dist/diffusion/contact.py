@@ -24,24 +24,39 @@ from dextog_dist.diffusion.networks import with_flag
 
 def contact_map(object_points: torch.Tensor, hand_points: torch.Tensor, scale: float) -> torch.Tensor:
     """B,N1,3 object and B,N2,3 hand points (metres) -> B,N1 contact values in (0, 1]."""
-    d = torch.cdist(object_points, hand_points).amin(-1)
+    # The nearest hand point found without gradients, the distance to it with them: the same
+    # values and gradients as a min over the full distance matrix, without back-propagating
+    # through B x N1 x N2 distances (most of the adaptation's time and memory when it did).
+    with torch.no_grad():
+        nn_idx = torch.cdist(object_points, hand_points).argmin(-1)
+    nearest = torch.gather(hand_points, 1, nn_idx[..., None].expand(-1, -1, 3))
+    d = (object_points - nearest).norm(dim=-1)
     return 2.0 - 2.0 * torch.sigmoid(scale * d)
 
 
-class ContactNet(nn.Module):
-    """(object cloud B,N1,3, hand cloud B,N2,3, both in units of trans_scale) -> B,N1 in (0, 1)."""
+def contact_points(object_points: torch.Tensor, n: int) -> torch.Tensor:
+    """The first n points of ...,N,3 clouds (surface samples in random order: a random subset),
+    the object points that contact maps, ContactNet and the adaptation use."""
+    return object_points[..., :n, :]
 
-    def __init__(self, width: int = 128):
+
+class ContactNet(nn.Module):
+    """(object cloud B,N1,3, hand cloud B,N2,3, both in units of trans_scale) -> B,N1 in (0, 1).
+    Narrow (64 per point) on purpose: it runs at every adaptation step on every sample's
+    N1 + N2 points, and at 128 wide it was ~90% of GraspTTA-TOG's sampling time."""
+
+    def __init__(self, width: int = 64):
         super().__init__()
-        self.local = nn.Sequential(nn.Linear(4, 64), nn.SiLU(), nn.Linear(64, width), nn.SiLU())
-        self.glob = nn.Sequential(nn.Linear(width, 2 * width), nn.SiLU(), nn.Linear(2 * width, 2 * width))
-        self.head = nn.Sequential(nn.Linear(width + 2 * width, width), nn.SiLU(), nn.Linear(width, 1))
+        self.local = nn.Sequential(nn.Linear(4, width // 2), nn.SiLU(), nn.Linear(width // 2, width), nn.SiLU())
+        self.point = nn.Linear(width, 2 * width)  # per point, then max-pooled over the joint cloud
+        self.glob = nn.Sequential(nn.SiLU(), nn.Linear(2 * width, 2 * width))
+        self.head = nn.Sequential(nn.Linear(3 * width, width), nn.SiLU(), nn.Linear(width, 1))
 
     def forward(self, object_points: torch.Tensor, hand_points: torch.Tensor) -> torch.Tensor:
         n1 = object_points.shape[-2]
         pts = torch.cat((with_flag(object_points, 0.0), with_flag(hand_points, 1.0)), -2)
         f = self.local(pts)
-        g = self.glob(f).amax(-2, keepdim=True).expand(-1, n1, -1)
+        g = self.glob(self.point(f).amax(-2))[:, None].expand(-1, n1, -1)
         return torch.sigmoid(self.head(torch.cat((f[:, :n1], g), -1))[..., 0])
 
 
@@ -50,6 +65,7 @@ def contact_loss(model, x0: torch.Tensor, object_points: torch.Tensor, generator
     ``cfg.contact_train_noise`` (network units) in, the clean grasp's map as the target.
     ``object_points``: B,N1,3 in the network frame (metres)."""
     cfg = model.cfg
+    object_points = contact_points(object_points, cfg.contact_points)
     noise = torch.randn(x0.shape, generator=generator).to(x0.device) * cfg.contact_train_noise
     with torch.no_grad():
         target = contact_map(object_points, model.hand_cloud(x0), cfg.contact_scale)
@@ -73,7 +89,7 @@ def adapt(model, x: torch.Tensor, object_points: torch.Tensor, steps: int, lr: f
     keeps its best iterate. -> (poses, {"before", "after"}: B objectives)."""
     if steps <= 0:
         return x, {}
-    obj = object_points.expand(x.shape[0], -1, -1)
+    obj = contact_points(object_points, model.cfg.contact_points).expand(x.shape[0], -1, -1)
     best = x.detach().clone()
     with torch.enable_grad():
         v = x.detach().clone().requires_grad_(True)
