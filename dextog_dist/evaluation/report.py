@@ -227,7 +227,8 @@ def write_report(run_dir: str | Path, bench_dir: str | Path = "bench/results", p
              f"({rep['machine']['threads']} threads). Paper rows: AKB-48 objects in RFUniverse; ours: generated "
              "objects in ManiSkill/SAPIEN."), "",
              "Reproduce: `python -m dextog_dist.loop` then `dextog eval RUN_DIR` and `dextog report RUN_DIR`.", ""]
-    lines += ["## Table I: task-agnostic grasps", "", *_table_agnostic(tables["task_agnostic"]), ""]
+    lines += ["## Table I: task-agnostic grasps", "", tables["task_agnostic"]["title"] + ".", "",
+              *_table_agnostic(tables["task_agnostic"]), ""]
     lines += ["## Table II: task-oriented success", "", *_table_tasks(tables["task_success"], tasks, paper.TASK_SUCCESS), ""]
     lines += ["## Table III: ablations", "", tables["ablation"]["title"] + ".", "", *_table_ablation(tables["ablation"]), ""]
     lines += ["## Table IV: the loop's effect", "", tables["loop_effect"]["title"] + ".", "",

@@ -261,7 +261,11 @@ def _table_task_agnostic(cfg, hand, objects, ds_cols, models, draws, out_samples
             rows[label][split] = {"q1": _split_cells(qs, lambda x: float(x.mean())),
                                   "pen_cm": _split_cells(ps, lambda x: float(x.mean()))}
             out_samples[f"pen_{name}_{split}"] = torch.cat([torch.cat(v) for v in ps.values()]).tolist()
-    return {"title": "Task-agnostic grasps: Q1 and penetration (cm)", "rows": rows}
+    e = cfg.eval
+    return {"title": (f"Task-agnostic grasps: Q1 and penetration (cm); the baselines trained on the run's dataset "
+                      f"for {e.train_epochs} epochs and at least {e.train_min_steps} steps, DexDiffu is the run's "
+                      f"checkpoint ({cfg.loop.rounds} loop rounds of at least {cfg.loop.train_min_steps} steps)"),
+            "rows": rows}
 
 
 def _generators(cfg) -> list[tuple[str, str]]:
