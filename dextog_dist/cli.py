@@ -389,7 +389,7 @@ def _generate(args) -> int:
     from dextog_dist.hand.model import HandModel
     from dextog_dist.language.encoder import TextEncoder
     from dextog_dist.objects.library import UNSEEN_SEEDS
-    from dextog_dist.records import TASK_AGNOSTIC, Provenance, to_columns
+    from dextog_dist.records import Provenance, to_columns
     from dextog_dist.stages import generate
     from dextog_dist.tasks import get_task
 
