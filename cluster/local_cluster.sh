@@ -7,7 +7,7 @@
 #   cluster/local_cluster.sh start N [RES...]     # a head and N workers in a fresh network namespace;
 #                                                 # RES: each node's custom resources as JSON, head first,
 #                                                 # e.g. '{"learner":2}' '{"sampler":1}' '{"verifier":1}'
-#   cluster/local_cluster.sh submit [--no-wait] -- python -m dextog_dist.loop --config configs/debug.yaml
+#   cluster/local_cluster.sh submit [--no-wait] [--no-upload] -- python -m dextog_dist.loop --config configs/debug.yaml
 #   cluster/local_cluster.sh exec -- CMD...       # CMD where the cluster's clients can reach it
 #   cluster/local_cluster.sh stop
 # Why a namespace for workers: Ray 2.6x refuses a second node while the variable above is 0, and
@@ -130,15 +130,18 @@ case "${1:-}" in
     ;;
   submit)
     shift
-    nowait=()
+    nowait=() upload=(--working-dir .)
     [ "${1:-}" = "--no-wait" ] && { nowait=(--no-wait); shift; }
+    # --no-upload: the code the nodes import is the installed project (every node here shares this
+    # machine's files), not a working-dir package; paths in CMD must then be absolute.
+    [ "${1:-}" = "--no-upload" ] && { upload=(); shift; }
     [ "${1:-}" = "--" ] && shift
     # Right after `start` the head's job agent may not have registered yet (Ray answers 500 "No
     # available agent to submit job"; seen on a loaded machine): try again for up to a minute.
     err="$STATE/submit.err"
     for try in $(seq 1 20); do
       set +e
-      in_ns "$RAY" job submit "${nowait[@]}" --address http://127.0.0.1:8265 --working-dir . -- "$@" \
+      in_ns "$RAY" job submit "${nowait[@]}" --address http://127.0.0.1:8265 "${upload[@]}" -- "$@" \
         2> >(tee "$err" >&2)
       rc=$?
       set -e
@@ -166,6 +169,6 @@ case "${1:-}" in
     fi
     rm -f "$STATE/t/ray_current_cluster" "$STATE/ready" "$STATE/failed" "$STATE/running"
     ;;
-  *) echo "usage: $0 start [WORKERS [RESOURCES_JSON...]] | submit [--no-wait] -- CMD... | exec -- CMD... | stop" >&2
+  *) echo "usage: $0 start [WORKERS [RESOURCES_JSON...]] | submit [--no-wait] [--no-upload] -- CMD... | exec -- CMD... | stop" >&2
      exit 2 ;;
 esac

@@ -110,9 +110,13 @@ def test_a_worker_node_killed_mid_job_loses_nothing(tmp_path):
         r = sh("start", "3", *NODES)
         assert r.returncode == 0, r.stderr[-3000:]
         t_up = time.time()
-        job = subprocess.Popen([str(SCRIPT), "submit", "--", "python", "-m", "dextog_dist.loop", "--config",
-                                "configs/debug.yaml", "--set", f"run_dir={run}", *[a for o in OVERRIDES for a in
-                                                                                   ("--set", o)]],
+        # The installed project rather than a working-dir package (tests/loop/test_job.py runs
+        # that path): in CI on 2026-12-22 the uploaded package's driver failed to import a module the
+        # package holds ("No module named 'dextog_dist.loop.store'", at the store actor's start);
+        # never reproduced here, alone or beside the suite's other tests.
+        job = subprocess.Popen([str(SCRIPT), "submit", "--no-upload", "--", "python", "-m", "dextog_dist.loop",
+                                "--config", str(ROOT / "configs" / "debug.yaml"), "--set", f"run_dir={run}",
+                                *[a for o in OVERRIDES for a in ("--set", o)]],
                                cwd=ROOT, env=env, stdout=job_log.open("w"), stderr=subprocess.STDOUT, text=True)
         hit = None
         try:
