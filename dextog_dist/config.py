@@ -453,7 +453,7 @@ class DiffusionConfig:
     def __post_init__(self):
         for k in ("steps", "object_points", "hand_points", "point_feature", "text_feature", "time_feature",
                   "hidden", "units", "batch", "epochs", "object_clouds", "sample_steps", "refine_object_points",
-                  "cvae_latent", "contact_points"):
+                  "cvae_latent", "contact_points", "flow_steps"):
             if getattr(self, k) <= 0:
                 raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")
         if self.schedule not in ("cosine", "linear"):
@@ -476,10 +476,8 @@ class DiffusionConfig:
             raise ConfigError(f"diffusion.refine_task_weight must be >= 0, got {self.refine_task_weight}")
         if self.refine_patience < 0:
             raise ConfigError(f"diffusion.refine_patience must be >= 0, got {self.refine_patience}")
-        for k in ("tta_steps", "flow_steps"):
-            if getattr(self, k) < 0 or (k == "flow_steps" and self.flow_steps == 0):
-                raise ConfigError(f"diffusion.{k} must be {'positive' if k == 'flow_steps' else '>= 0'}, "
-                                  f"got {getattr(self, k)}")
+        if self.tta_steps < 0:
+            raise ConfigError(f"diffusion.tta_steps must be >= 0, got {self.tta_steps}")
         for k in ("contact_scale", "tta_lr", "flow_temperature"):
             if not getattr(self, k) > 0:
                 raise ConfigError(f"diffusion.{k} must be positive, got {getattr(self, k)}")

@@ -51,12 +51,8 @@ class GraspTTA(GraspCVAE):
                clip_x0: float = 1.2, eta=None) -> GraspPose:
         """The CVAE's decoder, then ``cfg.tta_steps`` of contact-consistency adaptation; the
         diffusion sampling keywords are accepted for the common interface and ignored."""
-        dev, obj_feat, text_feat, origin = self._conditions(object_points, n, text_emb)
-        c = self.cond_norm(torch.cat((obj_feat, text_feat), -1))
-        z = torch.randn(n, self.cfg.cvae_latent, generator=generator).to(dev)
-        b = self.x0_bounds(clip_x0).to(dev)
-        x = torch.clamp(self.decoder(z, c), -b, b)
-        x, _ = adapt(self, x, _network_cloud(object_points, origin, dev), self.cfg.tta_steps, self.cfg.tta_lr)
+        x, origin, b = self.decode(object_points, n, text_emb, generator, clip_x0)
+        x, _ = adapt(self, x, _network_cloud(object_points, origin, x.device), self.cfg.tta_steps, self.cfg.tta_lr)
         return self.finish(torch.clamp(x, -b, b), origin)
 
 

@@ -94,19 +94,16 @@ def adapt(model, x: torch.Tensor, object_points: torch.Tensor, steps: int, lr: f
     with torch.enable_grad():
         v = x.detach().clone().requires_grad_(True)
         opt = torch.optim.Adam([v], lr=lr)
-        first = best_e = None
-        for _ in range(steps):
+        for i in range(steps + 1):  # the objective at every iterate, the last one's too
             e = consistency(model, v, obj)
             with torch.no_grad():
-                if first is None:
+                if i == 0:
                     first, best_e = e.detach().clone(), e.detach().clone()
                 better = e < best_e
                 best[better], best_e[better] = v.detach()[better], e.detach()[better]
+            if i == steps:
+                break
             opt.zero_grad()
             e.sum().backward()
             opt.step()
-        with torch.no_grad():
-            e = consistency(model, v, obj)
-            better = e < best_e
-            best[better], best_e[better] = v.detach()[better], e[better]
     return best, {"before": first, "after": best_e}

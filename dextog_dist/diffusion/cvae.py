@@ -68,8 +68,14 @@ class GraspCVAE(GraspGenerator):
                generator: torch.Generator | None = None, clip_x0: float = 1.2, eta: float | None = None) -> GraspPose:
         """n grasps for one object cloud; ``sampler``, ``steps``, ``guidance`` and ``eta`` are accepted for
         the common interface and ignored (one decoder pass)."""
+        x, origin, _ = self.decode(object_points, n, text_emb, generator, clip_x0)
+        return self.finish(x, origin)
+
+    def decode(self, object_points: torch.Tensor, n: int, text_emb: torch.Tensor | None,
+               generator: torch.Generator | None, clip_x0: float) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """n decoder samples in network space, clamped -> (x n,D, frame origin 3, the bound D)."""
         dev, obj_feat, text_feat, origin = self._conditions(object_points, n, text_emb)
         c = self.cond_norm(torch.cat((obj_feat, text_feat), -1))
         z = torch.randn(n, self.cfg.cvae_latent, generator=generator).to(dev)
         b = self.x0_bounds(clip_x0).to(dev)
-        return self.finish(torch.clamp(self.decoder(z, c), -b, b), origin)
+        return torch.clamp(self.decoder(z, c), -b, b), origin, b

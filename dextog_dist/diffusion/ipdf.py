@@ -15,28 +15,21 @@ from __future__ import annotations
 
 import math
 
+import pytorch_kinematics.transforms as T
 import torch
 from torch import nn
 
 
-def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:
-    """...,4 unit quaternions (w, x, y, z) -> ...,3,3."""
-    w, x, y, z = q.unbind(-1)
-    return torch.stack((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)), -1).reshape(q.shape[:-1] + (3, 3))
-
-
 def uniform_rotations(n: int, generator: torch.Generator | None = None) -> torch.Tensor:
-    """n rotations uniform on SO(3) (Haar): normalised 4-d Gaussians as quaternions."""
+    """n rotations uniform on SO(3) (Haar): normalised 4-d Gaussians as quaternions (seeded by
+    ``generator``, which pytorch_kinematics' random_rotations does not take)."""
     q = torch.randn(n, 4, generator=generator)
-    return quaternion_to_matrix(q / q.norm(dim=-1, keepdim=True))
+    return T.quaternion_to_matrix(q / q.norm(dim=-1, keepdim=True))
 
 
 def axis_angle_to_matrix(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    """...,3 unit axes and ... angles -> ...,3,3 (Rodrigues)."""
-    h = angle[..., None] / 2
-    return quaternion_to_matrix(torch.cat((h.cos(), axis * h.sin()), -1))
+    """...,3 unit axes and ... angles -> ...,3,3."""
+    return T.quaternion_to_matrix(T.axis_angle_to_quaternion(axis * angle[..., None]))
 
 
 class IPDF(nn.Module):

@@ -145,9 +145,7 @@ def run(cfg: Config, roles, resume: bool = False, progress: bool = True) -> dict
     if L.ray_address == "local":
         # Every role of the rounds holds its CPUs at once: asking a private cluster for more
         # than it has would leave an actor unscheduled and the run waiting for it forever.
-        asks = {"samplers": L.samplers, "verifiers": L.verifiers, "learner": L.learner}
-        if L.verifier == "ppo":
-            asks["policy_learner"] = L.policy_learner
+        asks = _round_roles(L)
         need = sum(r.count * r.num_cpus for r in asks.values())
         if need > L.local_cpus + 1e-9:
             raise LoopError(f"the rounds' roles ask for {need:g} CPUs (" + ", ".join(
@@ -423,11 +421,17 @@ def export_stage(st: RunState) -> dict:
     return report
 
 
-def _role_asks(L) -> dict[str, dict[str, float]]:
-    """What one actor of each role of the rounds asks of its node."""
-    roles = {"store": L.store, "samplers": L.samplers, "verifiers": L.verifiers, "learner": L.learner}
+def _round_roles(L) -> dict:
+    """The roles that hold their resources through the rounds: loop field -> RoleConfig."""
+    roles = {"samplers": L.samplers, "verifiers": L.verifiers, "learner": L.learner}
     if L.verifier == "ppo":
         roles["policy_learner"] = L.policy_learner
+    return roles
+
+
+def _role_asks(L) -> dict[str, dict[str, float]]:
+    """What one actor of each role (the store's too) asks of its node."""
+    roles = {"store": L.store, **_round_roles(L)}
     return {k: {"CPU": r.num_cpus, "GPU": r.num_gpus, **r.resources} for k, r in roles.items()}
 
 

@@ -58,9 +58,7 @@ class Ledger:
         """Close the call of ``key`` with the actor's (result, start, end[, node id]); returns the
         result."""
         out, start, end, *node = value
-        c = self._open.pop(key)
-        for k in ((None, None), (c.role, None), (None, c.actor), (c.role, c.actor)):
-            self._counts[k] -= 1
+        c = self._close(key)
         c.start, c.end, c.received = float(start), float(end), time.time() if now is None else now
         c.node = str(node[0]) if node else ""
         self.calls.append(c)
@@ -68,10 +66,14 @@ class Ledger:
 
     def abandon(self, key) -> None:
         """Drop the open call of ``key`` (its actor was unreachable; the driver sends it again)."""
+        c = self._close(key)
+        self.resent[c.role] = self.resent.get(c.role, 0) + 1
+
+    def _close(self, key) -> Call:
         c = self._open.pop(key)
         for k in ((None, None), (c.role, None), (None, c.actor), (c.role, c.actor)):
             self._counts[k] -= 1
-        self.resent[c.role] = self.resent.get(c.role, 0) + 1
+        return c
 
     def startup(self, role: str, seconds: float) -> None:
         """Actor start-up (process, imports, models) is neither work nor messaging: kept apart."""
@@ -111,12 +113,14 @@ class Ledger:
         work = sum(r["work_s"] for r in roles.values())
         msg = sum(r["dispatch_s"] + r["return_s"] for r in roles.values())
         put_s = sum(p[1] for p in self.puts)
+        def row(name):  # a role's row, also for roles with no finished call
+            return roles.setdefault(name, {"calls": 0, "work_s": 0.0, "dispatch_s": 0.0, "return_s": 0.0,
+                                           "busy_share": 0.0, "actors": actors_per_role.get(name, 1)})
+
         for name, n in self.resent.items():
-            roles.setdefault(name, {"calls": 0, "work_s": 0.0, "dispatch_s": 0.0, "return_s": 0.0, "busy_share": 0.0,
-                                    "actors": actors_per_role.get(name, 1)})["resent"] = n
+            row(name)["resent"] = n
         for name, secs in self.startups.items():
-            roles.setdefault(name, {"calls": 0, "work_s": 0.0, "dispatch_s": 0.0, "return_s": 0.0,
-                                    "busy_share": 0.0, "actors": actors_per_role.get(name, 1)})["startup_s"] = round(secs, 3)
+            row(name)["startup_s"] = round(secs, 3)
         return {"roles": roles, "work_s": round(work, 3), "messaging_s": round(msg, 3), "put_s": round(put_s, 4),
                 "put_bytes": sum(p[2] for p in self.puts),
                 "overhead_share": round((msg + put_s) / work, 4) if work > 0 else float("nan")}
